@@ -1,0 +1,157 @@
+"""Between the SI dataclasses of :mod:`hilbus.signals` and the DBC's engineering-unit signal dicts.
+
+Each ``*_to_signals`` returns ``{message name: {signal name: value}}`` ready for ``Codec.encode``; each
+``signals_to_*`` takes the latest decoded values per message (e.g. ``RxSupervisor.latest``, which starts
+at the DBC start values) and returns the dataclass. ``quantize_*`` give the value a field takes after one
+trip through the DBC, so tests can say what the bus resolution costs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from hilbus.codec import Codec
+from hilbus.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+
+RPM_PER_RAD_S = 30.0 / math.pi  #: rpm per rad/s
+MM_PER_M = 1000.0
+BAR_PER_PA = 1e-5
+PERCENT_PER_UNIT = 100.0
+
+SPEEDS, ACTUATOR, ENGINE, GEARBOX, DRIVER = (
+    "PLANT_Speeds", "PLANT_ClutchActuator", "PLANT_Engine", "PLANT_Gearbox", "PLANT_Driver")
+ACTUATION, GEARBOX_CMD, STATUS = ("ECU_Actuation", "ECU_GearboxCmd", "ECU_Status")
+MEASUREMENT_MESSAGES: tuple[str, ...] = (SPEEDS, ACTUATOR, ENGINE, GEARBOX, DRIVER)
+COMMAND_MESSAGES: tuple[str, ...] = (ACTUATION, GEARBOX_CMD)
+STATUS_MESSAGES: tuple[str, ...] = (STATUS,)
+STEP_MESSAGE, STEP_SIGNAL = "HIL_Step", "StepIndex"              #: lockstep: plant -> ECU, after step k's frames
+STEP_ACK_MESSAGE, STEP_ACK_SIGNAL = "HIL_StepAck", "StepAckIndex"  #: lockstep: ECU -> plant, after its frames
+STEP_MODULO = 1 << 32
+
+FAULT_SIGNALS: dict[Fault, str] = {
+    Fault.RX_TIMEOUT: "FaultRxTimeout",
+    Fault.E2E_ERROR: "FaultE2E",
+    Fault.PHASE_TIMEOUT: "FaultPhaseTimeout",
+    Fault.STALL_RISK: "FaultStallRisk",
+    Fault.SENSOR_RANGE: "FaultSensorRange",
+    Fault.ACTUATOR_SATURATED: "FaultActuatorSaturated",
+}
+
+Latest = Mapping[str, Mapping[str, float]]
+
+
+def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:
+    """Plant side: Measurements (SI) -> DBC signal values per message."""
+    return {
+        SPEEDS: {"EngineSpeed": m.omega_e * RPM_PER_RAD_S, "ClutchSpeed": m.omega_c * RPM_PER_RAD_S,
+                 "WheelSpeed": m.omega_w * RPM_PER_RAD_S},
+        ACTUATOR: {"BearingPosition": m.x_c * MM_PER_M, "ActuatorPressure": m.p_a * BAR_PER_PA},
+        ENGINE: {"EngineTorqueActual": m.engine_torque},
+        GEARBOX: {"GearEngaged": int(m.gear), "SynchroState": int(m.synchro)},
+        DRIVER: {"AccelPedal": m.pedal * PERCENT_PER_UNIT, "ShiftRequest": int(m.shift_request)},
+    }
+
+
+def _synchro(value: float) -> Synchro:
+    raw = round(value)
+    return Synchro(raw) if raw in Synchro._value2member_map_ else Synchro.NEUTRAL_IDLE
+
+
+def signals_to_measurements(latest: Latest) -> Measurements:
+    """ECU side: latest decoded values -> Measurements (SI). An undefined synchro state reads as NEUTRAL_IDLE."""
+    s, a, e, g, d = (latest[n] for n in MEASUREMENT_MESSAGES)
+    return Measurements(
+        omega_e=s["EngineSpeed"] / RPM_PER_RAD_S, omega_c=s["ClutchSpeed"] / RPM_PER_RAD_S,
+        omega_w=s["WheelSpeed"] / RPM_PER_RAD_S, x_c=a["BearingPosition"] / MM_PER_M,
+        p_a=a["ActuatorPressure"] / BAR_PER_PA, engine_torque=float(e["EngineTorqueActual"]),
+        gear=round(g["GearEngaged"]), synchro=_synchro(g["SynchroState"]),
+        pedal=d["AccelPedal"] / PERCENT_PER_UNIT, shift_request=round(d["ShiftRequest"]),
+    )
+
+
+def commands_to_signals(c: Commands) -> dict[str, dict[str, float]]:
+    """ECU side: Commands (SI) -> DBC signal values per message."""
+    return {
+        ACTUATION: {"SolenoidCurrent": c.solenoid_current, "EngineTorqueRequest": c.engine_torque_request},
+        GEARBOX_CMD: {"SynchroTorque": c.synchro_torque, "GearRequest": int(c.gear_request)},
+    }
+
+
+def signals_to_commands(latest: Latest) -> Commands:
+    """Plant side: latest decoded values -> Commands (SI)."""
+    return Commands(
+        solenoid_current=float(latest[ACTUATION]["SolenoidCurrent"]),
+        engine_torque_request=float(latest[ACTUATION]["EngineTorqueRequest"]),
+        synchro_torque=float(latest[GEARBOX_CMD]["SynchroTorque"]),
+        gear_request=round(latest[GEARBOX_CMD]["GearRequest"]),
+    )
+
+
+def status_to_signals(s: EcuStatus) -> dict[str, dict[str, float]]:
+    """ECU side: EcuStatus -> DBC signal values (one bit signal per Fault flag)."""
+    values: dict[str, float] = {
+        "Phase": int(s.phase), "TargetGear": int(s.target_gear),
+        "ClutchTorqueEstimate": s.clutch_torque_estimate,
+        "KissPointEstimate": s.kiss_point_estimate * MM_PER_M,
+    }
+    for flag, name in FAULT_SIGNALS.items():
+        values[name] = 1 if s.faults & flag else 0
+    return {STATUS: values}
+
+
+def signals_to_status(latest: Latest) -> EcuStatus:
+    """Bench side: latest decoded ECU_Status -> EcuStatus. An undefined phase number reads as FAULT."""
+    v = latest[STATUS]
+    raw_phase = round(v["Phase"])
+    faults = Fault.NONE
+    for flag, name in FAULT_SIGNALS.items():
+        if v[name]:
+            faults |= flag
+    return EcuStatus(
+        phase=Phase(raw_phase) if raw_phase in Phase._value2member_map_ else Phase.FAULT,
+        target_gear=round(v["TargetGear"]),
+        clutch_torque_estimate=float(v["ClutchTorqueEstimate"]),
+        kiss_point_estimate=v["KissPointEstimate"] / MM_PER_M,
+        faults=faults,
+    )
+
+
+def step_to_signals(k: int) -> dict[str, dict[str, float]]:
+    """Lockstep marker of step ``k`` (plant -> ECU)."""
+    return {STEP_MESSAGE: {STEP_SIGNAL: k % STEP_MODULO}}
+
+
+def step_ack_to_signals(k: int) -> dict[str, dict[str, float]]:
+    """Lockstep acknowledgement of step ``k`` (ECU -> plant)."""
+    return {STEP_ACK_MESSAGE: {STEP_ACK_SIGNAL: k % STEP_MODULO}}
+
+
+def _quantized(codec: Codec, per_message: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    return {name: codec.quantize(name, values) for name, values in per_message.items()}
+
+
+def quantize_measurements(m: Measurements, codec: Codec) -> Measurements:
+    """``m`` after one trip through the DBC (resolution and [min|max] saturation)."""
+    return signals_to_measurements(_quantized(codec, measurements_to_signals(m)))
+
+
+def quantize_commands(c: Commands, codec: Codec) -> Commands:
+    """``c`` after one trip through the DBC."""
+    return signals_to_commands(_quantized(codec, commands_to_signals(c)))
+
+
+def quantize_status(s: EcuStatus, codec: Codec) -> EcuStatus:
+    """``s`` after one trip through the DBC."""
+    return signals_to_status(_quantized(codec, status_to_signals(s)))
+
+
+def quantize(obj: Measurements | Commands | EcuStatus, codec: Codec) -> Measurements | Commands | EcuStatus:
+    """Generic form of ``quantize_*``: the value ``obj`` takes after one trip through the DBC."""
+    if isinstance(obj, Measurements):
+        return quantize_measurements(obj, codec)
+    if isinstance(obj, Commands):
+        return quantize_commands(obj, codec)
+    if isinstance(obj, EcuStatus):
+        return quantize_status(obj, codec)
+    raise TypeError(f"cannot quantize {type(obj).__name__}: expected Measurements, Commands or EcuStatus")

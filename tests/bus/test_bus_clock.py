@@ -1,0 +1,64 @@
+"""CycleClock keeps an absolute grid: no drift, overruns counted and skipped without losing the phase."""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import pytest
+
+from hilbus.clock import CycleClock
+
+
+def test_no_drift_over_two_seconds():
+    period = 2e-3
+    clock = CycleClock(period)
+    clock.start()
+    t0 = clock._t0
+    n = 1000
+    wakes = []
+    for _ in range(n):
+        clock.wait()
+        wakes.append(time.monotonic_ns() - (t0 + clock.k * clock.period_ns))
+    st = clock.stats()
+    assert st["cycles"] == n
+    # Absolute deadlines: the typical lateness at the end equals the one at the start, so the mean period
+    # error over the run is far below 1 µs. A relative sleep would add its ~60 µs oversleep every cycle
+    # (~50 ms after 1000 cycles). Medians keep a busy shared machine's outliers out.
+    drift_ns = statistics.median(wakes[-100:]) - statistics.median(wakes[:100])
+    assert abs(drift_ns) / (n - 100) < 1000, f"drift {drift_ns / 1e3:.0f} µs over {n} cycles"
+    assert abs(st["mean_period_s"] - period) < st["lateness_max_s"] / (n - 1) + 1e-6
+    for key in ("lateness_p50_s", "lateness_p99_s", "lateness_max_s", "overruns", "skipped", "lateness_mean_s"):
+        assert key in st
+    assert 0 <= st["lateness_p50_s"] <= st["lateness_p99_s"] <= st["lateness_max_s"] + 1e-6
+
+
+def test_overrun_is_counted_and_the_grid_kept():
+    period = 2e-3
+    clock = CycleClock(period)
+    clock.start()
+    t0 = clock._t0
+    for _ in range(5):
+        clock.wait()
+    time.sleep(3.5 * period)              # the "work" of one cycle takes 3.5 periods
+    clock.wait()
+    assert clock.stats()["overruns"] >= 1 and clock.stats()["skipped"] >= 2
+    for _ in range(5):
+        clock.wait()
+    now = time.monotonic_ns()
+    # still on the grid t0 + k*T: the last wake-up is within a fraction of a period after deadline k
+    assert 0 <= now - (t0 + clock.k * clock.period_ns) < clock.period_ns
+    assert clock.k >= 5 + 3 + 5
+
+
+def test_catch_up_mode_runs_missed_cycles():
+    clock = CycleClock(2e-3, skip_missed=False)
+    clock.start()
+    time.sleep(10e-3)
+    late = [clock.wait() for _ in range(4)]
+    assert clock.stats()["skipped"] == 0 and clock.k == 4 and late[0] > late[-1]
+
+
+def test_bad_period():
+    with pytest.raises(ValueError):
+        CycleClock(0.0)

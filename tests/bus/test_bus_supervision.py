@@ -1,0 +1,82 @@
+"""RxSupervisor: deadlines of 3 x cycle time, first timeout vs timeout, latest valid values, counts."""
+
+from __future__ import annotations
+
+import can
+import pytest
+
+from hilbus.codec import Codec, Rejected
+from hilbus.summary import lateness_line, traffic_table
+from hilbus.supervision import RxState, RxSupervisor
+
+
+def test_first_timeout_then_ok_then_timeout():
+    plant, ecu = Codec("PLANT"), Codec("ECU")
+    sup = RxSupervisor(ecu, start=100.0)
+    assert sup.timeout_s["PLANT_Speeds"] == pytest.approx(3e-3)
+    assert sup.timeout_s["PLANT_Gearbox"] == pytest.approx(30e-3)
+    assert sup.timeout_s["HIL_Step"] is None
+    assert sup.state("PLANT_Speeds", 100.002) is RxState.WAITING
+    assert sup.timed_out(100.002) == []
+    assert sup.state("PLANT_Speeds", 100.0031) is RxState.FIRST_TIMEOUT
+    assert sup.first_timeouts(100.0031) == ["PLANT_Speeds", "PLANT_ClutchActuator"]
+    assert set(sup.timed_out(100.031)) == {"PLANT_Speeds", "PLANT_ClutchActuator", "PLANT_Engine",
+                                           "PLANT_Gearbox", "PLANT_Driver"}
+    sup.on_frame(ecu.decode(plant.encode("PLANT_Speeds", {"EngineSpeed": 900.0})), 100.040)
+    assert sup.state("PLANT_Speeds", 100.042) is RxState.OK
+    assert sup.state("PLANT_Speeds", 100.0431) is RxState.TIMEOUT
+    assert "PLANT_Speeds" in sup.timed_out(100.0431)
+    assert sup.counts["PLANT_Speeds"].timeouts == 2        # the first timeout, then the timeout
+    assert sup.state("HIL_Step", 1e6) is RxState.WAITING   # lockstep marker: no deadline by default
+
+
+def test_latest_values_change_only_on_valid_frames():
+    plant, ecu = Codec("PLANT"), Codec("ECU")
+    sup = RxSupervisor(ecu, start=0.0)
+    assert sup.latest["PLANT_Speeds"] == {"EngineSpeed": 0.0, "ClutchSpeed": 0.0, "WheelSpeed": 0.0}
+    good = plant.encode("PLANT_Speeds", {"EngineSpeed": 1500.0})
+    assert sup.on_frame(ecu.decode(good), 0.001) is not None
+    bad = can.Message(arbitration_id=good.arbitration_id, data=bytearray(good.data), is_extended_id=False)
+    bad.data[3] ^= 0x10
+    assert sup.on_frame(ecu.decode(bad), 0.002) is None
+    assert sup.on_frame(ecu.decode(good), 0.002) is None   # repeat
+    assert sup.latest["PLANT_Speeds"]["EngineSpeed"] == 1500.0
+    sup.on_frame(ecu.decode(can.Message(arbitration_id=0x321, data=b"\x00", is_extended_id=False)), 0.003)
+    sup.on_frame(ecu.decode(ecu.encode("ECU_Status", {})), 0.003)
+    c = sup.counts["PLANT_Speeds"]
+    assert c.received == 1 and c.rejected["crc"] == 1 and c.rejected["counter_repeat"] == 1
+    assert sup.unknown == {0x321: 1} and sup.other == {"ECU_Status": {"not_rx": 1}}
+    assert sup.total_rejected() == 4
+    table = traffic_table(sup, {"ECU_Status": 1})
+    assert "PLANT_Speeds" in table and "0x321" in table and "total rejected: 4" in table
+
+
+def test_after_a_timeout_the_counter_check_restarts():
+    plant, ecu = Codec("PLANT"), Codec("ECU")
+    sup = RxSupervisor(ecu, start=0.0)
+    frame = plant.encode("PLANT_Speeds", {})
+    sup.on_frame(ecu.decode(frame), 0.001)
+    plant._by_name["PLANT_Speeds"].counter = 0            # the peer restarted: its counter is 0 again
+    again = plant.encode("PLANT_Speeds", {"EngineSpeed": 700.0})
+    assert isinstance(ecu.decode(again), Rejected)
+    sup.timed_out(0.010)
+    assert sup.on_frame(ecu.decode(again), 0.011) is not None
+    assert sup.latest["PLANT_Speeds"]["EngineSpeed"] == 700.0
+
+
+def test_overrides_and_lost_frames():
+    plant, ecu = Codec("PLANT"), Codec("ECU")
+    sup = RxSupervisor(ecu, start=0.0, timeouts_s={"HIL_Step": 0.5}, first_timeout_s=2.0)
+    assert sup.timeout_s["HIL_Step"] == 0.5 and sup.first_timeout_s["PLANT_Speeds"] == 2.0
+    assert sup.timed_out(1.0) == []
+    for k in range(6):
+        frame = plant.encode("PLANT_Speeds", {})
+        if k not in (2, 3):                                   # two frames lost on the way
+            sup.on_frame(ecu.decode(frame), 1.0 + k * 1e-3)
+    assert sup.counts["PLANT_Speeds"].lost == 2 and sup.counts["PLANT_Speeds"].received == 4
+
+
+def test_lateness_line():
+    line = lateness_line({"period_s": 1e-3, "cycles": 10, "lateness_p50_s": 5e-6, "lateness_p99_s": 2e-5,
+                          "lateness_max_s": 1e-4, "overruns": 1, "skipped": 0})
+    assert "p50 5 µs" in line and "p99 20 µs" in line and "max 100 µs" in line and "overruns 1" in line
