@@ -1,0 +1,49 @@
+"""Conditional Numba decorator: ``PLANT_EMULATOR_JIT=0`` runs the very same functions as plain Python."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import TypeVar
+
+F = TypeVar("F", bound=Callable)
+
+JIT_ENABLED: bool = os.environ.get("PLANT_EMULATOR_JIT", "1").strip().lower() not in ("0", "false", "no", "off")
+
+def _cache_dir() -> str:
+    """Where compiled kernels are cached: $NUMBA_CACHE_DIR if set, else a per-user folder. Not the package's
+    __pycache__: the source tree is shared (e.g. with the vcan VM), and a shared-filesystem writer has been
+    seen to leave truncated cache files there, which Numba then fails to load."""
+    return os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "amt-hil-numba")
+
+
+def _drop_truncated_cache_files(folder: str) -> None:
+    """Delete zero-length Numba cache files (left by an interrupted writer; Numba would otherwise fail to
+    unpickle them instead of recompiling)."""
+    for root, _dirs, names in os.walk(folder):
+        for name in names:
+            if name.endswith((".nbi", ".nbc")):
+                path = os.path.join(root, name)
+                try:
+                    if os.path.getsize(path) == 0:
+                        os.remove(path)
+                except OSError:
+                    pass
+
+
+if JIT_ENABLED:
+    import numba as _numba
+
+    _CACHE_DIR = _cache_dir()
+    _numba.config.CACHE_DIR = _CACHE_DIR
+    _drop_truncated_cache_files(_CACHE_DIR)
+    _drop_truncated_cache_files(os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__"))
+
+    def jit(fn: F) -> F:
+        """Compile ``fn`` in nopython mode with an on-disk cache (no-op when the JIT is disabled)."""
+        return _numba.njit(cache=True, error_model="numpy")(fn)
+else:
+
+    def jit(fn: F) -> F:
+        """JIT disabled: return ``fn`` unchanged so tests can compare both paths."""
+        return fn

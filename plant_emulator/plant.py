@@ -1,0 +1,250 @@
+"""The plant as the bench sees it: :class:`Plant` wraps the pure kernel state (flat arrays) with the
+driver scenario, the signal types of :mod:`hilbus.signals`, and an event log."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hilbus.signals import Commands, Measurements, Synchro
+
+from . import layout as L
+from .clutch import characteristic_torque, release_load
+from .kernel import evaluate, main_inertia, step_cycle_mem, stored_energy
+from .params import PlantParams, load_params
+from .scenario import Driver, Scenario, load_scenario
+
+EVENT_NAMES = {
+    L.EV_LOCKUP: "LOCKUP",
+    L.EV_BREAKAWAY: "BREAKAWAY",
+    L.EV_GEAR_OUT: "GEAR_OUT",
+    L.EV_GEAR_IN: "GEAR_IN",
+    L.EV_STALL: "STALL",
+    L.EV_END_STOP: "END_STOP",
+    L.EV_GEAR_OUT_BLOCKED: "GEAR_OUT_BLOCKED",
+    L.EV_SLIP_REVERSAL: "SLIP_REVERSAL",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class PlantEvent:
+    """Something discrete the plant did: t [s], kind (LOCKUP, BREAKAWAY, GEAR_OUT, GEAR_IN, STALL,
+    END_STOP, GEAR_OUT_BLOCKED, SLIP_REVERSAL, SHIFT_REQUEST) and a detail dict (SI units)."""
+
+    t: float
+    kind: str
+    detail: dict = field(default_factory=dict)
+
+
+class Plant:
+    """The car: engine, dry clutch, electro-hydraulic actuator, driveline, vehicle and driver.
+
+    Build with :meth:`create`; each :meth:`step` applies one ECU :class:`Commands` over one bus cycle.
+    """
+
+    def __init__(self, params: PlantParams, wear: str, scenario: Scenario):
+        if scenario.grade_rad is not None:
+            params = params.replace(vehicle__grade_rad=float(scenario.grade_rad))
+        self.params: PlantParams = params
+        self.wear = wear
+        self.scenario = scenario
+        self.driver = Driver(scenario)
+        self.p = params.pack(wear)
+        self._mem = np.zeros(L.NMEM)
+        m = self._mem
+        self.x = m[L.M_X:L.M_X + L.NX]
+        self.u = m[L.M_U:L.M_U + L.NU]
+        self.aux = m[L.M_AUX:L.M_AUX + L.NA]
+        self._w = m[L.M_W:L.M_W + 6 * L.NX].reshape(6, L.NX)
+        self._ev = m[L.M_EV:L.M_EV + L.EV_MAX * L.EV_COLS].reshape(L.EV_MAX, L.EV_COLS)
+        self._xch = m[L.M_XCH:L.M_XCH + L.XCH_LEN]
+        self.z = np.zeros(L.NZ, dtype=np.int64)
+        self._dx = np.zeros(L.NX)
+        self._ratio = int(params.integration.driveline_substep_ratio)
+        self._nsub: dict[float, int] = {}
+        self.events: list[PlantEvent] = []
+        self._t = 0.0
+        self._k = 0
+        self._h = params.integration.substep_s
+        self._init_state()
+        self._pedal = scenario.pedal(0.0)
+        self.driver.update(0.0, self.x[L.X_WE], int(self.z[L.Z_GEAR]), self.x[L.X_WC])
+
+    @classmethod
+    def create(cls, clutch: str = "new", scenario: str | Scenario = "default",
+               params: PlantParams | None = None) -> Plant:
+        """A plant with the shipped parameters (or ``params``), wear curve ``clutch`` ("new", "medium",
+        "high") and a scenario by name, TOML path or :class:`Scenario`."""
+        if params is None:
+            params = load_params()
+        if clutch not in params.clutch.wear:
+            raise ValueError(f"unknown clutch wear {clutch!r}: use one of {', '.join(params.clutch.wear_names())}")
+        return cls(params, clutch, load_scenario(scenario))
+
+    # -- state ----------------------------------------------------------------------------------------
+    def _init_state(self) -> None:
+        ini = self.scenario.initial
+        p, x, z = self.p, self.x, self.z
+        a = self.params.actuator
+        ww = ini.vehicle_speed_m_s / self.params.vehicle.wheel_radius_m
+        gear = int(ini.gear)
+        wm = ww * self.params.driveline.total_ratio(gear) if gear > 0 else 0.0
+        xc = float(ini.clutch_position_m)
+        x[L.X_WW] = ww
+        x[L.X_WM] = wm
+        x[L.X_WC] = wm
+        x[L.X_WE] = ini.engine_speed_rad_s
+        x[L.X_XC] = xc
+        x[L.X_PA] = max(release_load(xc, p), 0.0) / a.piston_area_m2
+        x[L.X_YV] = (a.solenoid_gain_n_a * a.null_current_a - a.spool_preload_n) / a.spool_spring_n_m
+        z[L.Z_GEAR] = gear
+        z[L.Z_RUNNING] = 1 if ini.engine_running else 0
+        z[L.Z_SYNCDIR] = 1
+        tchar = characteristic_torque(xc, p[L.P_XKISS], p[L.P_XFULL], p[L.P_TMAX])
+        if tchar > 0.0 and (gear == 0 or ww > 0.0):
+            x[L.X_WE] = wm if gear > 0 else x[L.X_WE]
+            x[L.X_WC] = x[L.X_WE]
+            x[L.X_WM] = x[L.X_WE]
+            z[L.Z_LOCKED] = 1
+        z[L.Z_SLIPDIR] = 1 if x[L.X_WE] >= x[L.X_WC] else -1
+        self.u[L.U_I] = a.null_current_a
+        self.u[L.U_GEAR] = gear
+        evaluate(x, z, p, self.u, self._dx, self.aux)
+
+    @property
+    def t(self) -> float:
+        """Plant time [s]."""
+        return self._t
+
+    # -- bus interface --------------------------------------------------------------------------------
+    def measurements(self) -> Measurements:
+        """Sensor values and the driver's pedal / shift request at :attr:`t`."""
+        x = self.x.tolist()
+        gear = int(self.z[L.Z_GEAR])
+        if gear > 0 or self.z[L.Z_TARGET] == 0:
+            syn = Synchro.IN_GEAR
+        elif self.u[L.U_TS] > 0.0:
+            syn = Synchro.SYNCHRONIZING
+        else:
+            syn = Synchro.NEUTRAL_IDLE
+        return Measurements(x[L.X_WE], x[L.X_WC], x[L.X_WW], x[L.X_XC], x[L.X_PA], float(self.aux[L.A_TE]),
+                            gear, syn, self._pedal, self.driver.shift_request)
+
+    def step(self, cmd: Commands, dt: float = 1e-3) -> None:
+        """Apply ``cmd`` over [t, t + dt) (one bus cycle) with fixed RK4 sub-steps; events inside."""
+        u = self.u
+        u[0] = cmd.solenoid_current
+        u[1] = cmd.engine_torque_request
+        u[2] = cmd.synchro_torque
+        u[3] = cmd.gear_request
+        nsub = self._nsub.get(dt)
+        if nsub is None:
+            nsub = self._substeps(dt)
+        t0 = self._t
+        nev = step_cycle_mem(self._mem, self.z, self.p, t0, dt, nsub, self._ratio)
+        self._k += 1
+        self._t = t0 + dt
+        if nev:
+            self._log_events(nev)
+        self._pedal = self.scenario.pedal(self._t)
+        x = self.x
+        rule = self.driver.update(self._t, x[0], int(self.z[1]), x[1])
+        if rule is not None:
+            self.events.append(PlantEvent(self._t, "SHIFT_REQUEST", {
+                "direction": rule.direction, "from_gear": rule.from_gear, "omega_e": float(self.x[0])}))
+
+    def _substeps(self, dt: float) -> int:
+        if not dt > 0.0:
+            raise ValueError(f"plant step dt={dt} s must be positive")
+        nsub = max(1, int(round(dt / self._h)))
+        if self._ratio > 1 and nsub % self._ratio:
+            nsub += self._ratio - nsub % self._ratio
+        if nsub >= L.XCH_LEN:
+            raise ValueError(f"plant step dt={dt} s is too long for the {self._h} s sub-step: use dt <= 0.4 s")
+        self._nsub[dt] = nsub
+        return nsub
+
+    def run(self, commands, duration: float, dt: float = 1e-3) -> None:
+        """Convenience: step with ``commands(plant) -> Commands`` until ``duration`` seconds have passed."""
+        n = int(round(duration / dt))
+        for _ in range(n):
+            self.step(commands(self), dt)
+
+    # -- truth ----------------------------------------------------------------------------------------
+    def _log_events(self, nev: int) -> None:
+        je, jc = self.params.engine.j_e_kgm2, self.params.driveline.j_c_kgm2
+        rows = sorted(self._ev[:min(nev, L.EV_MAX)].tolist(), key=lambda r: r[0])
+        for row in rows:
+            t, kind, a, b, c = (float(v) for v in row)
+            k = int(kind)
+            if k == L.EV_LOCKUP:
+                d = {"slip_accel_before": a, "slip_before": b, "torque_needed": c,
+                     "clutch_accel_jump": je / (je + jc) * a}
+            elif k == L.EV_BREAKAWAY:
+                d = {"torque_needed": a, "capacity": b, "x_c": c}
+            elif k == L.EV_GEAR_OUT:
+                d = {"from_gear": int(a), "clutch_torque": b, "to_gear": int(c)}
+            elif k == L.EV_GEAR_IN:
+                d = {"gear": int(a), "speed_mismatch": b, "omega_target": c}
+            elif k == L.EV_STALL:
+                d = {"omega_e": a, "omega_c": b}
+            elif k == L.EV_END_STOP:
+                d = {"side": "open" if a > 0.5 else "closed", "x_c": b, "v_c": c}
+            elif k == L.EV_GEAR_OUT_BLOCKED:
+                d = {"clutch_torque": a, "requested": int(b), "gear": int(c)}
+            else:
+                d = {"direction": int(a), "slip": b, "torque_needed": c}
+            self.events.append(PlantEvent(t, EVENT_NAMES.get(k, str(k)), d))
+        if nev > L.EV_MAX:
+            self.events.append(PlantEvent(self._t, "EVENTS_DROPPED", {"count": nev - L.EV_MAX}))
+
+    def mode(self) -> str:
+        """"engaged" (clutch stuck, in gear), "slipping" (in gear) or "neutral-sync" (out of gear)."""
+        if self.z[L.Z_GEAR] == 0:
+            return "neutral-sync"
+        return "engaged" if self.z[L.Z_LOCKED] else "slipping"
+
+    def truth(self) -> dict:
+        """True states and derived quantities at :attr:`t` (SI units; ``mode`` is a string)."""
+        x, z, a = self.x, self.z, self.aux
+        rw = self.params.vehicle.wheel_radius_m
+        return {
+            "t": self._t,
+            "omega_e": float(x[L.X_WE]), "omega_c": float(x[L.X_WC]), "omega_m": float(x[L.X_WM]),
+            "omega_w": float(x[L.X_WW]), "omega_sl": float(x[L.X_WE] - x[L.X_WC]),
+            "dtheta_cm": float(x[L.X_DCM]), "dtheta_mw": float(x[L.X_DMW]),
+            "x_c": float(x[L.X_XC]), "v_c": float(x[L.X_VC]), "p_a": float(x[L.X_PA]),
+            "y_v": float(x[L.X_YV]), "v_v": float(x[L.X_VV]), "current": float(self.u[L.U_I]),
+            "T_e": float(a[L.A_TE]), "T_e_request": float(self.u[L.U_TE]),
+            "T_e_max": float(a[L.A_TEMAX]), "T_e_min": float(a[L.A_TEMIN]),
+            "T_c": float(a[L.A_TC]), "T_c_char": float(a[L.A_TCHAR]), "T_c_capacity": float(a[L.A_TCAP]),
+            "T_c_needed": float(a[L.A_TNEED]), "T_s": float(a[L.A_TS]), "T_L": float(a[L.A_TL]),
+            "T_loss": float(a[L.A_TLOSS]), "T_shaft": float(a[L.A_TSH]), "T_damper": float(a[L.A_TDC]),
+            "F_spring": float(a[L.A_FSPR]), "Q": float(a[L.A_Q]),
+            "gear": int(z[L.Z_GEAR]), "target_gear": int(z[L.Z_TARGET]), "locked": bool(z[L.Z_LOCKED]),
+            "engine_running": bool(z[L.Z_RUNNING]), "mode": self.mode(),
+            "slip_accel": float(a[L.A_SLIPACC]), "vehicle_accel": float(a[L.A_VACC]),
+            "vehicle_speed": float(x[L.X_WW] * rw), "omega_target": float(a[L.A_WTGT]),
+            "pedal": self._pedal, "shift_request": self.driver.shift_request,
+            "engine_work": float(x[L.X_E_ENG]), "dissipated": float(x[L.X_E_CL]),
+            "load_work": float(x[L.X_E_LOAD]), "loss_work": float(x[L.X_E_LOSS]),
+            "damping_work": float(x[L.X_E_DAMP]), "synchro_work": float(x[L.X_E_SYNC]),
+            "event_energy": float(x[L.X_E_JUMP]), "stored_energy": float(stored_energy(x, z, self.p)),
+            "main_inertia": float(main_inertia(z, self.p)),
+        }
+
+    def snapshot(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Copies of (x, z, t) for tests and reference integrations."""
+        return self.x.copy(), self.z.copy(), self._t
+
+
+def kmh(v_m_s: float) -> float:
+    """m/s -> km/h (for printed tables only)."""
+    return v_m_s * 3.6
+
+
+def rpm(omega: float) -> float:
+    """rad/s -> rpm (for printed tables only)."""
+    return omega * 30.0 / math.pi

@@ -1,0 +1,136 @@
+"""Driver / scenario: accelerator pedal over time (piecewise linear) and shift requests, either at given
+times or when the engine speed exceeds a threshold in a given gear. The shift request is held until the
+gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/scenarios/*.toml``)."""
+
+from __future__ import annotations
+
+import bisect
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+
+@dataclass(frozen=True, slots=True)
+class ShiftRule:
+    """One driver shift: from ``from_gear`` by ``direction`` (+1 up, -1 down), at ``at_time_s`` or when
+    the engine speed exceeds ``above_speed_rad_s`` (or falls below ``below_speed_rad_s``) while in
+    from_gear with the clutch engaged (the speed test is applied to both omega_e and omega_c, so a launch
+    slip or an engine not yet pulled down after a shift does not trigger a request)."""
+
+    from_gear: int
+    direction: int = 1
+    at_time_s: float | None = None
+    above_speed_rad_s: float | None = None
+    below_speed_rad_s: float | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class InitialState:
+    """Where the scenario starts: vehicle speed [m/s], engaged gear, engine speed [rad/s], bearing [m]."""
+
+    vehicle_speed_m_s: float = 0.0
+    gear: int = 1
+    engine_speed_rad_s: float = 83.776
+    clutch_position_m: float = 0.020
+    engine_running: bool = True
+
+
+@dataclass(frozen=True, slots=True)
+class Scenario:
+    """A driver scenario: pedal profile, shift rules, duration [s], initial state, road grade [rad]."""
+
+    name: str
+    duration_s: float
+    pedal_time_s: tuple[float, ...]
+    pedal_value: tuple[float, ...]
+    shifts: tuple[ShiftRule, ...] = ()
+    initial: InitialState = field(default_factory=InitialState)
+    grade_rad: float | None = None
+    description: str = ""
+
+    def pedal(self, t: float) -> float:
+        """Accelerator pedal [0..1] at time t [s] (piecewise linear, held beyond the ends)."""
+        ts, vs = self.pedal_time_s, self.pedal_value
+        if t <= ts[0]:
+            v = vs[0]
+        elif t >= ts[-1]:
+            v = vs[-1]
+        else:
+            k = bisect.bisect_right(ts, t)
+            t0, t1 = ts[k - 1], ts[k]
+            v = vs[k - 1] + (vs[k] - vs[k - 1]) * (t - t0) / (t1 - t0)
+        return min(max(float(v), 0.0), 1.0)
+
+
+class Driver:
+    """Evaluates a :class:`Scenario` against the plant's state, cycle by cycle (mutable, tiny)."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self._fired = [False] * len(scenario.shifts)
+        self._pending: tuple[int, int] | None = None  # (direction, gear to reach)
+        self.shift_request = 0
+
+    def update(self, t: float, omega_e: float, gear: int, omega_c: float | None = None) -> ShiftRule | None:
+        """Update the held shift request; returns the rule that fired now (if any)."""
+        if omega_c is None:
+            omega_c = omega_e
+        if self._pending is not None:
+            if gear == self._pending[1]:
+                self._pending = None
+                self.shift_request = 0
+            return None
+        for k, rule in enumerate(self.scenario.shifts):
+            if self._fired[k] or gear != rule.from_gear:
+                continue
+            due = (rule.at_time_s is not None and t >= rule.at_time_s) or \
+                  (rule.above_speed_rad_s is not None and min(omega_e, omega_c) > rule.above_speed_rad_s) or \
+                  (rule.below_speed_rad_s is not None and max(omega_e, omega_c) < rule.below_speed_rad_s)
+            if due:
+                self._fired[k] = True
+                self._pending = (rule.direction, rule.from_gear + rule.direction)
+                self.shift_request = rule.direction
+                return rule
+        return None
+
+
+def scenarios_dir() -> Path:
+    """Folder of the shipped scenarios."""
+    return Path(str(resources.files("plant_emulator") / "data" / "scenarios"))
+
+
+def available_scenarios() -> list[str]:
+    """Names of the shipped scenarios."""
+    return sorted(p.stem for p in scenarios_dir().glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
+    """A shipped scenario by name, or a TOML file path. Raises ValueError with a one-line message."""
+    if isinstance(name_or_path, Scenario):
+        return name_or_path
+    p = Path(name_or_path)
+    if not p.suffix:
+        p = scenarios_dir() / f"{name_or_path}.toml"
+    if not p.is_file():
+        raise ValueError(f"scenario {name_or_path!r} not found: use a path or one of "
+                         f"{', '.join(available_scenarios())}")
+    try:
+        d = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"scenario file {p} is not valid TOML ({exc})") from None
+    try:
+        pedal = d["pedal"]
+        shifts = tuple(ShiftRule(**s) for s in d.get("shift", []))
+        init = InitialState(**d.get("initial", {}))
+        sc = Scenario(name=d.get("name", p.stem), duration_s=float(d["duration_s"]),
+                      pedal_time_s=tuple(float(v) for v in pedal["time_s"]),
+                      pedal_value=tuple(float(v) for v in pedal["value"]), shifts=shifts, initial=init,
+                      grade_rad=d.get("grade_rad"), description=d.get("description", ""))
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"scenario file {p}: bad or missing entry ({exc})") from None
+    if len(sc.pedal_time_s) != len(sc.pedal_value) or len(sc.pedal_time_s) < 1:
+        raise ValueError(f"scenario file {p}: pedal.time_s and pedal.value need the same length")
+    if not 0 <= sc.initial.gear <= 5:
+        raise ValueError(f"scenario file {p}: initial.gear must be 0..5")
+    return sc

@@ -1,0 +1,59 @@
+"""Driver scenarios: shipped files, pedal profile, shift rules, shift request held until the gear changes."""
+
+from __future__ import annotations
+
+import pytest
+from plant_helpers import make_scenario
+
+from plant_emulator import Plant
+from plant_emulator.scenario import Driver, ShiftRule, available_scenarios, load_scenario
+
+
+def test_shipped_scenarios():
+    names = set(available_scenarios())
+    assert {"default", "pedal30", "pedal50", "pedal70", "launch_1_2"} <= names
+    for n in ("default", "pedal30", "pedal50", "pedal70"):
+        sc = load_scenario(n)
+        assert [r.from_gear for r in sc.shifts] == [1, 2, 3, 4] and all(r.direction == 1 for r in sc.shifts)
+        assert sc.initial.vehicle_speed_m_s == 0.0 and sc.initial.gear == 1
+        assert sc.pedal(0.0) == 0.0
+    peds = [load_scenario(n).pedal(10.0) for n in ("pedal30", "default", "pedal50", "pedal70")]
+    assert peds == pytest.approx([0.3, 0.4, 0.5, 0.7])
+    shift = [load_scenario(n).shifts[0].above_speed_rad_s for n in ("pedal30", "default", "pedal50", "pedal70")]
+    assert shift == sorted(shift)  # a harder-pressing driver shifts later
+    assert 6.0 <= load_scenario("launch_1_2").duration_s <= 8.0
+
+
+def test_bad_scenario_is_one_line_error(tmp_path):
+    with pytest.raises(ValueError, match="not found"):
+        load_scenario("no-such-scenario")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration_s = 1\n")
+    with pytest.raises(ValueError, match="bad or missing"):
+        load_scenario(bad)
+
+
+def test_pedal_piecewise_linear():
+    sc = load_scenario("default")
+    assert sc.pedal(0.65) == pytest.approx(0.2)
+
+
+def test_shift_request_held_until_gear_changes():
+    sc = make_scenario(shifts=(ShiftRule(from_gear=1, above_speed_rad_s=300.0),
+                               ShiftRule(from_gear=2, at_time_s=5.0)))
+    d = Driver(sc)
+    assert d.update(0.0, 310.0, 1, 100.0) is None and d.shift_request == 0  # clutch slipping: no request
+    assert d.update(1.0, 310.0, 1, 310.0) is not None and d.shift_request == 1
+    assert d.update(1.1, 200.0, 0, 200.0) is None and d.shift_request == 1  # out of gear: still held
+    d.update(1.2, 200.0, 2, 200.0)
+    assert d.shift_request == 0                                           # 2nd engaged: released
+    assert d.update(4.0, 200.0, 2, 200.0) is None and d.shift_request == 0
+    assert d.update(5.0, 200.0, 2, 200.0) is not None and d.shift_request == 1
+
+
+def test_plant_reports_driver_in_measurements():
+    pl = Plant.create(scenario="launch_1_2")
+    assert pl.measurements().pedal == 0.0 and pl.measurements().shift_request == 0
+    assert pl.measurements().gear == 1 and pl.truth()["omega_w"] == 0.0
+    assert pl.truth()["omega_e"] == pytest.approx(pl.params.engine.idle_speed_rad_s)
+    assert pl.truth()["T_c_char"] == 0.0  # clutch open at the start

@@ -1,0 +1,134 @@
+#!/usr/bin/env python3
+"""Benchmark the plant emulator: real-time factor on a scenario with the full actuator model, and the
+same equations integrated with scipy's solve_ivp in the same run, with their ratio.
+
+Both runs are driven by the same open-loop command sequence (plant_emulator.demo.OpenLoopSequence: no
+ECU). The solve_ivp run integrates the very same right-hand side (plant_emulator.kernel.evaluate) over
+each 1 ms bus cycle with the commands held, then applies the same discrete switches (lock-up,
+break-away, gear out/in, stall, end stops) at the cycle end. It is slow, so it covers only the first
+--ivp-seconds of the scenario; a real-time factor is a rate, so the two are compared on that segment.
+
+    python tools/bench_plant.py [--scenario default] [--ivp-seconds 2] [--ivp-method Radau]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+
+def run_plant(scenario: str, seconds: float | None):
+    """Fixed-step plant: returns (simulated s, wall s in the plant, wall s of the whole loop, plant)."""
+    from plant_emulator import Plant
+    from plant_emulator.demo import OpenLoopSequence
+
+    pl = Plant.create(scenario=scenario)
+    seq = OpenLoopSequence(pl)
+    n = int(round((pl.scenario.duration_s if seconds is None else seconds) / 1e-3))
+    clock = time.perf_counter
+    in_plant = 0.0
+    t_loop = clock()
+    for _ in range(n):
+        t0 = clock()
+        m = pl.measurements()
+        t1 = clock()
+        cmd = seq(m, pl.t)
+        t2 = clock()
+        pl.step(cmd)
+        in_plant += (t1 - t0) + (clock() - t2)
+    loop = clock() - t_loop
+    return pl.t, in_plant, loop, pl
+
+
+def run_ivp(scenario: str, seconds: float, method: str, rtol: float):
+    """The same equations through solve_ivp, one call per 1 ms cycle; returns (simulated s, wall s, plant)."""
+    from scipy.integrate import solve_ivp
+
+    from plant_emulator import Plant
+    from plant_emulator import layout as L
+    from plant_emulator.demo import OpenLoopSequence
+    from plant_emulator.kernel import clutch_update, evaluate, gearbox_update, stall_update, stop_update
+
+    pl = Plant.create(scenario=scenario)
+    seq = OpenLoopSequence(pl)
+    x, z, p, u = pl.x, pl.z, pl.p, pl.u
+    dx, aux = np.zeros(L.NX), np.zeros(L.NA)
+    w = np.zeros((6, L.NX))
+    ev = np.zeros((L.EV_MAX, L.EV_COLS))
+    atol = np.full(L.NX, 1e-6)
+    atol[[L.X_XC, L.X_VC, L.X_DCM, L.X_DMW]] = 1e-9
+    atol[L.X_YV] = 1e-10
+    atol[L.X_VV] = 1e-8
+    atol[L.X_PA] = 10.0
+    atol[L.X_E_ENG:] = 1e-3
+
+    def f(t, xx):
+        evaluate(xx, z, p, u, dx, aux)
+        return dx.copy()
+
+    n = int(round(seconds / 1e-3))
+    t_wall = time.perf_counter()
+    t = 0.0
+    for _ in range(n):
+        cmd = seq(pl.measurements(), t)
+        u[:] = (cmd.solenoid_current, cmd.engine_torque_request, cmd.synchro_torque, cmd.gear_request)
+        sol = solve_ivp(f, (t, t + 1e-3), x.copy(), method=method, rtol=rtol, atol=atol)
+        x[:] = sol.y[:, -1]
+        t += 1e-3
+        nev = stop_update(x, z, p, t, ev, 0)
+        nev = stall_update(x, z, p, t, ev, nev)
+        nev = clutch_update(x, z, p, u, x[L.X_XC], t, 1e-3, ev, nev, w)
+        gearbox_update(x, z, p, u, x[L.X_XC], t, ev, nev, w)
+        evaluate(x, z, p, u, dx, pl.aux)
+        pl._t = t
+        pl._pedal = pl.scenario.pedal(t)
+        pl.driver.update(t, x[L.X_WE], int(z[L.Z_GEAR]), x[L.X_WC])
+    return t, time.perf_counter() - t_wall, pl
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="plant emulator real-time factor vs solve_ivp")
+    ap.add_argument("--scenario", default="default")
+    ap.add_argument("--ivp-seconds", type=float, default=2.0, help="scenario segment for the solve_ivp run [s]")
+    ap.add_argument("--ivp-method", default="Radau", choices=["Radau", "BDF", "LSODA"])
+    ap.add_argument("--ivp-rtol", type=float, default=1e-6)
+    a = ap.parse_args(argv)
+    try:
+        from plant_emulator.jit import JIT_ENABLED
+        run_plant(a.scenario, 0.2)  # JIT compile / load the cache outside the timing
+        sim, plant_s, loop_s, pl = run_plant(a.scenario, None)
+        seg_sim, seg_plant_s, _, seg_pl = run_plant(a.scenario, a.ivp_seconds)
+        ivp_sim, ivp_s, ivp_pl = run_ivp(a.scenario, a.ivp_seconds, a.ivp_method, a.ivp_rtol)
+    except ValueError as exc:
+        print(f"bench_plant: {exc}", file=sys.stderr)
+        return 2
+    print(f"plant emulator benchmark ({platform.processor() or platform.machine()}, "
+          f"python {platform.python_version()}, numba JIT {'on' if JIT_ENABLED else 'OFF'}, "
+          f"1 ms cycle, RK4 sub-step {pl.params.integration.substep_s * 1e6:.0f} us, "
+          f"driveline ratio {pl.params.integration.driveline_substep_ratio})")
+    kinds = [e.kind for e in pl.events]
+    print(f"scenario {a.scenario!r}: {sim:.1f} s simulated, events: " +
+          ", ".join(f"{k} x{kinds.count(k)}" for k in dict.fromkeys(kinds)))
+    print(f"  fixed-step plant (step + measurements): {plant_s:.3f} s wall -> real-time factor {sim / plant_s:8.1f}x"
+          f"   ({plant_s / sim * 1e3:.2f} us per 1 ms cycle)")
+    print(f"  whole loop incl. the open-loop command source: {loop_s:.3f} s -> {sim / loop_s:8.1f}x")
+    print(f"first {a.ivp_seconds:g} s of the scenario (same commands):")
+    rtf_seg = seg_sim / seg_plant_s
+    rtf_ivp = ivp_sim / ivp_s
+    print(f"  fixed-step plant:                          real-time factor {rtf_seg:10.2f}x")
+    print(f"  solve_ivp {a.ivp_method} rtol {a.ivp_rtol:g}, per cycle:       real-time factor {rtf_ivp:10.4f}x")
+    print(f"  ratio fixed-step / solve_ivp: {rtf_seg / rtf_ivp:.0f}x")
+    d = {k: abs(seg_pl.truth()[k] - ivp_pl.truth()[k]) for k in ("omega_e", "omega_w", "x_c", "p_a")}
+    print("  end-of-segment difference plant vs solve_ivp: " +
+          ", ".join(f"{k} {v:.3g}" for k, v in d.items()) + " (SI)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
+    raise SystemExit(main())
