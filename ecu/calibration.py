@@ -1,0 +1,294 @@
+"""ECU calibration: frozen dataclasses loaded from a TOML file (``ecu/data/calibration.toml``).
+
+An ECU keeps its gains, limits and nominal model as a calibration data set; this module is that
+data set's schema. Every field is SI; per-gear tables are tuples of five values (gears 1..5).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+DEFAULT_PATH = Path(__file__).parent / "data" / "calibration.toml"
+N_GEARS = 5
+
+
+class CalibrationError(ValueError):
+    """The calibration file is missing, malformed or inconsistent (message says which field)."""
+
+
+@dataclass(frozen=True, slots=True)
+class Cycle:
+    dt: float  #: s, base cycle
+
+
+@dataclass(frozen=True, slots=True)
+class Model:
+    """Nominal design model, eqs. (8)-(11) and (12)-(15)."""
+
+    J_e: float                          #: kg*m^2, engine inertia (eq. 8, 24)
+    gear_ratios: tuple[float, ...]      #: i_g for gears 1..5
+    final_drive: float                  #: i_d
+    J_clutch_side: tuple[float, ...]    #: kg*m^2, J_c + J_eq + J_w/(i_g i_d)^2 per gear (eq. 9-10)
+    J_sync: tuple[float, ...]           #: kg*m^2, J_c + J_eq per gear (eqs. 13-14)
+    road_load_c0: float                 #: N*m at the wheels
+    road_load_c2: float                 #: N*m*s^2/rad^2 at the wheels
+
+
+@dataclass(frozen=True, slots=True)
+class Engine:
+    omega_idle: float                   #: rad/s
+    omega_min: float                    #: rad/s, no-kill limit (eq. 20)
+    omega_ref_floor: float              #: rad/s, lowest planned engine-speed reference
+    drag_omega: tuple[float, ...]       #: rad/s, closed-throttle (drag) torque table
+    drag_torque: tuple[float, ...]      #: N*m (negative)
+    decoupling_lead: float              #: s, look-ahead of the planned clutch torque in the decoupling
+    full_load_omega: tuple[float, ...]  #: rad/s
+    full_load_torque: tuple[float, ...]  #: N*m
+    pedal_breakpoints: tuple[float, ...]
+    pedal_fraction: tuple[float, ...]
+    engaged_torque_rate: tuple[float, ...]  #: N*m/s per gear
+
+
+@dataclass(frozen=True, slots=True)
+class Clutch:
+    x: tuple[float, ...]                #: m, ascending (increasing = opening)
+    torque: tuple[float, ...]           #: N*m, non-increasing in x
+    kiss_initial: float                 #: m
+    engaged_travel: float               #: m
+    open_margin: float                  #: m
+    open_detect: float                  #: m
+    torque_ref_max: float               #: N*m
+
+
+@dataclass(frozen=True, slots=True)
+class Estimator:
+    tau: float                          #: s, dirty-derivative time constant (eq. 24)
+
+
+@dataclass(frozen=True, slots=True)
+class KissPoint:
+    threshold: float                    #: N*m
+    debounce: int                       #: cycles
+    bias_tau: float                     #: s
+    gain: float                         #: -
+    max_step: float                     #: m
+    x_min: float                        #: m
+    x_max: float                        #: m
+
+
+@dataclass(frozen=True, slots=True)
+class PositionLoop:
+    kp: float                           #: A/m
+    ki: float                           #: A/(m*s)
+    i_null: float                       #: A
+    i_min: float                        #: A
+    i_max: float                        #: A
+    v_ff: float                         #: A/(m/s)
+    saturation_time: float              #: s
+
+
+@dataclass(frozen=True, slots=True)
+class EngineSpeedLoop:
+    kp: tuple[float, ...]               #: N*m*s/rad per gear (C2)
+    ki: tuple[float, ...]               #: N*m/rad per gear
+
+
+@dataclass(frozen=True, slots=True)
+class ClutchSpeedLoop:
+    kp: tuple[float, ...]               #: N*m*s/rad per gear (K_P3, eq. 23)
+    ki: tuple[float, ...]               #: N*m/rad per gear (K_I3)
+    t_f: float                          #: s
+    correction_max: float               #: N*m
+    speed_filter_tau: float             #: s, low-pass on the measured clutch speed
+    reference_tracking: float           #: 1/s, pull of omega_c^ref towards the measured clutch speed
+
+
+@dataclass(frozen=True, slots=True)
+class TorqueLoop:
+    kp: float                           #: m/(N*m) (C4)
+    ki: float                           #: m/(N*m*s)
+    limit: float                        #: m
+
+
+@dataclass(frozen=True, slots=True)
+class SynchroLoop:
+    kp: float                           #: N*m*s/rad
+    ki: float                           #: N*m/rad
+    ramp_rate: float                    #: rad/s^2
+    torque_max: float                   #: N*m
+
+
+@dataclass(frozen=True, slots=True)
+class References:
+    a_end: float                        #: rad/s^2
+    engagement_time: tuple[float, ...]  #: s per gear
+    torque_ramp_time: tuple[float, ...]  #: s per gear
+    torque_ramp_rate: float             #: N*m/s, steepest clutch-torque feedforward ramp (upshifts)
+    ramp_margin: float                  #: s, design time left after the ramp (upshifts)
+    slip_ready: tuple[float, ...]       #: rad/s per gear
+    slip_pre: tuple[float, ...]         #: rad/s per gear
+    engine_rate: float                  #: rad/s^2
+    drag_use: float                     #: -, share of the drag torque a falling engine-speed ramp may use
+    launch_speed: float                 #: rad/s
+    launch_pedal: tuple[float, ...]
+    launch_lock_speed: tuple[float, ...]  #: rad/s
+    launch_time: tuple[float, ...]      #: s, launch slipping-closing design time
+    nokill_gain: float                  #: N*m*s/rad
+
+
+@dataclass(frozen=True, slots=True)
+class Phases:
+    pedal_on: float
+    pedal_off: float
+    slip_lock: float                    #: rad/s
+    lock_dwell: float                   #: s
+    slip_breakaway: float               #: rad/s
+    breakaway_dwell: float              #: s
+    torque_open: float                  #: N*m
+    open_dwell: float                   #: s
+    omega_engaged_min: float            #: rad/s
+    approach_rate: float                #: m/s
+    hold_margin: float                  #: m
+    final_rate: float                   #: m/s
+    open_rate: float                    #: m/s
+    close_rate: float                   #: m/s
+    timeout_slipping_closing: float     #: s
+    timeout_slipping_opening: float     #: s
+    timeout_synchronization: float      #: s
+    timeout_go_to_slipping: float       #: s
+
+
+@dataclass(frozen=True, slots=True)
+class Calibration:
+    """The whole calibration data set."""
+
+    cycle: Cycle
+    model: Model
+    engine: Engine
+    clutch: Clutch
+    estimator: Estimator
+    kiss_point: KissPoint
+    position_loop: PositionLoop
+    engine_speed_loop: EngineSpeedLoop
+    clutch_speed_loop: ClutchSpeedLoop
+    torque_loop: TorqueLoop
+    synchro_loop: SynchroLoop
+    references: References
+    phases: Phases
+
+    def with_nominal_offset(self, offset_m: float) -> Calibration:
+        """Same calibration with the nominal characteristic (and initial kiss point) shifted by offset_m."""
+        c = self.clutch
+        shifted = dataclasses.replace(c, x=tuple(v + offset_m for v in c.x), kiss_initial=c.kiss_initial + offset_m)
+        return dataclasses.replace(self, clutch=shifted)
+
+    def with_kiss_initial(self, x_m: float) -> Calibration:
+        """Same calibration with another initial kiss-point estimate (characteristic unchanged)."""
+        return dataclasses.replace(self, clutch=dataclasses.replace(self.clutch, kiss_initial=x_m))
+
+
+_SECTIONS: dict[str, type] = {
+    "cycle": Cycle, "model": Model, "engine": Engine, "clutch": Clutch, "estimator": Estimator,
+    "kiss_point": KissPoint, "position_loop": PositionLoop, "engine_speed_loop": EngineSpeedLoop,
+    "clutch_speed_loop": ClutchSpeedLoop, "torque_loop": TorqueLoop, "synchro_loop": SynchroLoop,
+    "references": References, "phases": Phases,
+}
+_PER_GEAR = {
+    ("model", "gear_ratios"), ("model", "J_clutch_side"), ("model", "J_sync"),
+    ("engine", "engaged_torque_rate"), ("engine_speed_loop", "kp"), ("engine_speed_loop", "ki"),
+    ("clutch_speed_loop", "kp"), ("clutch_speed_loop", "ki"), ("references", "engagement_time"),
+    ("references", "torque_ramp_time"), ("references", "slip_ready"), ("references", "slip_pre"),
+}
+
+
+def _build(section: str, cls: type, raw: dict[str, Any]) -> Any:
+    names = {f.name: f for f in fields(cls)}
+    missing = sorted(set(names) - set(raw))
+    unknown = sorted(set(raw) - set(names))
+    if missing:
+        raise CalibrationError(f"calibration [{section}] is missing {', '.join(missing)}")
+    if unknown:
+        raise CalibrationError(f"calibration [{section}] has unknown key(s) {', '.join(unknown)}")
+    values: dict[str, Any] = {}
+    for name, f in names.items():
+        v = raw[name]
+        if isinstance(v, list):
+            try:
+                v = tuple(float(e) for e in v)
+            except (TypeError, ValueError):
+                raise CalibrationError(f"calibration [{section}].{name} must be a list of numbers") from None
+            if (section, name) in _PER_GEAR and len(v) != N_GEARS:
+                raise CalibrationError(f"calibration [{section}].{name} needs {N_GEARS} values (gears 1..5)")
+        elif f.type == "int":
+            if not isinstance(v, int):
+                raise CalibrationError(f"calibration [{section}].{name} must be an integer")
+        else:
+            if not isinstance(v, (int, float)) or isinstance(v, bool):
+                raise CalibrationError(f"calibration [{section}].{name} must be a number")
+            v = float(v)
+        values[name] = v
+    return cls(**values)
+
+
+def _check(cal: Calibration) -> None:
+    def ascending(name: str, xs: tuple[float, ...]) -> None:
+        if len(xs) < 2 or any(b <= a for a, b in itertools.pairwise(xs)):
+            raise CalibrationError(f"calibration {name} must be strictly ascending with at least 2 values")
+
+    c = cal.clutch
+    ascending("[clutch].x", c.x)
+    if len(c.torque) != len(c.x) or any(b > a for a, b in zip(c.torque, c.torque[1:])):
+        raise CalibrationError("calibration [clutch].torque must match [clutch].x and be non-increasing in x")
+    inner = [t for t in c.torque if 0.0 < t < max(c.torque)]
+    if any(b >= a for a, b in itertools.pairwise(inner)):
+        raise CalibrationError("calibration [clutch].torque must fall strictly between full torque and the kiss point")
+    e = cal.engine
+    ascending("[engine].full_load_omega", e.full_load_omega)
+    ascending("[engine].pedal_breakpoints", e.pedal_breakpoints)
+    ascending("[engine].drag_omega", e.drag_omega)
+    if len(e.drag_torque) != len(e.drag_omega):
+        raise CalibrationError("calibration [engine].drag_torque must match [engine].drag_omega")
+    if len(e.full_load_torque) != len(e.full_load_omega) or len(e.pedal_fraction) != len(e.pedal_breakpoints):
+        raise CalibrationError("calibration [engine] table lengths do not match their breakpoints")
+    r = cal.references
+    ascending("[references].launch_pedal", r.launch_pedal)
+    if not (len(r.launch_lock_speed) == len(r.launch_time) == len(r.launch_pedal)):
+        raise CalibrationError("calibration [references] launch tables must match launch_pedal")
+    if cal.cycle.dt <= 0 or cal.estimator.tau <= 0 or cal.clutch_speed_loop.t_f < 0:
+        raise CalibrationError("calibration dt, [estimator].tau must be > 0 and t_f >= 0")
+    p = cal.position_loop
+    if not p.i_min < p.i_null < p.i_max:
+        raise CalibrationError("calibration [position_loop] needs i_min < i_null < i_max")
+
+
+def calibration_from_dict(raw: dict[str, Any]) -> Calibration:
+    """Build and check a :class:`Calibration` from the parsed TOML tables."""
+    missing = [s for s in _SECTIONS if s not in raw]
+    if missing:
+        raise CalibrationError(f"calibration is missing section(s) [{'], ['.join(missing)}]")
+    cal = Calibration(**{s: _build(s, cls, raw[s]) for s, cls in _SECTIONS.items()})
+    _check(cal)
+    return cal
+
+
+def load_calibration(path: str | Path | None = None) -> Calibration:
+    """Load the calibration TOML (the packaged default when path is None)."""
+    p = Path(path) if path is not None else DEFAULT_PATH
+    try:
+        with p.open("rb") as fh:
+            raw = tomllib.load(fh)
+    except FileNotFoundError:
+        raise CalibrationError(f"calibration file {p} not found: pass an existing TOML path") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CalibrationError(f"calibration file {p} is not valid TOML: {exc}") from None
+    return calibration_from_dict(raw)
+
+
+def per_gear(table: tuple[float, ...], gear: int) -> float:
+    """Value of a per-gear table for gear 1..5 (clamped into range; gear 0 reads gear 1)."""
+    return table[min(max(gear, 1), N_GEARS) - 1]

@@ -1,0 +1,107 @@
+"""Operating-phase state machine of Fig. 5 (plus STANDBY for launch and FAULT as the safe state).
+
+1 slipping-closing -> 2 engaged (slip ~ 0, held) -> 3 slipping-opening (driver's shift request)
+-> 4 synchronization (clutch open) -> 5 go-to-slipping (new gear in) -> 1 (torque transmission
+starts). Launch: 0 standby -> 5 -> 1 in gear 1. Every transition is on measured conditions, with
+hysteresis or a dwell; a phase that overruns its bounded time raises Fault.PHASE_TIMEOUT and goes to
+FAULT (clutch open, engine at idle), which is left to STANDBY once the driver lifts off.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from ecu.calibration import N_GEARS, Calibration
+from hilbus.signals import Fault, Measurements, Phase, Synchro
+
+
+class PhaseState(NamedTuple):
+    phase: Phase
+    t_entry: float      #: s, time the phase was entered
+    target_gear: int    #: gear of the current/next engagement
+    from_gear: int      #: gear before the current shift
+    dwell: float        #: s, time the debounced exit condition has held
+    shift_armed: bool   #: the driver's request went back to 0 since the last shift
+    launch: bool        #: current engagement is a launch from rest (gear 1)
+    timeout: Fault      #: latched PHASE_TIMEOUT bit
+
+
+class PhaseInputs(NamedTuple):
+    """ECU quantities the transitions need besides the measurements."""
+
+    t: float             #: s
+    t_c_hat: float       #: N*m, estimated clutch torque (eq. 24)
+    kiss: float          #: m, kiss-point estimate
+    torque_started: bool  #: the clutch started to transmit torque (estimator / kiss learning)
+
+
+def phase_init(gear_at_rest: int = 1) -> PhaseState:
+    return PhaseState(Phase.STANDBY, 0.0, gear_at_rest, gear_at_rest, 0.0, True, True, Fault.NONE)
+
+
+def _enter(s: PhaseState, phase: Phase, t: float, **kw: object) -> PhaseState:
+    return s._replace(phase=phase, t_entry=t, dwell=0.0, **kw)
+
+
+def _timeout(cal: Calibration, phase: Phase) -> float:
+    p = cal.phases
+    return {Phase.SLIPPING_CLOSING: p.timeout_slipping_closing, Phase.SLIPPING_OPENING: p.timeout_slipping_opening,
+            Phase.SYNCHRONIZATION: p.timeout_synchronization,
+            Phase.GO_TO_SLIPPING: p.timeout_go_to_slipping}.get(phase, 0.0)
+
+
+def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """Phase for this cycle from the previous one and this cycle's measurements."""
+    p = cal.phases
+    dt = cal.cycle.dt
+    t = u.t
+    if m.shift_request == 0 and not s.shift_armed:
+        s = s._replace(shift_armed=True)
+    ph = s.phase
+    slip = m.omega_e - m.omega_c
+    limit = _timeout(cal, ph)
+    if limit > 0.0 and t - s.t_entry > limit:
+        return _enter(s, Phase.FAULT, t, timeout=Fault.PHASE_TIMEOUT)
+    open_now = m.x_c >= u.kiss + cal.clutch.open_detect and abs(u.t_c_hat) < p.torque_open
+
+    if ph == Phase.STANDBY:
+        if m.pedal >= p.pedal_on and m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
+            return _enter(s, Phase.GO_TO_SLIPPING, t, from_gear=m.gear, launch=True)
+        return s
+    if ph == Phase.GO_TO_SLIPPING:
+        if s.launch and m.pedal < p.pedal_off:
+            return _enter(s, Phase.STANDBY, t)
+        if u.torque_started:
+            return _enter(s, Phase.SLIPPING_CLOSING, t)
+        return s
+    if ph == Phase.SLIPPING_CLOSING:
+        if s.launch and m.pedal < p.pedal_off:
+            return _enter(s, Phase.STANDBY, t)
+        dwell = s.dwell + dt if abs(slip) < p.slip_lock else 0.0
+        if dwell >= p.lock_dwell:
+            return _enter(s, Phase.ENGAGED, t, launch=False)
+        return s._replace(dwell=dwell)
+    if ph == Phase.ENGAGED:
+        req = m.shift_request
+        if req != 0 and s.shift_armed and 1 <= m.gear + req <= N_GEARS:
+            return _enter(s, Phase.SLIPPING_OPENING, t, target_gear=m.gear + req, from_gear=m.gear,
+                          shift_armed=False)
+        if m.omega_e < p.omega_engaged_min:
+            return _enter(s, Phase.STANDBY, t, target_gear=1)
+        dwell = s.dwell + dt if abs(slip) > p.slip_breakaway else 0.0
+        if dwell >= p.breakaway_dwell:
+            return _enter(s, Phase.SLIPPING_CLOSING, t)
+        return s._replace(dwell=dwell)
+    if ph == Phase.SLIPPING_OPENING:
+        dwell = s.dwell + dt if open_now else 0.0
+        if dwell >= p.open_dwell:
+            return _enter(s, Phase.SYNCHRONIZATION, t)
+        return s._replace(dwell=dwell)
+    if ph == Phase.SYNCHRONIZATION:
+        if m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
+            return _enter(s, Phase.GO_TO_SLIPPING, t, launch=False)
+        return s
+    # FAULT: leave once the clutch is open and the driver has lifted off
+    if m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
+        return _enter(s, Phase.STANDBY, t, target_gear=1, launch=True)
+    return s

@@ -1,0 +1,59 @@
+"""Calibration file: the shipped one loads; malformed ones fail with a one-line message."""
+
+import tomllib
+
+import pytest
+
+from ecu.calibration import DEFAULT_PATH, CalibrationError, calibration_from_dict, load_calibration
+from ecu.clutch_map import InverseMap, nominal_torque
+
+
+def test_shipped_calibration_loads_with_per_gear_tables():
+    cal = load_calibration()
+    assert len(cal.clutch_speed_loop.kp) == 5
+    assert cal.cycle.dt == 1e-3
+    # clutch-side inertia grows with the gear (vehicle reflected through a smaller ratio)
+    assert list(cal.model.J_clutch_side) == sorted(cal.model.J_clutch_side)
+
+
+def test_inverse_characteristic_round_trips():
+    cal = load_calibration()
+    inv = InverseMap.from_clutch(cal.clutch)
+    for tq in (1.0, 20.0, 100.0, 250.0):
+        for shift in (0.0, -0.004):
+            x = inv.position(tq, shift)
+            assert nominal_torque(cal.clutch, x, shift) == pytest.approx(tq, rel=1e-6)
+    assert inv.kiss == pytest.approx(cal.clutch.kiss_initial)
+
+
+def _raw():
+    with open(DEFAULT_PATH, "rb") as fh:
+        return tomllib.load(fh)
+
+
+def test_wrong_table_length_is_rejected():
+    raw = _raw()
+    raw["clutch_speed_loop"]["kp"] = [1.0, 2.0]
+    with pytest.raises(CalibrationError, match=r"\[clutch_speed_loop\]\.kp needs 5 values"):
+        calibration_from_dict(raw)
+
+
+def test_missing_key_and_missing_file_are_one_line_errors(tmp_path):
+    raw = _raw()
+    del raw["phases"]["slip_lock"]
+    with pytest.raises(CalibrationError, match="missing slip_lock"):
+        calibration_from_dict(raw)
+    with pytest.raises(CalibrationError, match="not found"):
+        load_calibration(tmp_path / "nope.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[cycle\n")
+    with pytest.raises(CalibrationError) as ei:
+        load_calibration(bad)
+    assert "\n" not in str(ei.value)
+
+
+def test_nominal_offset_shifts_curve_and_kiss():
+    cal = load_calibration()
+    off = cal.with_nominal_offset(0.002)
+    assert off.clutch.kiss_initial == pytest.approx(cal.clutch.kiss_initial + 0.002)
+    assert nominal_torque(off.clutch, 0.013, 0.0) == pytest.approx(nominal_torque(cal.clutch, 0.011, 0.0))

@@ -1,0 +1,102 @@
+"""Closed loop ECU + plant (in process, 1 ms): Fig. 5 phase order, Table I targets, kiss learning, robustness.
+
+KPIs come from the plant's true states (plant_emulator.kpi); the ECU sees only Measurements.
+"""
+
+import itertools
+import math
+
+import pytest
+
+from hilbus.signals import Phase
+from plant_emulator.kpi import PAPER_TABLE_I
+from tools.closed_loop import run_closed_loop
+
+SHIFTS = ["N-1", "1-2", "2-3", "3-4", "4-5"]
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    return run_closed_loop("default", "new")
+
+
+def _by_name(res):
+    return {k.name: k for k in res.kpis}
+
+
+def test_phases_follow_fig5_in_the_papers_order(default_run):
+    seq = [Phase(p) for _, p in default_run.phases]
+    launch = [Phase.STANDBY, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING, Phase.ENGAGED]
+    upshift = [Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING,
+               Phase.ENGAGED]
+    assert seq == launch + 4 * upshift
+    # every transition of Fig. 5 is taken: 1->2, 2->3, 3->4, 4->5, 5->1
+    pairs = set(itertools.pairwise(seq))
+    for a, b in [(1, 2), (2, 3), (3, 4), (4, 5), (5, 1)]:
+        assert (Phase(a), Phase(b)) in pairs
+    assert default_run.faults == 0
+
+
+def test_default_drive_beats_table_I(default_run):
+    rows = _by_name(default_run)
+    assert list(rows) == SHIFTS
+    for name in SHIFTS:
+        r = rows[name]
+        e_d, dt, acc = PAPER_TABLE_I[name]
+        assert r.complete and not r.stall, name
+        assert r.dt_engagement <= dt, name
+        assert r.slip_accel_lockup <= 0.5 * acc, name
+        assert r.E_d <= e_d, name
+        assert r.omega_e_min > 60.0, name   # no-kill (eq. 20); the plant stalls below 50 rad/s
+    assert not any(e.kind == "STALL" for e in default_run.events)
+
+
+def test_engagement_energy_matches_the_plants_energy_integral(default_run):
+    # independent check of E_d: the lock-up must happen at the plant's LOCKUP event time
+    lockups = [e.t for e in default_run.events if e.kind == "LOCKUP"]
+    for r in default_run.kpis:
+        assert any(abs(r.t_lockup - t) < 1e-9 for t in lockups)
+        assert r.t_request <= r.t_gear_in <= r.t_torque < r.t_lockup
+        assert r.E_d > 0.0
+
+
+def test_kiss_point_estimate_tracks_the_true_kiss_point(default_run):
+    assert default_run.kiss, "no kiss-point observation"
+    assert abs(default_run.kiss[-1][1] - default_run.true_kiss) < 0.3e-3
+
+
+@pytest.mark.parametrize("clutch, start_mm", [("new", 18.0), ("medium", 16.0)])
+def test_kiss_point_converges_from_a_2mm_wrong_start(clutch, start_mm):
+    res = run_closed_loop("default", clutch, kiss_initial_mm=start_mm)
+    assert abs(start_mm * 1e-3 - res.true_kiss) == pytest.approx(2e-3)
+    estimates = [e for _, e, _ in res.kiss]
+    assert len(estimates) >= 5
+    assert abs(estimates[4] - res.true_kiss) < 0.3e-3
+    assert all(r.complete and not r.stall for r in res.kpis)
+
+
+@pytest.mark.parametrize("clutch, offset_mm", [("medium", 0.0), ("high", 0.0), ("new", 2.0), ("new", -2.0)])
+def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, offset_mm):
+    """Same calibration, not retuned: all shifts complete, no stall, and E_d, engagement time and lock-up
+    slip acceleration within 25 % of the new clutch's (the latter still under half the paper's)."""
+    res = run_closed_loop("default", clutch, nominal_offset_mm=offset_mm)
+    base = _by_name(default_run)
+    rows = _by_name(res)
+    assert list(rows) == SHIFTS
+    for name in SHIFTS:
+        r, b = rows[name], base[name]
+        assert r.complete and not r.stall, name
+        assert abs(r.E_d - b.E_d) <= 0.25 * b.E_d, name
+        assert abs(r.dt_engagement - b.dt_engagement) <= 0.25 * b.dt_engagement, name
+        assert abs(r.slip_accel_lockup - b.slip_accel_lockup) <= 0.25 * b.slip_accel_lockup, name
+        assert r.slip_accel_lockup <= 0.5 * PAPER_TABLE_I[name][2], name
+    assert not any(e.kind == "STALL" for e in res.events)
+
+
+@pytest.mark.parametrize("scenario", ["pedal30", "pedal50", "pedal70"])
+def test_other_pedal_positions_complete_without_stall(scenario):
+    res = run_closed_loop(scenario, "new")
+    assert [k.name for k in res.kpis] == SHIFTS
+    for r in res.kpis:
+        assert r.complete and not r.stall and math.isfinite(r.E_d), r.name
+    assert res.faults == 0

@@ -1,0 +1,81 @@
+"""Slipping-closing references: slip and its derivative reach zero together (no-lurch), no-kill floor."""
+
+import pytest
+
+from ecu.references import clutch_accel_ff, clutch_torque_ff, engine_speed_ref, plan_engagement, slip_ref
+
+J, J_E, LOAD, A_END, FLOOR = 4.539, 0.2, 12.0, 8.0, 90.0
+
+
+def _clutch_ref(plan, t_end, dt=1e-4):
+    """Clutch-speed reference integrated independently: J domega_c = T_c,ff - load (midpoint rule)."""
+    w, t = 0.0, 0.0
+    while t < t_end - 1e-12:
+        w += dt * (clutch_torque_ff(plan, t + 0.5 * dt) - plan.load) / plan.J
+        t += dt
+    return w
+
+
+def _upshift():
+    return plan_engagement(265.0, -40.0, 240.0, 5.0, 0.35, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=110.0)
+
+
+def _launch():
+    return plan_engagement(84.0, 0.0, 0.0, 4.0, 1.4, 0.2, 0.812, J_E, 4.0, A_END, 80.0, driver_torque=70.0,
+                           lock_speed=125.0)
+
+
+@pytest.mark.parametrize("make", [_upshift, _launch])
+def test_slip_and_slip_rate_vanish_together_at_design_time(make):
+    plan = make()
+    T = plan.duration
+    sl, dsl = slip_ref(plan, T)
+    assert abs(sl) < 1e-9 and dsl == pytest.approx(-A_END)
+    # just before T the slip is small and positive, falling at about a_end (no lurch, eq. 21)
+    sl1, dsl1 = slip_ref(plan, T - 0.01)
+    assert 0.0 < sl1 < 0.2 and dsl1 == pytest.approx(-A_END, abs=1.5)
+    # derivative consistent with the value (central difference)
+    for frac in (0.1, 0.4, 0.7, 0.95):
+        t, h = frac * T, 1e-5
+        num = (slip_ref(plan, t + h)[0] - slip_ref(plan, t - h)[0]) / (2 * h)
+        assert slip_ref(plan, t)[1] == pytest.approx(num, rel=1e-4, abs=1e-4)
+    # the slip never changes sign before T (no torque reversal), and keeps falling after it
+    assert all(slip_ref(plan, k * T / 200)[0] > 0.0 for k in range(200))
+    assert slip_ref(plan, T + 0.1)[0] == pytest.approx(-A_END * 0.1)
+
+
+def test_engine_reference_meets_the_clutch_reference():
+    plan = _upshift()
+    T = plan.duration
+    w_c = 240.0 + _clutch_ref(plan, T)
+    w_e, dw_e = engine_speed_ref(plan, T, w_c, clutch_accel_ff(plan, T))
+    assert w_e == pytest.approx(w_c, abs=1e-9)
+    assert dw_e - clutch_accel_ff(plan, T) == pytest.approx(-A_END)
+
+
+def test_launch_torque_target_reaches_the_lock_speed():
+    plan = _launch()
+    assert _clutch_ref(plan, plan.duration) == pytest.approx(125.0, abs=0.1)
+
+
+def test_engine_reference_never_below_the_no_kill_floor():
+    plan = plan_engagement(95.0, -200.0, 60.0, 0.0, 0.5, 0.12, 0.812, J_E, 4.0, A_END, FLOOR, driver_torque=40.0)
+    for k in range(1000):
+        t = k * 1e-3
+        w, _ = engine_speed_ref(plan, t, 60.0 + _clutch_ref(plan, t, dt=1e-3), clutch_accel_ff(plan, t))
+        assert w >= FLOOR
+
+
+def test_upshift_torque_target_is_consistent_with_the_engaged_model():
+    # after lock-up with T_e = driver torque: (J + J_e) a = T_e - load, T_c = T_e - J_e a (eq. 7)
+    te = 120.0
+    plan = plan_engagement(300.0, 0.0, 290.0, 0.0, 0.35, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=te)
+    a = (te - LOAD) / (J + J_E)
+    assert plan.tc_target == pytest.approx(te - J_E * a)
+
+
+def test_steep_torque_ramps_are_stretched():
+    plan = plan_engagement(300.0, 0.0, 290.0, 0.0, 0.30, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=200.0,
+                           ramp_rate=700.0, ramp_margin=0.12)
+    assert plan.ramp_time == pytest.approx(plan.tc_target / 700.0)
+    assert plan.duration == pytest.approx(plan.ramp_time + 0.12)
