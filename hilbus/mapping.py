@@ -19,10 +19,9 @@ MM_PER_M = 1000.0
 BAR_PER_PA = 1e-5
 PERCENT_PER_UNIT = 100.0
 
-SPEEDS, ACTUATOR, ENGINE, GEARBOX, DRIVER = (
-    "PLANT_Speeds", "PLANT_ClutchActuator", "PLANT_Engine", "PLANT_Gearbox", "PLANT_Driver")
+SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER = ("PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver")
 ACTUATION, GEARBOX_CMD, STATUS = ("ECU_Actuation", "ECU_GearboxCmd", "ECU_Status")
-MEASUREMENT_MESSAGES: tuple[str, ...] = (SPEEDS, ACTUATOR, ENGINE, GEARBOX, DRIVER)
+MEASUREMENT_MESSAGES: tuple[str, ...] = (SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER)
 COMMAND_MESSAGES: tuple[str, ...] = (ACTUATION, GEARBOX_CMD)
 STATUS_MESSAGES: tuple[str, ...] = (STATUS,)
 STEP_MESSAGE, STEP_SIGNAL = "HIL_Step", "StepIndex"              #: lockstep: plant -> ECU, after step k's frames
@@ -46,8 +45,8 @@ def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:
     return {
         SPEEDS: {"EngineSpeed": m.omega_e * RPM_PER_RAD_S, "ClutchSpeed": m.omega_c * RPM_PER_RAD_S,
                  "WheelSpeed": m.omega_w * RPM_PER_RAD_S},
-        ACTUATOR: {"BearingPosition": m.x_c * MM_PER_M, "ActuatorPressure": m.p_a * BAR_PER_PA},
-        ENGINE: {"EngineTorqueActual": m.engine_torque},
+        CLUTCH_LOOP: {"BearingPosition": m.x_c * MM_PER_M, "ActuatorPressure": m.p_a * BAR_PER_PA,
+                      "EngineTorqueActual": m.engine_torque},
         GEARBOX: {"GearEngaged": int(m.gear), "SynchroState": int(m.synchro)},
         DRIVER: {"AccelPedal": m.pedal * PERCENT_PER_UNIT, "ShiftRequest": int(m.shift_request)},
     }
@@ -60,11 +59,11 @@ def _synchro(value: float) -> Synchro:
 
 def signals_to_measurements(latest: Latest) -> Measurements:
     """ECU side: latest decoded values -> Measurements (SI). An undefined synchro state reads as NEUTRAL_IDLE."""
-    s, a, e, g, d = (latest[n] for n in MEASUREMENT_MESSAGES)
+    s, a, g, d = (latest[n] for n in MEASUREMENT_MESSAGES)
     return Measurements(
         omega_e=s["EngineSpeed"] / RPM_PER_RAD_S, omega_c=s["ClutchSpeed"] / RPM_PER_RAD_S,
         omega_w=s["WheelSpeed"] / RPM_PER_RAD_S, x_c=a["BearingPosition"] / MM_PER_M,
-        p_a=a["ActuatorPressure"] / BAR_PER_PA, engine_torque=float(e["EngineTorqueActual"]),
+        p_a=a["ActuatorPressure"] / BAR_PER_PA, engine_torque=float(a["EngineTorqueActual"]),
         gear=round(g["GearEngaged"]), synchro=_synchro(g["SynchroState"]),
         pedal=d["AccelPedal"] / PERCENT_PER_UNIT, shift_request=round(d["ShiftRequest"]),
     )

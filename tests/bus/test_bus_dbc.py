@@ -12,8 +12,8 @@ from hilbus.codec import DEFAULT_DBC, Codec, DbcError, load_dbc
 from hilbus.signals import Fault, Phase, Synchro
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
-FAST = {"PLANT_Speeds", "PLANT_ClutchActuator", "ECU_Actuation"}
-SLOW = {"PLANT_Engine", "PLANT_Gearbox", "PLANT_Driver", "ECU_GearboxCmd", "ECU_Status"}
+FAST = {"PLANT_Speeds", "PLANT_ClutchLoop", "ECU_Actuation"}
+SLOW = {"PLANT_Gearbox", "PLANT_Driver", "ECU_GearboxCmd", "ECU_Status"}
 LOCKSTEP = {"HIL_Step", "HIL_StepAck"}
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
@@ -113,9 +113,9 @@ def test_signal_ranges_sized_to_the_physics():
     covers("PLANT_Speeds", "EngineSpeed", 0, 750 * RPM_PER_RAD_S, 0.5)
     covers("PLANT_Speeds", "ClutchSpeed", -50 * RPM_PER_RAD_S, 750 * RPM_PER_RAD_S, 0.5)
     covers("PLANT_Speeds", "WheelSpeed", -20 * RPM_PER_RAD_S, 250 * RPM_PER_RAD_S, 0.5)
-    covers("PLANT_ClutchActuator", "BearingPosition", 0, 25, 0.001)       # mm, µm-class
-    covers("PLANT_ClutchActuator", "ActuatorPressure", 0, 60, 0.05)       # bar
-    for msg, name in (("PLANT_Engine", "EngineTorqueActual"), ("ECU_Actuation", "EngineTorqueRequest"),
+    covers("PLANT_ClutchLoop", "BearingPosition", 0, 25, 0.001)       # mm, µm-class
+    covers("PLANT_ClutchLoop", "ActuatorPressure", 0, 60, 0.05)       # bar
+    for msg, name in (("PLANT_ClutchLoop", "EngineTorqueActual"), ("ECU_Actuation", "EngineTorqueRequest"),
                       ("ECU_Status", "ClutchTorqueEstimate")):
         covers(msg, name, -100, 350, 0.1)
     covers("ECU_Actuation", "SolenoidCurrent", 0, 2, 0.001)               # A, <= 1 mA

@@ -36,9 +36,9 @@ def test_units_at_the_boundary():
     sig = measurements_to_signals(M0)
     assert sig["PLANT_Speeds"]["EngineSpeed"] == pytest.approx(954.929658551)   # 100 rad/s in rpm
     assert sig["PLANT_Speeds"]["ClutchSpeed"] == pytest.approx(-19.0985931710)
-    assert sig["PLANT_ClutchActuator"]["BearingPosition"] == pytest.approx(12.0)   # mm
-    assert sig["PLANT_ClutchActuator"]["ActuatorPressure"] == pytest.approx(30.0)  # bar
-    assert sig["PLANT_Engine"]["EngineTorqueActual"] == -12.5
+    assert sig["PLANT_ClutchLoop"]["BearingPosition"] == pytest.approx(12.0)   # mm
+    assert sig["PLANT_ClutchLoop"]["ActuatorPressure"] == pytest.approx(30.0)  # bar
+    assert sig["PLANT_ClutchLoop"]["EngineTorqueActual"] == -12.5
     assert sig["PLANT_Driver"]["AccelPedal"] == pytest.approx(50.0)               # %
     assert sig["PLANT_Driver"]["ShiftRequest"] == 1
     st = status_to_signals(EcuStatus(Phase.GO_TO_SLIPPING, 4, 10.0, 0.0161, Fault.E2E_ERROR))["ECU_Status"]

@@ -19,9 +19,8 @@ def test_first_timeout_then_ok_then_timeout():
     assert sup.state("PLANT_Speeds", 100.002) is RxState.WAITING
     assert sup.timed_out(100.002) == []
     assert sup.state("PLANT_Speeds", 100.0031) is RxState.FIRST_TIMEOUT
-    assert sup.first_timeouts(100.0031) == ["PLANT_Speeds", "PLANT_ClutchActuator"]
-    assert set(sup.timed_out(100.031)) == {"PLANT_Speeds", "PLANT_ClutchActuator", "PLANT_Engine",
-                                           "PLANT_Gearbox", "PLANT_Driver"}
+    assert sup.first_timeouts(100.0031) == ["PLANT_Speeds", "PLANT_ClutchLoop"]
+    assert set(sup.timed_out(100.031)) == {"PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver"}
     sup.on_frame(ecu.decode(plant.encode("PLANT_Speeds", {"EngineSpeed": 900.0})), 100.040)
     assert sup.state("PLANT_Speeds", 100.042) is RxState.OK
     assert sup.state("PLANT_Speeds", 100.0431) is RxState.TIMEOUT

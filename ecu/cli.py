@@ -1,0 +1,128 @@
+"""``ecu``: run the AMT controller as a bus node (``ecu run``) or check the host's buses (``ecu doctor``)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from hilbus import nodecli
+from hilbus.nodecli import EXIT_OK, UserError, fail
+
+PROG = "ecu"
+
+
+def _parser():
+    p = nodecli.make_parser(PROG, "AMT gearshift / dry-clutch controller ECU as a CAN bus node.")
+    sub = p.add_subparsers(dest="command", required=True, metavar="{run,doctor}")
+    run = sub.add_parser(
+        "run",
+        help="run the ECU on a bus until Ctrl-C (or --timeout / --duration)",
+        description="Run the ECU node. Start the plant with the same --bus and --mode "
+        "(plant-emulator run --bus ... --mode ...).",
+    )
+    nodecli.add_run_arguments(run)
+    run.add_argument(
+        "--calibration",
+        default=None,
+        metavar="FILE",
+        help="calibration TOML (default: the packaged ecu/data/calibration.toml)",
+    )
+    run.add_argument(
+        "--duration",
+        type=nodecli.positive,
+        default=None,
+        metavar="S",
+        help="realtime: stop after S seconds of wall time",
+    )
+    sub.add_parser(
+        "doctor",
+        help="probe which CAN buses this host offers and how to get vcan",
+        description="Probe AF_CAN, vcan0 and host-local udp multicast; say which --bus to use.",
+    )
+    return p
+
+
+def _create_ecu(calibration: str | None):
+    from ecu import Ecu
+
+    try:
+        from ecu import CalibrationError
+    except ImportError:  # pragma: no cover - older controller package
+        CalibrationError = ValueError
+    if calibration is not None and not Path(calibration).is_file():
+        raise UserError(
+            f"calibration file {calibration} not found: pass an existing TOML file "
+            f"or leave --calibration out for the packaged one"
+        )
+    try:
+        return Ecu.create(calibration=calibration)
+    except (CalibrationError, OSError, ValueError, KeyError, TypeError) as exc:
+        reason = " ".join(str(exc).split())
+        raise UserError(
+            f"invalid calibration {calibration}: {reason}; fix the file or leave --calibration out"
+        ) from None
+
+
+def run(args) -> int:
+    """``ecu run``: validate inputs, open bus and log, run the node, print the summary."""
+    from ecu.node import EcuNode
+    from hilbus.nodeio import NodeIO
+    from hilbus.runinfo import FileRef, RunInfo, write_runinfo
+
+    codec = nodecli.load_codec("ECU", args.dbc)
+    ecu = _create_ecu(args.calibration)
+    bus = nodecli.open_bus(args.bus)
+    log = None
+    try:
+        log = nodecli.open_log(args.log)
+        if args.log is not None:
+            write_runinfo(
+                Path(args.log).parent,
+                RunInfo(
+                    node="ECU",
+                    mode=args.mode,
+                    bus=args.bus,
+                    dbc=FileRef.of(str(codec.dbc_path)),
+                    calibration=FileRef.of(
+                        args.calibration or "packaged", args.calibration or _packaged_calibration()
+                    ),
+                ),
+                name="runinfo-ecu.json",
+            )
+        with nodecli.stop_on_signals() as stop:
+            node = EcuNode(NodeIO(bus, codec, log), ecu, bus_spec=args.bus)
+            if args.mode == "lockstep":
+                result = node.run_lockstep(stop, timeout_s=args.timeout)
+            else:
+                result = node.run_realtime(stop, timeout_s=args.timeout, duration_s=args.duration)
+    finally:
+        if log is not None:
+            log.close()
+        bus.shutdown()
+    for line in result.summary:
+        print(line)
+    if result.exit_code != EXIT_OK:
+        return fail(PROG, result.reason)
+    print(result.reason)
+    return EXIT_OK
+
+
+def _packaged_calibration() -> str:
+    return str(Path(__file__).resolve().parent / "data" / "calibration.toml")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``ecu`` command."""
+    args = _parser().parse_args(argv)
+    if args.command == "doctor":
+        from hilbus import doctor
+
+        return doctor.main()
+    try:
+        return run(args)
+    except UserError as exc:
+        return fail(PROG, str(exc))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,135 @@
+"""What the ``ecu`` and ``plant-emulator`` command lines share: bus/mode/log options, one-line errors,
+clean stop on SIGINT/SIGTERM, opening the bus and the log, and the run info next to the log."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+EXIT_OK = 0
+EXIT_USAGE = 2  #: bad usage, unavailable bus, unreadable input, missing peer
+
+
+class UserError(Exception):
+    """A bad input or an unavailable resource: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (``prog: error: ...`` plus the hint to use --help), exit 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """Top-level parser with the shared behaviour."""
+    return _Parser(prog=prog, description=description)
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """Options every ``run`` subcommand has."""
+    p.add_argument(
+        "--bus",
+        default="",
+        metavar="SPEC",
+        help="vcan0/can0 (SocketCAN), udp or udp:PORT (host-local udp_multicast, hop_limit=0), "
+        "virtual[:CH], IFACE:CHANNEL, or empty for python-can's config "
+        "(CAN_INTERFACE/CAN_CHANNEL, ~/.canrc)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("realtime", "lockstep"),
+        default="realtime",
+        help="realtime: own 1 ms cycle, latest values; lockstep: the plant is the time master "
+        "(deterministic, as fast as possible). Both nodes must use the same mode",
+    )
+    p.add_argument("--dbc", default=None, metavar="FILE", help="bus contract (default: dbc/amt.dbc)")
+    p.add_argument(
+        "--log",
+        default=None,
+        metavar="FILE",
+        help="bus log, format by extension: .log (candump -L), .asc, .blf; run info is written beside it",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="give up when the peer sent nothing for S seconds (exit 2 if it never appeared)",
+    )
+
+
+def positive(value: str) -> float:
+    """argparse type: a positive number of seconds."""
+    try:
+        x = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+    if not x > 0:
+        raise argparse.ArgumentTypeError(f"{value!r} must be > 0")
+    return x
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[threading.Event]:
+    """An Event set by SIGINT/SIGTERM/SIGHUP: the run loops poll it and finish at a step boundary, so the
+    log, the true-state CSV and the report are complete. Handlers are restored after."""
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        stop.set()
+
+    wanted = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {s: signal.signal(s, handler) for s in wanted}
+    try:
+        yield stop
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+def load_codec(node: str, dbc: str | None) -> Any:
+    """The node's codec; a bad DBC becomes a UserError."""
+    from hilbus.codec import DEFAULT_DBC, Codec, DbcError
+
+    try:
+        return Codec(node, dbc if dbc is not None else DEFAULT_DBC)
+    except DbcError as exc:
+        raise UserError(str(exc)) from None
+
+
+def open_bus(spec: str) -> Any:
+    """Open the bus of ``spec``; an unavailable bus becomes a UserError with the fix."""
+    from hilbus.bus import BusUnavailable
+    from hilbus.bus import open_bus as _open
+
+    try:
+        return _open(spec)
+    except BusUnavailable as exc:
+        raise UserError(str(exc)) from None
+
+
+def open_log(path: str | None) -> Any:
+    """The bus log writer for ``path`` (format by extension), or None."""
+    if path is None:
+        return None
+    from hilbus.buslog import BusLog, LogError
+
+    try:
+        return BusLog(path)
+    except LogError as exc:
+        raise UserError(str(exc)) from None
+
+
+def fail(prog: str, message: str) -> int:
+    """Print a one-line error to stderr; return the usage exit code."""
+    print(f"{prog}: {message}" if not message.startswith(prog) else message, file=sys.stderr)
+    return EXIT_USAGE

@@ -1,0 +1,178 @@
+"""``plant-emulator``: run the car as a bus node (``run``), the open-loop demo (``demo``), or ``doctor``."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from hilbus import nodecli
+from hilbus.nodecli import EXIT_OK, UserError, fail
+
+PROG = "plant-emulator"
+
+
+def _parser():
+    p = nodecli.make_parser(
+        PROG,
+        "AMT plant emulator (engine, dry clutch, actuator, driveline, vehicle, "
+        "driver) as a CAN bus node; the lockstep time master.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="{run,demo,doctor}")
+    run = sub.add_parser(
+        "run",
+        help="run a scenario against an ECU on the bus",
+        description="Run the plant node. Start the ECU with the same --bus and --mode "
+        "(ecu run --bus ... --mode ...).",
+    )
+    nodecli.add_run_arguments(run)
+    run.add_argument(
+        "--scenario",
+        default="default",
+        metavar="FILE|NAME",
+        help="scenario TOML file or packaged name (default: default, five upshifts)",
+    )
+    run.add_argument(
+        "--clutch", choices=("new", "medium", "high"), default="new", help="clutch wear state (default: new)"
+    )
+    run.add_argument(
+        "--duration",
+        type=nodecli.positive,
+        default=None,
+        metavar="S",
+        help="simulated seconds to run (default: the scenario's own length)",
+    )
+    run.add_argument(
+        "--report",
+        default=None,
+        metavar="DIR",
+        help="write truth.csv (true states on the bus time base), events.csv, kpi.csv/kpi.txt "
+        "and runinfo into DIR",
+    )
+    sub.add_parser(
+        "demo",
+        help="open-loop plant demo (no ECU, no bus)",
+        description="Run the plant engineer's open-loop demo (plant_emulator.demo.run_open_loop).",
+    )
+    sub.add_parser(
+        "doctor",
+        help="probe which CAN buses this host offers and how to get vcan",
+        description="Probe AF_CAN, vcan0 and host-local udp multicast; say which --bus to use.",
+    )
+    return p
+
+
+def _create_plant(scenario: str, clutch: str):
+    """The plant for ``scenario`` (name or TOML path) and the scenario file used; bad input -> UserError."""
+    from plant_emulator import Plant
+    from plant_emulator.scenario import scenarios_dir
+
+    try:
+        plant = Plant.create(clutch=clutch, scenario=scenario)
+    except (ValueError, OSError) as exc:
+        raise UserError(" ".join(str(exc).split())) from None
+    path = Path(scenario) if Path(scenario).suffix else scenarios_dir() / f"{scenario}.toml"
+    return plant, path
+
+
+def _params_file() -> Path | None:
+    """The packaged plant parameter file (hashed into the run info)."""
+    try:
+        from plant_emulator.params import default_params_path
+    except ImportError:
+        return None
+    return default_params_path()
+
+
+def run(args) -> int:
+    """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
+    from hilbus.lockstep import BASE_PERIOD_S
+    from hilbus.nodeio import NodeIO
+    from hilbus.runinfo import FileRef, RunInfo, write_runinfo
+    from plant_emulator.node import PlantNode, TruthRecorder, write_report
+
+    codec = nodecli.load_codec("PLANT", args.dbc)
+    plant, scenario_file = _create_plant(args.scenario, args.clutch)
+    duration = args.duration if args.duration is not None else plant.scenario.duration_s
+    n_steps = round(duration / BASE_PERIOD_S)
+    bus = nodecli.open_bus(args.bus)
+    log = recorder = None
+    report_dir = Path(args.report) if args.report else None
+    try:
+        log = nodecli.open_log(args.log)
+        if report_dir is not None:
+            try:
+                report_dir.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise UserError(f"cannot create report folder {report_dir}: {exc}") from None
+        info = RunInfo(
+            node="PLANT",
+            mode=args.mode,
+            bus=args.bus,
+            dbc=FileRef.of(str(codec.dbc_path)),
+            scenario=FileRef.of(args.scenario, scenario_file),
+            clutch=args.clutch,
+            seed=None,
+            extra={
+                "duration_s": duration,
+                "steps": n_steps,
+                "seed_note": "the plant and driver have no random inputs",
+                "plant_params": FileRef.of("packaged", _params_file()).as_dict(),
+            },
+        )
+        for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:
+            write_runinfo(folder, info, name="runinfo-plant.json")
+        recorder = TruthRecorder(
+            report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime"
+        )
+        with nodecli.stop_on_signals() as stop:
+            node = PlantNode(NodeIO(bus, codec, log), plant, recorder=recorder, bus_spec=args.bus)
+            if args.mode == "lockstep":
+                result = node.run_lockstep(n_steps, stop, timeout_s=args.timeout)
+            else:
+                result = node.run_realtime(n_steps, stop, timeout_s=args.timeout)
+    finally:
+        if recorder is not None:
+            recorder.close()
+        if log is not None:
+            log.close()
+        bus.shutdown()
+    for line in result.summary:
+        print(line)
+    table = write_report(node, report_dir)
+    if table:
+        print(table)
+    if result.exit_code != EXIT_OK:
+        return fail(PROG, result.reason)
+    print(result.reason)
+    return EXIT_OK
+
+
+def demo() -> int:
+    """``plant-emulator demo``: the open-loop fallback, if the plant package provides one."""
+    try:
+        from plant_emulator.demo import run_open_loop
+    except ImportError:
+        return fail(
+            PROG, "no open-loop demo in this installation (plant_emulator.demo.run_open_loop missing)"
+        )
+    result = run_open_loop()
+    return result if isinstance(result, int) else EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``plant-emulator`` command."""
+    args = _parser().parse_args(argv)
+    if args.command == "doctor":
+        from hilbus import doctor
+
+        return doctor.main()
+    if args.command == "demo":
+        return demo()
+    try:
+        return run(args)
+    except UserError as exc:
+        return fail(PROG, str(exc))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,174 @@
+"""Bad input gives one line on stderr and exit 2, and loses nothing; Ctrl-C is a clean exit 0."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from nodetools import cli, popen, read_candump
+
+
+def _one_line_error(proc, *needles: str) -> str:
+    assert proc.returncode == 2, (proc.returncode, proc.stdout[-500:], proc.stderr)
+    err = proc.stderr.strip()
+    assert "Traceback" not in proc.stderr and len(err.splitlines()) == 1, proc.stderr
+    for needle in needles:
+        assert needle.lower() in err.lower(), err
+    return err
+
+
+@pytest.mark.parametrize("module", ["ecu.cli", "plant_emulator.cli"])
+def test_help_everywhere(module):
+    for args in ([], ["run"], ["doctor"]):
+        proc = cli(module, *args, "--help", timeout=30)
+        assert proc.returncode == 0 and "usage:" in proc.stdout
+
+
+def test_bad_usage_is_one_line():
+    _one_line_error(cli("ecu.cli", "run", "--mode", "fast"), "--mode")
+    _one_line_error(cli("plant_emulator.cli", "run", "--clutch", "worn"), "--clutch")
+    _one_line_error(cli("ecu.cli"), "run,doctor")
+
+
+@pytest.mark.parametrize("module", ["ecu.cli", "plant_emulator.cli"])
+def test_unknown_bus(module):
+    _one_line_error(cli(module, "run", "--bus", "nosuchbus"), "unknown bus", "udp")
+
+
+def test_missing_vcan0():
+    channel = "vcan0" if not Path("/sys/class/net/vcan0").exists() else "vcan97"
+    err = _one_line_error(cli("ecu.cli", "run", "--bus", channel), channel)
+    assert "ip link add" in err or "modprobe" in err  # the fix is in the line
+
+
+def test_unreadable_and_invalid_dbc(tmp_path):
+    _one_line_error(
+        cli("ecu.cli", "run", "--bus", "virtual", "--dbc", str(tmp_path / "missing.dbc")), "not found"
+    )
+    bad = tmp_path / "bad.dbc"
+    bad.write_text('VERSION ""\nBO_ 256 Broken: 8 NOBODY\n SG_ X : 0|99@1+ (1,0) [0|1] "" ECU\n')
+    _one_line_error(cli("plant_emulator.cli", "run", "--bus", "virtual", "--dbc", str(bad)), "dbc")
+
+
+def test_bad_scenario_and_calibration(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duration_s = [unclosed\n")
+    _one_line_error(cli("plant_emulator.cli", "run", "--bus", "virtual", "--scenario", str(bad)), "scenario")
+    _one_line_error(
+        cli("plant_emulator.cli", "run", "--bus", "virtual", "--scenario", "no_such_scenario"),
+        "no_such_scenario",
+    )
+    _one_line_error(cli("ecu.cli", "run", "--bus", "virtual", "--calibration", str(bad)), "calibration")
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_plant_alone_reports_the_missing_ecu_and_keeps_its_log(udp_bus, tmp_path, mode):
+    log = tmp_path / "alone.log"
+    proc = cli(
+        "plant_emulator.cli",
+        "run",
+        "--bus",
+        udp_bus,
+        "--mode",
+        mode,
+        "--timeout",
+        "1",
+        "--log",
+        str(log),
+        "--report",
+        str(tmp_path),
+    )
+    _one_line_error(proc, "no ECU", "ecu run")
+    frames = read_candump(log)  # every line parses: the log is complete
+    assert frames and log.read_text().endswith("\n")
+    assert (tmp_path / "runinfo-plant.json").exists()
+
+
+def test_ecu_alone_reports_the_missing_plant(udp_bus, tmp_path):
+    proc = cli(
+        "ecu.cli",
+        "run",
+        "--bus",
+        udp_bus,
+        "--mode",
+        "lockstep",
+        "--timeout",
+        "2.5",
+        "--log",
+        str(tmp_path / "ecu.log"),
+    )
+    _one_line_error(proc, "no plant", "plant-emulator run")
+    assert "waiting for the plant" in proc.stdout  # said while it waited, before giving up
+    assert (tmp_path / "ecu.log").exists() and (tmp_path / "runinfo-ecu.json").exists()
+
+
+def test_ctrl_c_stops_both_nodes_cleanly_with_complete_logs(udp_bus, tmp_path):
+    """SIGINT is a clean stop: exit 0, the bus log and the true-state CSV end on a complete record."""
+    ecu = popen("ecu.cli", "run", "--bus", udp_bus, "--mode", "lockstep", "--log", str(tmp_path / "ecu.log"))
+    plant = popen(
+        "plant_emulator.cli",
+        "run",
+        "--bus",
+        udp_bus,
+        "--mode",
+        "lockstep",
+        "--log",
+        str(tmp_path / "bus.log"),
+        "--report",
+        str(tmp_path),
+    )
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and (
+        not (tmp_path / "truth.csv").exists() or (tmp_path / "truth.csv").stat().st_size < 50_000
+    ):
+        time.sleep(0.1)
+    plant.send_signal(signal.SIGINT)
+    p_out, p_err = plant.communicate(timeout=30)
+    ecu.send_signal(signal.SIGINT)
+    e_out, e_err = ecu.communicate(timeout=30)
+    assert plant.returncode == 0 and ecu.returncode == 0, (p_err, e_err)
+    assert "Traceback" not in p_err + e_err
+    rows = (tmp_path / "truth.csv").read_text().splitlines()
+    assert len(rows) > 100 and len({len(r.split(",")) for r in rows}) == 1
+    frames = read_candump(tmp_path / "bus.log")
+    steps = [f for f in frames if f[1] == 0x7F0]
+    assert len(steps) >= len(rows) - 1
+    assert read_candump(tmp_path / "ecu.log")
+    assert (tmp_path / "kpi.csv").exists() and (tmp_path / "events.csv").exists()
+
+
+@pytest.mark.parametrize("module", ["ecu.cli", "plant_emulator.cli"])
+def test_doctor_probes_the_host(module):
+    proc = cli(module, "doctor", timeout=30)
+    assert proc.returncode in (0, 2)
+    for probe in ("AF_CAN socket", "vcan0 interface", "udp_multicast loopback"):
+        assert probe in proc.stdout
+    udp_ok = "ok  udp_multicast loopback" in proc.stdout
+    assert (proc.returncode == 0) == (udp_ok or "ok  vcan0" in proc.stdout)
+    if udp_ok:
+        assert "--bus udp:" in proc.stdout or "--bus vcan0" in proc.stdout
+
+
+def test_ctrl_c_on_a_node_waiting_alone_is_a_clean_exit(udp_bus, tmp_path):
+    plant = popen(
+        "plant_emulator.cli",
+        "run",
+        "--bus",
+        udp_bus,
+        "--mode",
+        "realtime",
+        "--log",
+        str(tmp_path / "alone.log"),
+        "--report",
+        str(tmp_path),
+    )
+    log = tmp_path / "alone.log"
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline and (not log.exists() or log.stat().st_size < 2000):
+        time.sleep(0.1)
+    plant.send_signal(signal.SIGINT)
+    out, err = plant.communicate(timeout=30)
+    assert plant.returncode == 0 and "Traceback" not in err, err
+    assert read_candump(log) and log.read_text().endswith("\n")

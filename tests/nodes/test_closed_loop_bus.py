@@ -1,0 +1,87 @@
+"""The real ECU and plant as two nodes on python-can ``virtual`` in one process (the ECU in a thread),
+full five-upshift scenario in lockstep, against the in-process runner (tools/closed_loop.py order).
+
+What the bus may change is known independently (tests/nodes/reference.py): each signal is quantized to
+its DBC resolution, and a 10 ms message is refreshed every 10th step. The lockstep run must equal the
+in-process loop with exactly those two effects, bit for bit; how far those effects move the KPIs from
+the plain in-process run is then the contract's cost, checked against the 2 % budget.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pairs import run_lockstep_pair
+from reference import run_reference
+
+from ecu import Ecu
+from hilbus.bus import open_bus
+from plant_emulator import Plant
+from plant_emulator.node import shift_kpis
+
+pytestmark = pytest.mark.slow
+KPI_FIELDS = ("E_d", "dt_engagement", "dt_shift", "omega_e_min")
+
+
+@pytest.fixture(scope="module")
+def bus_run(tmp_path_factory):
+    """One lockstep run of the default scenario on the virtual bus (true states + KPIs)."""
+    folder = tmp_path_factory.mktemp("virtual-default")
+    plant = Plant.create(clutch="new", scenario="default")
+    n = round(plant.scenario.duration_s / 1e-3)
+    pb, eb = open_bus("virtual:closed-loop"), open_bus("virtual:closed-loop")
+    try:
+        pr, er, pn, en = run_lockstep_pair(plant, Ecu.create(), pb, eb, n, csv_path=folder / "truth.csv")
+    finally:
+        pb.shutdown(), eb.shutdown()
+    assert pr.exit_code == 0 and pr.steps == n, pr.reason
+    return pn, shift_kpis(pn)
+
+
+@pytest.fixture(scope="module")
+def plain():
+    return run_reference("default")
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-9)
+
+
+def test_bus_run_equals_in_process_with_the_contracts_effects(bus_run):
+    pn, kpis = bus_run
+    ref = run_reference("default", quantize=True, hold=True)
+    rows = pn.recorder.rows
+    assert len(rows) == len(ref.truth)
+    for k in (0, 1, 2, len(rows) // 2, len(rows) - 1):
+        assert {key: rows[k][key] for key in ref.truth[k]} == ref.truth[k], f"step {k}"
+    assert all(r["omega_e"] == t["omega_e"] and r["x_c"] == t["x_c"] for r, t in zip(rows, ref.truth))
+    assert [(s.name, s.E_d, s.t_lockup) for s in kpis] == [(s.name, s.E_d, s.t_lockup) for s in ref.kpis]
+
+
+def test_five_upshift_scenario_completes_over_the_bus(bus_run):
+    _, kpis = bus_run
+    assert [s.name for s in kpis] == ["N-1", "1-2", "2-3", "3-4", "4-5"]
+    assert all(s.complete and not s.stall for s in kpis)
+
+
+def test_quantization_alone_costs_well_under_the_budget(plain):
+    """The DBC resolutions (hilbus.mapping quantization, every message every step) versus no bus."""
+    quant = run_reference("default", quantize=True)
+    for q, p in zip(quant.kpis, plain.kpis):
+        for field in KPI_FIELDS:
+            a, b = getattr(q, field), getattr(p, field)
+            if math.isfinite(b) and abs(b) > 1e-3:
+                assert _rel(a, b) <= 0.02, f"{p.name} {field}: {a} vs {b}"
+
+
+def test_bus_kpis_within_2_percent_of_the_in_process_runner(bus_run, plain):
+    _, kpis = bus_run
+    worst = []
+    for s, p in zip(kpis, plain.kpis):
+        for field in KPI_FIELDS:
+            a, b = getattr(s, field), getattr(p, field)
+            if math.isfinite(b) and abs(b) > 1.0 if field == "E_d" else math.isfinite(b):
+                worst.append((_rel(a, b), f"{p.name} {field}: bus {a:.4g} vs in-process {b:.4g}"))
+    worst.sort(reverse=True)
+    assert worst[0][0] <= 0.02, "; ".join(w for _, w in worst[:4])

@@ -1,0 +1,161 @@
+#!/usr/bin/env python3
+"""Benchmark: the ECU's per-cycle cost in realtime mode, and the 1 ms cycle lateness on this host.
+
+Part 1 (cost): the real ECU closes the loop with the real plant (default scenario) for ``--cycles``
+base cycles. Per cycle only the ECU's own work is timed, split in its three parts, exactly as the
+realtime node does it: decode inputs (codec E2E check + decode + RxSupervisor), control (mapping +
+``Ecu.step``), encode outputs (mapping + codec encode with counter/CRC of the messages due).
+Target: median <= 100 us (a 1 ms cycle keeps 90 % headroom).
+
+Part 2 (lateness): the same ECU work on a ``CycleClock`` at 1 ms for ``--lateness-cycles`` cycles,
+with ``cyclictest`` (rt-tests) running alongside for reference when it is installed.
+
+    python tools/bench_ecu_cycle.py [--cycles 20000] [--lateness-cycles 5000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from ecu import Ecu
+from hilbus import mapping
+from hilbus.clock import CycleClock
+from hilbus.codec import Codec
+from hilbus.lockstep import BASE_PERIOD_S, Schedule
+from hilbus.summary import lateness_line
+from hilbus.supervision import RxSupervisor
+from plant_emulator import Plant
+
+
+def _pct(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, round(q * (len(s) - 1)))]
+
+
+def _line(name: str, values_s: list[float]) -> str:
+    us = [v * 1e6 for v in values_s]
+    return (
+        f"  {name:<16} p50 {statistics.median(us):7.1f} us   p99 {_pct(us, 0.99):7.1f} us   "
+        f"max {max(us):8.1f} us"
+    )
+
+
+class Loop:
+    """Plant + ECU closed over the codec; ``cycle()`` returns the timed ECU parts
+    (decode, control, encode)."""
+
+    def __init__(self, scenario: str) -> None:
+        self.plant = Plant.create(scenario=scenario)
+        self.ecu = Ecu.create()
+        self.pc, self.ec = Codec("PLANT"), Codec("ECU")
+        self.plant_tx = Schedule.from_specs(self.pc.tx)
+        self.ecu_tx = Schedule.from_specs(self.ec.tx)
+        self.sup = RxSupervisor(self.ec, start=0.0)
+        self.plant_sup = RxSupervisor(self.pc, start=0.0)
+        self.k = 0
+
+    def cycle(self) -> tuple[float, float, float]:
+        k, now = self.k, self.k * BASE_PERIOD_S
+        sig = mapping.measurements_to_signals(self.plant.measurements())
+        frames = [self.pc.encode(n, sig[n]) for n in self.plant_tx.due(k)]  # plant side, untimed
+        t0 = time.perf_counter()
+        for msg in frames:  # ECU: decode inputs
+            self.sup.on_frame(self.ec.decode(msg), now)
+        t1 = time.perf_counter()
+        m = mapping.signals_to_measurements(self.sup.latest)  # ECU: control
+        self.sup.timed_out(now)
+        cmd, status = self.ecu.step(m)
+        t2 = time.perf_counter()
+        out = {**mapping.commands_to_signals(cmd), **mapping.status_to_signals(status)}
+        sent = [self.ec.encode(n, out[n]) for n in self.ecu_tx.due(k)]  # ECU: encode outputs
+        t3 = time.perf_counter()
+        for msg in sent:  # plant side, untimed
+            self.plant_sup.on_frame(self.pc.decode(msg), now)
+        self.plant.step(mapping.signals_to_commands(self.plant_sup.latest), dt=BASE_PERIOD_S)
+        self.k += 1
+        return t1 - t0, t2 - t1, t3 - t2
+
+
+def _cyclictest(cycles: int) -> subprocess.Popen | None:
+    exe = shutil.which("cyclictest")
+    if exe is None:
+        return None
+    return subprocess.Popen(
+        [exe, "-q", "-t1", "-i", "1000", "-l", str(cycles), "-h", "2000"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="ECU per-cycle cost and 1 ms cycle lateness")
+    ap.add_argument("--cycles", type=int, default=20000, help="cycles for the cost measurement (>= 10000)")
+    ap.add_argument("--lateness-cycles", type=int, default=5000, help="1 ms cycles for the lateness run")
+    ap.add_argument("--scenario", default="default")
+    args = ap.parse_args(argv)
+    print(
+        f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, "
+        f"Python {platform.python_version()}"
+    )
+
+    loop = Loop(args.scenario)
+    for _ in range(200):  # warm-up (first-call costs, JIT of the plant)
+        loop.cycle()
+    dec, ctl, enc = [], [], []
+    for _ in range(args.cycles):
+        a, b, c = loop.cycle()
+        dec.append(a), ctl.append(b), enc.append(c)
+    total = [a + b + c for a, b, c in zip(dec, ctl, enc)]
+    print(f"ECU cycle cost over {args.cycles} cycles of scenario {args.scenario!r} (no bus I/O):")
+    for name, values in (("decode inputs", dec), ("control", ctl), ("encode outputs", enc), ("total", total)):
+        print(_line(name, values))
+    med = statistics.median(total) * 1e6
+    print(
+        f"  target median <= 100 us: {'met' if med <= 100 else 'NOT met'} ({med:.1f} us, "
+        f"{100 - med / 10:.0f} % of a 1 ms cycle left)"
+    )
+
+    ct = _cyclictest(args.lateness_cycles)
+    clock = CycleClock(BASE_PERIOD_S)
+    clock.start()
+    costs = []
+    for _ in range(args.lateness_cycles):
+        clock.wait()
+        costs.append(sum(loop.cycle()))
+    print(
+        f"realtime 1 ms loop with the ECU work, {args.lateness_cycles} cycles "
+        f"(CycleClock: sleep to 200 us before the deadline, then spin):"
+    )
+    print("  " + lateness_line(clock.stats()))
+    print(_line("cycle cost", costs))
+    if ct is None:
+        print(
+            "  cyclictest: not installed (apt-get install rt-tests), no kernel-latency reference in this run"
+        )
+    else:
+        out, _ = ct.communicate()
+        found = re.search(r"Min:\s*(\d+)\s+Act:\s*\d+\s+Avg:\s*(\d+)\s+Max:\s*(\d+)", out)
+        if found:
+            lo, avg, hi = found.groups()
+            print(f"  cyclictest alongside (1 ms, SCHED_OTHER): min {lo} us, avg {avg} us, max {hi} us")
+        else:
+            print(f"  cyclictest output not understood: {out.strip()[-200:]}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
