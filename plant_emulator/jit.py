@@ -42,8 +42,15 @@ if JIT_ENABLED:
     def jit(fn: F) -> F:
         """Compile ``fn`` in nopython mode with an on-disk cache (no-op when the JIT is disabled)."""
         return _numba.njit(cache=True, error_model="numpy")(fn)
+
+    def jit_inline(fn: F) -> F:
+        """:func:`jit`, and inlined into its callers at the Numba IR level (small hot leaf functions: no call,
+        no array-argument marshalling or reference counting per evaluation)."""
+        return _numba.njit(cache=True, error_model="numpy", inline="always")(fn)
 else:
 
     def jit(fn: F) -> F:
         """JIT disabled: return ``fn`` unchanged so tests can compare both paths."""
         return fn
+
+    jit_inline = jit

@@ -16,6 +16,10 @@ from .kernel import evaluate, main_inertia, step_cycle_mem, stored_energy
 from .params import PlantParams, load_params
 from .scenario import Driver, Scenario, load_scenario
 
+_IN_GEAR, _SYNCHRONIZING, _NEUTRAL_IDLE = Synchro.IN_GEAR, Synchro.SYNCHRONIZING, Synchro.NEUTRAL_IDLE
+
+
+
 EVENT_NAMES = {
     L.EV_LOCKUP: "LOCKUP",
     L.EV_BREAKAWAY: "BREAKAWAY",
@@ -61,6 +65,8 @@ class Plant:
         self._ev = m[L.M_EV:L.M_EV + L.EV_MAX * L.EV_COLS].reshape(L.EV_MAX, L.EV_COLS)
         self._xch = m[L.M_XCH:L.M_XCH + L.XCH_LEN]
         self.z = np.zeros(L.NZ, dtype=np.int64)
+        self._mv = memoryview(m)       # element access without numpy scalar boxing (Python floats)
+        self._zv = memoryview(self.z)
         self._dx = np.zeros(L.NX)
         self._ratio = int(params.integration.driveline_substep_ratio)
         self._nsub: dict[float, int] = {}
@@ -69,6 +75,7 @@ class Plant:
         self._k = 0
         self._h = params.integration.substep_s
         self._init_state()
+        self._pedal_hold_t, self._pedal_hold = scenario.pedal_hold()
         self._pedal = scenario.pedal(0.0)
         self.driver.update(0.0, self.x[L.X_WE], int(self.z[L.Z_GEAR]), self.x[L.X_WC])
 
@@ -121,38 +128,37 @@ class Plant:
     # -- bus interface --------------------------------------------------------------------------------
     def measurements(self) -> Measurements:
         """Sensor values and the driver's pedal / shift request at :attr:`t`."""
-        x = self.x.tolist()
-        gear = int(self.z[L.Z_GEAR])
-        if gear > 0 or self.z[L.Z_TARGET] == 0:
-            syn = Synchro.IN_GEAR
-        elif self.u[L.U_TS] > 0.0:
-            syn = Synchro.SYNCHRONIZING
+        mv, zv = self._mv, self._zv
+        gear = zv[L.Z_GEAR]
+        if gear > 0 or zv[L.Z_TARGET] == 0:
+            syn = _IN_GEAR
+        elif mv[L.M_U + L.U_TS] > 0.0:
+            syn = _SYNCHRONIZING
         else:
-            syn = Synchro.NEUTRAL_IDLE
-        return Measurements(x[L.X_WE], x[L.X_WC], x[L.X_WW], x[L.X_XC], x[L.X_PA], float(self.aux[L.A_TE]),
-                            gear, syn, self._pedal, self.driver.shift_request)
+            syn = _NEUTRAL_IDLE
+        return Measurements(mv[L.X_WE], mv[L.X_WC], mv[L.X_WW], mv[L.X_XC], mv[L.X_PA],
+                                 mv[L.M_AUX + L.A_TE], gear, syn, self._pedal, self.driver.shift_request)
 
     def step(self, cmd: Commands, dt: float = 1e-3) -> None:
         """Apply ``cmd`` over [t, t + dt) (one bus cycle) with fixed RK4 sub-steps; events inside."""
-        u = self.u
-        u[0] = cmd.solenoid_current
-        u[1] = cmd.engine_torque_request
-        u[2] = cmd.synchro_torque
-        u[3] = cmd.gear_request
+        mv = self._mv
+        mv[L.M_U] = cmd.solenoid_current
+        mv[L.M_U + 1] = cmd.engine_torque_request
+        mv[L.M_U + 2] = cmd.synchro_torque
+        mv[L.M_U + 3] = cmd.gear_request
         nsub = self._nsub.get(dt)
         if nsub is None:
             nsub = self._substeps(dt)
         t0 = self._t
         nev = step_cycle_mem(self._mem, self.z, self.p, t0, dt, nsub, self._ratio)
         self._k += 1
-        self._t = t0 + dt
+        t = self._t = t0 + dt
         if nev:
             self._log_events(nev)
-        self._pedal = self.scenario.pedal(self._t)
-        x = self.x
-        rule = self.driver.update(self._t, x[0], int(self.z[1]), x[1])
+        self._pedal = self._pedal_hold if t >= self._pedal_hold_t else self.scenario.pedal(t)
+        rule = self.driver.update(t, mv[L.X_WE], self._zv[L.Z_GEAR], mv[L.X_WC])
         if rule is not None:
-            self.events.append(PlantEvent(self._t, "SHIFT_REQUEST", {
+            self.events.append(PlantEvent(t, "SHIFT_REQUEST", {
                 "direction": rule.direction, "from_gear": rule.from_gear, "omega_e": float(self.x[0])}))
 
     def _substeps(self, dt: float) -> int:

@@ -5,6 +5,7 @@ gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/
 from __future__ import annotations
 
 import bisect
+import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -62,33 +63,45 @@ class Scenario:
             v = vs[k - 1] + (vs[k] - vs[k - 1]) * (t - t0) / (t1 - t0)
         return min(max(float(v), 0.0), 1.0)
 
+    def pedal_hold(self) -> tuple[float, float]:
+        """(t_hold [s], value): for every t >= t_hold, :meth:`pedal` (t) == value (the last point held), so a
+        caller stepping in time can skip the lookup there. t_hold is +inf for a degenerate profile."""
+        ts = self.pedal_time_s
+        if len(ts) == 1:
+            t_hold = -math.inf
+        elif ts[-1] > ts[0]:
+            t_hold = ts[-1]
+        else:
+            t_hold = math.inf
+        return t_hold, min(max(float(self.pedal_value[-1]), 0.0), 1.0)
+
 
 class Driver:
     """Evaluates a :class:`Scenario` against the plant's state, cycle by cycle (mutable, tiny)."""
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._fired = [False] * len(scenario.shifts)
+        self._live = list(scenario.shifts)   # rules not fired yet, in scenario order (each fires once)
         self._pending: tuple[int, int] | None = None  # (direction, gear to reach)
         self.shift_request = 0
 
     def update(self, t: float, omega_e: float, gear: int, omega_c: float | None = None) -> ShiftRule | None:
         """Update the held shift request; returns the rule that fired now (if any)."""
-        if omega_c is None:
-            omega_c = omega_e
         if self._pending is not None:
             if gear == self._pending[1]:
                 self._pending = None
                 self.shift_request = 0
             return None
-        for k, rule in enumerate(self.scenario.shifts):
-            if self._fired[k] or gear != rule.from_gear:
+        if omega_c is None:
+            omega_c = omega_e
+        for k, rule in enumerate(self._live):
+            if gear != rule.from_gear:
                 continue
             due = (rule.at_time_s is not None and t >= rule.at_time_s) or \
                   (rule.above_speed_rad_s is not None and min(omega_e, omega_c) > rule.above_speed_rad_s) or \
                   (rule.below_speed_rad_s is not None and max(omega_e, omega_c) < rule.below_speed_rad_s)
             if due:
-                self._fired[k] = True
+                del self._live[k]
                 self._pending = (rule.direction, rule.from_gear + rule.direction)
                 self.shift_request = rule.direction
                 return rule

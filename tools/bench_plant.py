@@ -8,7 +8,11 @@ each 1 ms bus cycle with the commands held, then applies the same discrete switc
 break-away, gear out/in, stall, end stops) at the cycle end. It is slow, so it covers only the first
 --ivp-seconds of the scenario; a real-time factor is a rate, so the two are compared on that segment.
 
-    python tools/bench_plant.py [--scenario default] [--ivp-seconds 2] [--ivp-method Radau]
+The machine is shared, so the full-scenario run is repeated (--repeat) and the best and the median are
+printed, with the load average (1 min) before and after: a figure measured under load is slower than
+the plant is, and the target verdict says at which load it was measured.
+
+    python tools/bench_plant.py [--scenario default] [--repeat 3] [--ivp-seconds 2] [--ivp-method Radau]
 """
 
 from __future__ import annotations
@@ -97,16 +101,26 @@ def main(argv=None) -> int:
     ap.add_argument("--ivp-seconds", type=float, default=2.0, help="scenario segment for the solve_ivp run [s]")
     ap.add_argument("--ivp-method", default="Radau", choices=["Radau", "BDF", "LSODA"])
     ap.add_argument("--ivp-rtol", type=float, default=1e-6)
+    ap.add_argument("--repeat", type=int, default=3, help="full-scenario runs (best and median printed)")
     a = ap.parse_args(argv)
+    if a.repeat < 1:
+        print("bench_plant: --repeat must be at least 1", file=sys.stderr)
+        return 2
     try:
         from plant_emulator.jit import JIT_ENABLED
         run_plant(a.scenario, 0.2)  # JIT compile / load the cache outside the timing
-        sim, plant_s, loop_s, pl = run_plant(a.scenario, None)
+        load0 = os.getloadavg()[0]
+        runs = [run_plant(a.scenario, None) for _ in range(a.repeat)]
+        load1 = os.getloadavg()[0]
         seg_sim, seg_plant_s, _, seg_pl = run_plant(a.scenario, a.ivp_seconds)
         ivp_sim, ivp_s, ivp_pl = run_ivp(a.scenario, a.ivp_seconds, a.ivp_method, a.ivp_rtol)
     except ValueError as exc:
         print(f"bench_plant: {exc}", file=sys.stderr)
         return 2
+    sim, _, _, pl = runs[0]
+    walls = sorted(r[1] for r in runs)
+    plant_s, plant_med = walls[0], walls[len(walls) // 2]
+    loop_s = min(r[2] for r in runs)
     print(f"plant emulator benchmark ({platform.processor() or platform.machine()}, "
           f"python {platform.python_version()}, numba JIT {'on' if JIT_ENABLED else 'OFF'}, "
           f"1 ms cycle, RK4 sub-step {pl.params.integration.substep_s * 1e6:.0f} us, "
@@ -114,9 +128,16 @@ def main(argv=None) -> int:
     kinds = [e.kind for e in pl.events]
     print(f"scenario {a.scenario!r}: {sim:.1f} s simulated, events: " +
           ", ".join(f"{k} x{kinds.count(k)}" for k in dict.fromkeys(kinds)))
+    print(f"  load average (1 min) {load0:.2f} before, {load1:.2f} after, on {os.cpu_count()} cores; "
+          f"best and median of {a.repeat} runs:")
     print(f"  fixed-step plant (step + measurements): {plant_s:.3f} s wall -> real-time factor {sim / plant_s:8.1f}x"
-          f"   ({plant_s / sim * 1e3:.2f} us per 1 ms cycle)")
+          f"   ({plant_s / sim * 1e3:.2f} us per 1 ms cycle); median {sim / plant_med:.1f}x"
+          f" ({plant_med / sim * 1e3:.2f} us)")
     print(f"  whole loop incl. the open-loop command source: {loop_s:.3f} s -> {sim / loop_s:8.1f}x")
+    rtf_best, rtf_med = sim / plant_s, sim / plant_med
+    verdict = ("met (best and median)" if rtf_med >= 100.0 else
+               "met by the best run only" if rtf_best >= 100.0 else "NOT met")
+    print(f"  target >= 100x real time: {verdict}, at load average {max(load0, load1):.2f} on {os.cpu_count()} cores")
     print(f"first {a.ivp_seconds:g} s of the scenario (same commands):")
     rtf_seg = seg_sim / seg_plant_s
     rtf_ivp = ivp_sim / ivp_s
