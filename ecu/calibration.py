@@ -52,6 +52,7 @@ class Engine:
     pedal_breakpoints: tuple[float, ...]
     pedal_fraction: tuple[float, ...]
     engaged_torque_rate: tuple[float, ...]  #: N*m/s per gear
+    handover_time: float                #: s, ENGAGED: smoothstep hand-over of T_e^ref from lock-up to the pedal map
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,6 +139,8 @@ class References:
     launch_pedal: tuple[float, ...]
     launch_lock_speed: tuple[float, ...]  #: rad/s
     launch_time: tuple[float, ...]      #: s, launch slipping-closing design time
+    launch_blend_time: float            #: s, launch: time over which T_c,ff blends to the lock-up torque ...
+    launch_blend_margin: float          #: s, ... ending this long before the design time T
     nokill_gain: float                  #: N*m*s/rad
 
 
@@ -261,6 +264,8 @@ def _check(cal: Calibration) -> None:
         raise CalibrationError("calibration [references] launch tables must match launch_pedal")
     if cal.cycle.dt <= 0 or cal.estimator.tau <= 0 or cal.clutch_speed_loop.t_f < 0:
         raise CalibrationError("calibration dt, [estimator].tau must be > 0 and t_f >= 0")
+    if e.handover_time <= 0 or r.launch_blend_time < 0 or r.launch_blend_margin < 0:
+        raise CalibrationError("calibration [engine].handover_time must be > 0 and [references].launch_blend_* >= 0")
     p = cal.position_loop
     if not p.i_min < p.i_null < p.i_max:
         raise CalibrationError("calibration [position_loop] needs i_min < i_null < i_max")

@@ -10,7 +10,8 @@ Per phase (Fig. 5):
 - SLIPPING_CLOSING (1): Fig. 6 - engine-speed loop (C1 + C2 + decoupling with T_c hat), clutch-speed
   loop C3 (eq. 23) giving T_c^ref, torque loop C4 on T_c hat (eq. 24) and the inverse nominal
   characteristic giving x_c^ref, position loop giving the solenoid current.
-- ENGAGED (2): bearing to the engaged position, engine torque = pedal map (rate limited).
+- ENGAGED (2): bearing to the engaged position, engine torque handed over from its lock-up value (+ J_e*a_end,
+  eq. 21) to the pedal map along a smoothstep, then the pedal map (rate limited).
 - SLIPPING_OPENING (3): omega_e^ref held, x_c^ref ramps open.
 - SYNCHRONIZATION (4): clutch open, new gear requested, PI on clutch speed with a ramp reference
   giving the synchronizer torque, engine-speed loop brings the engine towards the new synchronous speed.
@@ -28,7 +29,7 @@ from ecu.clutch_map import InverseMap
 from ecu.driver_demand import drag, full_load, pedal_torque
 from ecu.estimator import EstimatorState, estimator_init, estimator_step, lowpass
 from ecu.kiss_point import KissState, kiss_init, kiss_step
-from ecu.lookup import clamp, interp, ramp_toward
+from ecu.lookup import clamp, interp, ramp_toward, smoothstep
 from ecu.phases import PhaseInputs, PhaseState, next_phase, phase_init
 from ecu.pi import PiGains, pi_bumpless
 from ecu.position_loop import position_loop
@@ -37,7 +38,9 @@ from ecu.references import (
     clutch_accel_ff,
     clutch_torque_ff,
     engine_speed_ref,
+    lockup_torque,
     plan_engagement,
+    replan_launch,
     slip_ref,
 )
 from ecu.speed_loops import C3State, clutch_speed_loop, engine_speed_loop, synchro_loop
@@ -98,6 +101,7 @@ class EcuState(NamedTuple):
     sat_time: float          #: s, time the position loop has been saturated
     t_c_hat: float           #: N*m
     gear_request: int
+    te_lock: float = 0.0     #: N*m, engine torque request at lock-up (start of the ENGAGED hand-over)
 
 
 def _omega_sync(cal: Calibration, omega_w: float, gear: int) -> float:
@@ -135,14 +139,17 @@ def _plan(d: Derived, s: EcuState, m: Measurements, ph: PhaseState, tc_start: fl
     if launch:
         return plan_engagement(duration=interp(m.pedal, r.launch_pedal, r.launch_time),
                                ramp_time=per_gear(r.torque_ramp_time, g), driver_torque=te_drv,
-                               lock_speed=interp(m.pedal, r.launch_pedal, r.launch_lock_speed), **common)
+                               lock_speed=interp(m.pedal, r.launch_pedal, r.launch_lock_speed),
+                               blend_time=r.launch_blend_time, blend_margin=r.launch_blend_margin, **common)
     return plan_engagement(duration=per_gear(r.engagement_time, g), ramp_time=per_gear(r.torque_ramp_time, g),
                            ramp_rate=r.torque_ramp_rate, ramp_margin=r.ramp_margin, driver_torque=te_drv,
                            **common)
 
 
-def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Commands, EcuStatus]:
-    """Exactly one base cycle."""
+def ecu_step(d: Derived, s: EcuState, m: Measurements,
+             rx_faults: Fault = Fault.NONE) -> tuple[EcuState, Commands, EcuStatus]:
+    """Exactly one base cycle. ``rx_faults``: the node's receive supervision (Fault.RX_TIMEOUT when plant
+    messages are past their deadline) puts the controller in its safe state (Phase.FAULT)."""
     cal = d.cal
     dt = cal.cycle.dt
     md, en, cl, pr = cal.model, cal.engine, cal.clutch, cal.phases
@@ -167,7 +174,7 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Comman
     started = observed or (tc_hat - kiss.bias > 2.0 * cal.kiss_point.threshold)
 
     # --- phase
-    ph = next_phase(ph0, m, PhaseInputs(t, tc_hat, kiss.estimate, started), cal)
+    ph = next_phase(ph0, m, PhaseInputs(t, tc_hat, kiss.estimate, started, rx_faults), cal)
     entered = ph.phase != ph0.phase
     phase = ph.phase
     g_new = ph.target_gear
@@ -178,6 +185,7 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Comman
     plan, c3, i_sync, i_pos, sync_dir = s.plan, s.c3, s.i_sync, s.i_pos, s.sync_dir
     tc_ref_f = s.tc_ref_f
     gear_request = s.gear_request
+    te_lock = s.te_lock
     omega_c_f = lowpass(s.omega_c_f, m.omega_c, cal.clutch_speed_loop.speed_filter_tau, dt)
     te_max = full_load(en, m.omega_e)
     te_min = drag(en, m.omega_e)
@@ -215,6 +223,19 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Comman
     # --- references per phase
     if phase == Phase.SLIPPING_CLOSING and plan is not None:
         tp = t - ph.t_entry
+        if plan.is_launch and tp <= plan.ramp_time:
+            # launch: while the torque is still rising the plan follows the pedal (the clutch may have
+            # reached its kiss point while the driver was still pressing it down)
+            r = cal.references
+            plan = replan_launch(plan, interp(m.pedal, r.launch_pedal, r.launch_time),
+                                 interp(m.pedal, r.launch_pedal, r.launch_lock_speed), cl.torque_ref_max)
+        if plan.is_launch:
+            # launch: the end torque follows the driver's torque at the predicted lock-up speed, so the
+            # engine torque at lock-up is the driver's (no torque step for ENGAGED to hand over)
+            w_lock = omega_c_ref + max(plan.duration - tp, 0.0) * clutch_accel_ff(plan, tp)
+            te_drv = pedal_torque(en, m.pedal, max(w_lock, en.omega_idle))
+            plan = plan._replace(tc_end=clamp(lockup_torque(te_drv, plan.J, md.J_e, plan.load, plan.a_end), 0.0,
+                                              cl.torque_ref_max))
         tc_ff = clutch_torque_ff(plan, tp)
         a_ff = clutch_accel_ff(plan, tp)
         # filtered clutch speed, lead-compensated for the filter lag with the model's slope
@@ -232,8 +253,16 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Comman
         gear_request = g_new
     elif phase == Phase.ENGAGED:
         x_ref = ramp_toward(x_ref, kiss.estimate - cl.engaged_travel, pr.close_rate, dt)
-        te_ref = ramp_toward(te_ref, pedal_torque(en, m.pedal, m.omega_e),
-                             per_gear(en.engaged_torque_rate, m.gear), dt)
+        if entered:
+            # no-lurch (eq. 21) at the torque level: just before lock-up the clutch side is driven by T_c; with
+            # the engine's inertia coupled to it, the same clutch torque needs J_e*|domega_sl/dt| more engine
+            # torque, so the request steps by that much (through the rate limit and the engine's own lag)
+            te_lock = s.te_ref + (md.J_e * cal.references.a_end if s.ph.phase == Phase.SLIPPING_CLOSING else 0.0)
+        # hand the engine torque over from its lock-up value to the pedal map along a smoothstep (no torque
+        # step to excite the driveline shuffle), then follow the pedal map rate-limited
+        w = smoothstep((t - ph.t_entry) / en.handover_time)
+        te_target = te_lock + w * (pedal_torque(en, m.pedal, m.omega_e) - te_lock)
+        te_ref = ramp_toward(te_ref, te_target, per_gear(en.engaged_torque_rate, m.gear), dt)
         omega_e_ref, d_omega_e_ref = m.omega_e, 0.0
         gear_request = m.gear
     elif phase == Phase.SLIPPING_OPENING:
@@ -301,7 +330,7 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Comman
     cur, i_pos, sat = position_loop(cal.position_loop, i_pos, x_ref, (x_ref - s.x_ref) / dt, m.x_c, dt)
     sat_time = s.sat_time + dt if sat and phase != Phase.ENGAGED else 0.0
 
-    faults = ph.timeout
+    faults = ph.timeout | rx_faults
     if m.omega_e < en.omega_min:
         faults |= Fault.STALL_RISK
     if sat_time >= cal.position_loop.saturation_time:
@@ -311,7 +340,7 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements) -> tuple[EcuState, Comman
 
     new = EcuState(k, ph, est, kiss, shift, i_engine, c3, i_torque, tc_ref_f, i_pos, i_sync, x_ref, te_ref,
                    omega_e_ref, d_omega_e_ref, omega_c_ref, omega_c_f, tc_ref, ts, plan, sync_dir, sat_time, tc_hat,
-                   gear_request)
+                   gear_request, te_lock)
     cmd = Commands(cur, te_ref, ts, gear_request)
     status = EcuStatus(phase, g_new, tc_hat, kiss.estimate, faults)
     return new, cmd, status
@@ -348,10 +377,11 @@ class Ecu:
     def state(self) -> EcuState | None:
         return self._s
 
-    def step(self, m: Measurements) -> tuple[Commands, EcuStatus]:
+    def step(self, m: Measurements, rx_faults: Fault = Fault.NONE) -> tuple[Commands, EcuStatus]:
+        """One 1 ms cycle on ``m``; ``rx_faults`` from the node's receive supervision (stale inputs)."""
         if self._s is None:
             self._s = ecu_init(self.calibration, m)
-        self._s, cmd, status = ecu_step(self._d, self._s, m)
+        self._s, cmd, status = ecu_step(self._d, self._s, m, rx_faults)
         self._status = status
         return cmd, status
 

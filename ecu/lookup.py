@@ -30,3 +30,12 @@ def ramp_toward(value: float, target: float, rate: float, dt: float) -> float:
     if target < value - step:
         return value - step
     return target
+
+
+def smoothstep(s: float) -> float:
+    """3s^2 - 2s^3 on [0, 1] (0 before, 1 after): a blend with zero slope at both ends."""
+    if s <= 0.0:
+        return 0.0
+    if s >= 1.0:
+        return 1.0
+    return s * s * (3.0 - 2.0 * s)

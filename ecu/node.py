@@ -11,11 +11,9 @@ Two timing modes (the lockstep protocol is described in ``hilbus.lockstep``):
 
 from __future__ import annotations
 
-import inspect
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 from hilbus import mapping
@@ -28,14 +26,6 @@ from hilbus.supervision import RxSupervisor
 
 WAIT_REPORT_S = 2.0  #: report a missing peer after this long without frames [s]
 POLL_S = 0.05  #: lockstep receive poll, so a stop request is seen quickly [s]
-
-
-def _accepts_rx_faults(ecu: Any) -> bool:
-    """Does ``ecu.step`` take the receive faults (``rx_faults=``) so it can run its safe behaviour?"""
-    try:
-        return "rx_faults" in inspect.signature(ecu.step).parameters
-    except (TypeError, ValueError):
-        return False
 
 
 class EcuNode:
@@ -52,7 +42,6 @@ class EcuNode:
         self.tx_schedule = Schedule.from_specs(codec.tx)
         self.rx_schedule = Schedule.from_specs(codec.rx)
         self.supervisor = RxSupervisor(codec, start=0.0)
-        self._rx_faults_arg = _accepts_rx_faults(ecu)
         self.cycle_costs_s: list[float] = []  #: per computed cycle: control + encode + send [s]
 
     # -- the control step, the same in both modes -----------------------------------------------
@@ -65,12 +54,7 @@ class EcuNode:
         """One controller cycle on the latest valid inputs; returns message -> signals to send."""
         m = mapping.signals_to_measurements(self.supervisor.latest)
         faults = self.rx_faults(now_s)
-        if self._rx_faults_arg:
-            commands, status = self.ecu.step(m, rx_faults=faults)
-        else:  # controller without a receive-fault input: at least report the fault on the bus
-            commands, status = self.ecu.step(m)
-            if faults:
-                status = replace(status, faults=status.faults | faults)
+        commands, status = self.ecu.step(m, rx_faults=faults)
         return {**mapping.commands_to_signals(commands), **mapping.status_to_signals(status)}
 
     def _peer_hint(self, mode: str) -> str:

@@ -12,12 +12,17 @@ At the start of slipping-closing an engagement is planned over a design time T:
   no-kill floor (eq. 20).
 Upshift: the torque target is the driver's demand, made consistent with the engaged model (7) so that
 neither the engine torque nor the vehicle acceleration jumps at lock-up. Launch (gear 1 from rest): the
-torque target brings the car to a pedal-dependent lock-up speed at the design time (bounds E_d).
+torque target brings the car to a pedal-dependent lock-up speed at the design time (bounds E_d), and over
+the last part of the engagement the torque blends to the value at which the engine torque at lock-up is the
+driver's torque (:func:`lockup_torque`), so the engaged phase has (almost) nothing left to hand over.
 """
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
+
+from ecu.lookup import smoothstep
 
 
 class EngagementPlan(NamedTuple):
@@ -31,20 +36,31 @@ class EngagementPlan(NamedTuple):
     ramp_time: float     #: s
     load: float          #: N*m, nominal road load at the clutch
     J: float             #: kg*m^2, clutch-side inertia of the gear
+    tc_end: float = math.nan  #: N*m, feedforward at T (launch: consistent with the driver's torque); nan = tc_target
+    blend_time: float = 0.0   #: s, the feedforward blends from tc_target to tc_end over the last blend_time before T
+    omega_c0: float = math.nan  #: rad/s, clutch speed at the start (launch re-planning)
+    blend_margin: float = 0.0   #: s, the blend to tc_end is complete this long before T
+
+    @property
+    def is_launch(self) -> bool:
+        """Planned as a launch (lock-up speed target and a blend to the lock-up torque)."""
+        return not math.isnan(self.tc_end)
 
 
-def _smoothstep(s: float) -> float:
-    if s <= 0.0:
-        return 0.0
-    if s >= 1.0:
-        return 1.0
-    return s * s * (3.0 - 2.0 * s)
+def lockup_torque(driver_torque: float, J: float, J_e: float, load: float, a_end: float) -> float:
+    """Clutch torque (N*m) at which the engine torque at lock-up equals driver_torque.
+
+    Just before lock-up T_e = T_c + J_e*(domega_c - a_end) with J*domega_c = T_c - load (models 8-10), so
+    T_c = (J*T_e + J_e*load + J_e*J*a_end)/(J + J_e); the engaged phase then starts at the driver's torque.
+    """
+    return (J * driver_torque + J_e * load + J_e * J * a_end) / (J + J_e)
 
 
 def plan_engagement(omega_e: float, d_omega_e: float, omega_c: float, tc_start: float, duration: float,
                     ramp_time: float, J: float, J_e: float, load: float, a_end: float, omega_floor: float,
                     driver_torque: float, lock_speed: float | None = None, tc_max: float = 1e9,
-                    ramp_rate: float = 0.0, ramp_margin: float = 0.0) -> EngagementPlan:
+                    ramp_rate: float = 0.0, ramp_margin: float = 0.0, blend_time: float = 0.0,
+                    blend_margin: float = 0.0) -> EngagementPlan:
     """Plan one engagement over the design time `duration`.
 
     Upshift: the torque target is the driver's torque (N*m at the engine) made consistent with the
@@ -53,14 +69,19 @@ def plan_engagement(omega_e: float, d_omega_e: float, omega_c: float, tc_start: 
     ramp_time and is no steeper than ramp_rate (N*m/s); the design time is stretched so that at least
     ramp_margin of it is left after the ramp.
     Launch (lock_speed given): the torque target brings the car to lock_speed at the design time,
-    which bounds the launch's E_d (about J*lock_speed*slip/2).
+    which bounds the launch's E_d (about J*lock_speed*slip/2); over blend_time, ending blend_margin before T,
+    the torque blends to tc_end = lockup_torque(driver_torque) (the caller may update tc_end as the driver's
+    torque moves), so it is steady again at lock-up (the engine tracks a steady clutch acceleration there).
     """
     ramp_time = min(ramp_time, 0.9 * duration)
+    tc_end = math.nan
     if lock_speed is not None:
-        # smoothstep ramp: int_0^T T_ff dt = tc_start*T + (target - tc_start)*(T - ramp/2)
-        tc_target = tc_start + (J * (lock_speed - omega_c) + load * duration - tc_start * duration) / (
-            duration - 0.5 * ramp_time)
+        blend_time = min(blend_time, max(duration - ramp_time - blend_margin, 0.0))
+        tc_end = min(max(lockup_torque(driver_torque, J, J_e, load, a_end), 0.0), tc_max)
+        tc_target = _launch_target(tc_start, omega_c, lock_speed, duration, ramp_time, blend_time, blend_margin,
+                                   tc_end, J, load)
     else:
+        blend_time = blend_margin = 0.0
         tc_target = driver_torque - J_e * (driver_torque - load) / (J + J_e)
     tc_target = min(max(tc_target, 0.25 * abs(load) + 5.0), tc_max)
     if lock_speed is None and ramp_rate > 0.0:
@@ -70,12 +91,42 @@ def plan_engagement(omega_e: float, d_omega_e: float, omega_c: float, tc_start: 
     dslip0 = d_omega_e - (tc_start - load) / J
     if slip0 > 0.0:  # keep the curve from undershooting zero before T
         dslip0 = min(max(dslip0, -1.5 * slip0 / duration), 0.0)
-    return EngagementPlan(duration, slip0, dslip0, a_end, omega_floor, tc_start, tc_target, ramp_time, load, J)
+    return EngagementPlan(duration, slip0, dslip0, a_end, omega_floor, tc_start, tc_target, ramp_time, load, J,
+                          tc_end, blend_time, omega_c, blend_margin)
+
+
+def _launch_target(tc_start: float, omega_c0: float, lock_speed: float, T: float, ramp: float, blend: float,
+                   margin: float, tc_end: float, J: float, load: float) -> float:
+    """Plateau torque (N*m) that brings the nominal clutch side (9)-(10) from omega_c0 to lock_speed at T.
+
+    With smoothstep ramps: int_0^T T_ff dt = tc_start*T + (target - tc_start)*(T - ramp/2)
+    + (tc_end - target)*(blend/2 + margin).
+    """
+    tail = 0.5 * blend + margin if blend > 0.0 else 0.0
+    return (J * (lock_speed - omega_c0) + load * T - tc_start * T + tc_start * (T - 0.5 * ramp)
+            - tail * tc_end) / (T - 0.5 * ramp - tail)
+
+
+def replan_launch(p: EngagementPlan, duration: float, lock_speed: float, tc_max: float = 1e9) -> EngagementPlan:
+    """The same launch with a new design time and lock-up speed (the pedal moved while the torque was rising).
+
+    Start values (slip, slip slope, torque, clutch speed) are kept; the plateau torque is solved again so the
+    nominal clutch speed still reaches lock_speed at the new design time.
+    """
+    blend = min(p.blend_time, max(duration - p.ramp_time - p.blend_margin, 0.0))
+    tc_target = _launch_target(p.tc_start, p.omega_c0, lock_speed, duration, p.ramp_time, blend, p.blend_margin,
+                               p.tc_end, p.J, p.load)
+    tc_target = min(max(tc_target, 0.25 * abs(p.load) + 5.0), tc_max)
+    return p._replace(duration=duration, tc_target=tc_target, blend_time=blend)
 
 
 def clutch_torque_ff(p: EngagementPlan, t: float) -> float:
     """Clutch-torque feedforward at time t since the start of slipping-closing (N*m)."""
-    return p.tc_start + (p.tc_target - p.tc_start) * _smoothstep(t / p.ramp_time)
+    tc = p.tc_start + (p.tc_target - p.tc_start) * smoothstep(t / p.ramp_time)
+    if p.blend_time > 0.0 and not math.isnan(p.tc_end):
+        t0 = p.duration - p.blend_margin - p.blend_time
+        tc += (p.tc_end - p.tc_target) * smoothstep((t - t0) / p.blend_time)
+    return tc
 
 
 def clutch_accel_ff(p: EngagementPlan, t: float) -> float:

@@ -7,8 +7,12 @@ Per shift (N-1 launch, then each upshift):
   after the pedal press) at which the true |T_c| exceeds ``torque_threshold`` (s);
 - ``dt_shift`` = t_lockup - t_request (driver's shift request; launch: pedal press) (s);
 - ``slip_accel_lockup`` = |d omega_sl/dt| just before lock-up, from the LOCKUP event (model derivative);
-- ``omega_e_min`` over [t_request, t_lockup + window]; ``jerk_peak`` = max |d a_vehicle/dt| over
-  (t_lockup, t_lockup + window] (m/s^3); ``stall`` = a STALL event happened during the shift.
+- ``omega_e_min`` over [t_request, t_lockup + window]; ``stall`` = a STALL event happened during the shift;
+- ``jerk_peak`` = max |d a_vehicle/dt| over (t_lockup, min(t_lockup + window, next shift request)] (m/s^3),
+  unfiltered: a_vehicle is the plant's true r_w*d(omega_w)/dt (the model's derivative at each 1 ms sample,
+  tyre without slip), differenced between consecutive samples. The 1 s window covers two to three periods of
+  the 1st-gear shuffle, so it sees the lock-up itself, the driveline oscillation it excites and the ECU's
+  engine-torque hand-over after it; nothing is smoothed away.
 Nothing here reads the ECU.
 """
 

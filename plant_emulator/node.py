@@ -12,7 +12,6 @@ Two timing modes (the lockstep protocol is described in ``hilbus.lockstep``):
 
 from __future__ import annotations
 
-import copy
 import csv
 import threading
 import time
@@ -87,12 +86,11 @@ class TruthRecorder:
 
 
 def warm_up(plant: Any) -> None:
-    """Step a copy of the plant once, so a JIT compilation happens before the run loop and not while the
-    peer is waiting."""
-    copy.deepcopy(plant).step(
-        Commands(solenoid_current=0.0, engine_torque_request=0.0, synchro_torque=0.0, gear_request=0),
-        dt=BASE_PERIOD_S,
-    )
+    """Compile the plant's JIT kernel before the run loop, not while the peer waits: a plant that offers
+    ``warm_up`` (the real one steps a throwaway twin) does it; a stand-in needs nothing."""
+    warm = getattr(plant, "warm_up", None)
+    if warm is not None:
+        warm()
 
 
 class PlantNode:

@@ -161,6 +161,11 @@ class Plant:
             self.events.append(PlantEvent(t, "SHIFT_REQUEST", {
                 "direction": rule.direction, "from_gear": rule.from_gear, "omega_e": float(self.x[0])}))
 
+    def warm_up(self) -> None:
+        """Compile the Numba kernel now by stepping a throwaway twin of this plant (this plant is untouched)."""
+        Plant(self.params, self.wear, self.scenario).step(
+            Commands(solenoid_current=0.0, engine_torque_request=0.0, synchro_torque=0.0, gear_request=0))
+
     def _substeps(self, dt: float) -> int:
         if not dt > 0.0:
             raise ValueError(f"plant step dt={dt} s must be positive")

@@ -57,3 +57,10 @@ def test_nominal_offset_shifts_curve_and_kiss():
     off = cal.with_nominal_offset(0.002)
     assert off.clutch.kiss_initial == pytest.approx(cal.clutch.kiss_initial + 0.002)
     assert nominal_torque(off.clutch, 0.013, 0.0) == pytest.approx(nominal_torque(cal.clutch, 0.011, 0.0))
+
+
+def test_zero_handover_time_is_rejected():
+    raw = _raw()
+    raw["engine"]["handover_time"] = 0.0
+    with pytest.raises(CalibrationError, match="handover_time"):
+        calibration_from_dict(raw)

@@ -51,6 +51,13 @@ def test_default_drive_beats_table_I(default_run):
     assert not any(e.kind == "STALL" for e in default_run.events)
 
 
+def test_lockup_is_smooth_for_the_occupants(default_run):
+    # peak |da/dt| of the true vehicle acceleration in the second after lock-up: well inside the ~10 m/s^3
+    # comfort limit, for the launch as for the upshifts (the engine torque is handed over, not stepped)
+    for r in default_run.kpis:
+        assert 0.0 < r.jerk_peak < 2.5, r.name
+
+
 def test_engagement_energy_matches_the_plants_energy_integral(default_run):
     # independent check of E_d: the lock-up must happen at the plant's LOCKUP event time
     lockups = [e.t for e in default_run.events if e.kind == "LOCKUP"]
@@ -77,8 +84,9 @@ def test_kiss_point_converges_from_a_2mm_wrong_start(clutch, start_mm):
 
 @pytest.mark.parametrize("clutch, offset_mm", [("medium", 0.0), ("high", 0.0), ("new", 2.0), ("new", -2.0)])
 def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, offset_mm):
-    """Same calibration, not retuned: all shifts complete, no stall, and E_d, engagement time and lock-up
-    slip acceleration within 25 % of the new clutch's (the latter still under half the paper's)."""
+    """Same calibration, not retuned: all shifts complete, no stall, and E_d, engagement time, lock-up
+    slip acceleration (still under half the paper's) and peak jerk after lock-up within 25 % of the new
+    clutch's."""
     res = run_closed_loop("default", clutch, nominal_offset_mm=offset_mm)
     base = _by_name(default_run)
     rows = _by_name(res)
@@ -90,6 +98,7 @@ def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, 
         assert abs(r.dt_engagement - b.dt_engagement) <= 0.25 * b.dt_engagement, name
         assert abs(r.slip_accel_lockup - b.slip_accel_lockup) <= 0.25 * b.slip_accel_lockup, name
         assert r.slip_accel_lockup <= 0.5 * PAPER_TABLE_I[name][2], name
+        assert abs(r.jerk_peak - b.jerk_peak) <= 0.25 * b.jerk_peak, name
     assert not any(e.kind == "STALL" for e in res.events)
 
 
@@ -100,3 +109,20 @@ def test_other_pedal_positions_complete_without_stall(scenario):
     for r in res.kpis:
         assert r.complete and not r.stall and math.isfinite(r.E_d), r.name
     assert res.faults == 0
+
+
+def test_one_downshift_completes_in_figure_5_order():
+    res = run_closed_loop("downshift", "new")
+    rows = _by_name(res)
+    assert list(rows) == ["N-1", "1-2", "2-3", "3-2"]
+    down = rows["3-2"]
+    assert down.complete and not down.stall and down.to_gear == 2
+    assert down.t_request < down.t_gear_in <= down.t_torque < down.t_lockup
+    assert down.E_d > 0.0 and down.omega_e_min > 150.0
+    assert not any(e.kind == "STALL" for e in res.events) and res.faults == 0
+    seq = [Phase(p) for t, p in res.phases if t >= down.t_request - 0.01]
+    assert seq == [Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING,
+                   Phase.ENGAGED]
+    # a downshift: the new gear's synchronous speed is above the old one, so the clutch side was sped up
+    gear_in = [e for e in res.events if e.kind == "GEAR_IN" and e.t >= down.t_request]
+    assert gear_in and gear_in[0].detail.get("gear") == 2

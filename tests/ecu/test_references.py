@@ -2,7 +2,15 @@
 
 import pytest
 
-from ecu.references import clutch_accel_ff, clutch_torque_ff, engine_speed_ref, plan_engagement, slip_ref
+from ecu.references import (
+    clutch_accel_ff,
+    clutch_torque_ff,
+    engine_speed_ref,
+    lockup_torque,
+    plan_engagement,
+    replan_launch,
+    slip_ref,
+)
 
 J, J_E, LOAD, A_END, FLOOR = 4.539, 0.2, 12.0, 8.0, 90.0
 
@@ -79,3 +87,36 @@ def test_steep_torque_ramps_are_stretched():
                            ramp_rate=700.0, ramp_margin=0.12)
     assert plan.ramp_time == pytest.approx(plan.tc_target / 700.0)
     assert plan.duration == pytest.approx(plan.ramp_time + 0.12)
+
+
+def _blended_launch(pedal_torque=70.0):
+    return plan_engagement(84.0, 0.0, 0.0, 4.0, 1.4, 0.2, 0.812, J_E, 4.0, A_END, 80.0, driver_torque=pedal_torque,
+                           lock_speed=125.0, blend_time=0.5, blend_margin=0.15)
+
+
+def test_lockup_torque_gives_the_driver_torque_at_lock_up():
+    # independent two-inertia check just before lock-up: J domega_c = T_c - load, domega_e = domega_c - a_end,
+    # T_e = T_c + J_e domega_e must be the driver's torque
+    J1, load, te = 0.812, 4.0, 70.0
+    tc = lockup_torque(te, J1, J_E, load, A_END)
+    d_c = (tc - load) / J1
+    assert tc + J_E * (d_c - A_END) == pytest.approx(te)
+
+
+def test_blended_launch_still_reaches_the_lock_speed_and_ends_steady_at_the_lockup_torque():
+    plan = _blended_launch()
+    T = plan.duration
+    assert _clutch_ref(plan, T) == pytest.approx(125.0, abs=0.1)
+    assert plan.tc_end == pytest.approx(lockup_torque(70.0, 0.812, J_E, 4.0, A_END))
+    # the blend is complete blend_margin before T: steady torque (and clutch acceleration) at lock-up
+    for t in (T - 0.15, T - 0.05, T):
+        assert clutch_torque_ff(plan, t) == pytest.approx(plan.tc_end)
+    assert plan.tc_target > plan.tc_end   # the plateau carries the speed the lower end torque does not
+
+
+def test_replanned_launch_reaches_the_new_lock_speed_at_the_new_time():
+    plan = replan_launch(_blended_launch(), 1.2, 140.0)
+    assert plan.duration == pytest.approx(1.2)
+    assert _clutch_ref(plan, 1.2) == pytest.approx(140.0, abs=0.1)
+    sl, dsl = slip_ref(plan, 1.2)
+    assert abs(sl) < 1e-9 and dsl == pytest.approx(-A_END)

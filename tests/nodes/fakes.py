@@ -52,7 +52,7 @@ class FakeEcu:
         self.steps = 0
         self.inputs: list[Measurements] = []
 
-    def step(self, m: Measurements) -> tuple[Commands, EcuStatus]:
+    def step(self, m: Measurements, rx_faults: Fault = Fault.NONE) -> tuple[Commands, EcuStatus]:
         self.steps += 1
         self.inputs.append(m)
         torque = 150.0 + 100.0 * m.pedal - 0.5 * (m.omega_e - 200.0)
@@ -62,5 +62,5 @@ class FakeEcu:
             synchro_torque=0.0,
             gear_request=m.gear,
         )
-        status = EcuStatus(Phase.ENGAGED, m.gear, m.engine_torque, 0.012, Fault.NONE)
+        status = EcuStatus(Phase.ENGAGED, m.gear, m.engine_torque, 0.012, rx_faults)  # reports what it is told
         return commands, status
