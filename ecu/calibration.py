@@ -24,6 +24,7 @@ class CalibrationError(ValueError):
 @dataclass(frozen=True, slots=True)
 class Cycle:
     dt: float  #: s, base cycle
+    slow_every: int  #: base cycles per slow task: gear/synchro/driver inputs sampled, gearbox command computed
 
 
 @dataclass(frozen=True, slots=True)

@@ -102,6 +102,8 @@ class EcuState(NamedTuple):
     t_c_hat: float           #: N*m
     gear_request: int
     te_lock: float = 0.0     #: N*m, engine torque request at lock-up (start of the ENGAGED hand-over)
+    slow_in: tuple = ()      #: (gear, synchro, pedal, shift_request) sampled by the last slow task
+    slow_out: tuple = (0.0, 1)  #: (synchronizer torque N*m, gear request) issued by the last slow task
 
 
 def _omega_sync(cal: Calibration, omega_w: float, gear: int) -> float:
@@ -153,6 +155,12 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements,
     cal = d.cal
     dt = cal.cycle.dt
     md, en, cl, pr = cal.model, cal.engine, cal.clutch, cal.phases
+    # slow task (10 ms): the 10 ms signals are sampled here and held in between, as the bus delivers them
+    slow_tick = s.k % cal.cycle.slow_every == 0
+    slow_in = (m.gear, m.synchro, m.pedal, m.shift_request)
+    if not slow_tick and slow_in != s.slow_in:
+        slow_in = s.slow_in
+        m = Measurements(m.omega_e, m.omega_c, m.omega_w, m.x_c, m.p_a, m.engine_torque, *slow_in)
     k = s.k + 1
     t = k * dt
 
@@ -338,10 +346,11 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements,
     if not (math.isfinite(m.omega_e) and math.isfinite(m.omega_c) and math.isfinite(m.x_c)) or m.x_c < -0.01:
         faults |= Fault.SENSOR_RANGE
 
+    slow_out = (ts, gear_request) if slow_tick else s.slow_out
     new = EcuState(k, ph, est, kiss, shift, i_engine, c3, i_torque, tc_ref_f, i_pos, i_sync, x_ref, te_ref,
                    omega_e_ref, d_omega_e_ref, omega_c_ref, omega_c_f, tc_ref, ts, plan, sync_dir, sat_time, tc_hat,
-                   gear_request, te_lock)
-    cmd = Commands(cur, te_ref, ts, gear_request)
+                   gear_request, te_lock, slow_in, slow_out)
+    cmd = Commands(cur, te_ref, slow_out[0], slow_out[1])
     status = EcuStatus(phase, g_new, tc_hat, kiss.estimate, faults)
     return new, cmd, status
 

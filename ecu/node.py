@@ -4,7 +4,9 @@ Two timing modes (the lockstep protocol is described in ``hilbus.lockstep``):
 - ``realtime``: own 1 ms cycle on the monotonic clock with absolute deadlines; each message at its DBC
   cycle time; latest valid values (one-cycle transport delay). The node-level policy: a plant message
   past its receive deadline (``RxSupervisor``, 3 x cycle) sets ``Fault.RX_TIMEOUT`` and the controller
-  runs its safe behaviour.
+  runs its safe behaviour. Frames of the plant's measurement messages rejected for CRC or length
+  set ``Fault.E2E_ERROR``, debounced (``E2E_SET_REJECTS`` within ``E2E_WINDOW_CYCLES`` computed cycles;
+  cleared after that many clean cycles); it is reported in ECU_Status.
 - ``lockstep``: on ``HIL_Step(k)`` compute exactly once on step k's inputs, send the frames due at k,
   then ``HIL_StepAck(k)``; a repeated ``HIL_Step(k)`` is answered by resending the stored step-k frames.
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -26,6 +29,10 @@ from hilbus.supervision import RxSupervisor
 
 WAIT_REPORT_S = 2.0  #: report a missing peer after this long without frames [s]
 POLL_S = 0.05  #: lockstep receive poll, so a stop request is seen quickly [s]
+E2E_SET_REJECTS = 3  #: Fault.E2E_ERROR is set at this many rejected plant measurement frames ...
+E2E_WINDOW_CYCLES = 10  #: ... within this many computed cycles, and cleared after as many clean cycles
+#: Reject reasons that count: a lockstep resend repeats its frame's counter (an expected counter_repeat).
+E2E_REASONS = ("crc", "length")
 
 
 class EcuNode:
@@ -43,12 +50,26 @@ class EcuNode:
         self.rx_schedule = Schedule.from_specs(codec.rx)
         self.supervisor = RxSupervisor(codec, start=0.0)
         self.cycle_costs_s: list[float] = []  #: per computed cycle: control + encode + send [s]
+        #: running total of counted rejects at each of the last E2E_WINDOW_CYCLES computed cycles
+        self._e2e_totals: deque[int] = deque([0] * E2E_WINDOW_CYCLES, maxlen=E2E_WINDOW_CYCLES)
+        self._e2e_error = False
 
     # -- the control step, the same in both modes -----------------------------------------------
     def rx_faults(self, now_s: float) -> Fault:
-        """Node-level receive policy: any plant message past its deadline -> Fault.RX_TIMEOUT."""
+        """Node-level receive policy, once per computed cycle: any plant message past its deadline ->
+        Fault.RX_TIMEOUT; debounced CRC/length rejects of the plant's messages -> Fault.E2E_ERROR."""
         late = [n for n in self.supervisor.timed_out(now_s) if n in mapping.MEASUREMENT_MESSAGES]
-        return Fault.RX_TIMEOUT if late else Fault.NONE
+        counts = self.supervisor.counts
+        total = sum(
+            counts[n].rejected[r] for n in mapping.MEASUREMENT_MESSAGES if n in counts for r in E2E_REASONS
+        )
+        recent = total - self._e2e_totals[0]  # rejects within the last E2E_WINDOW_CYCLES cycles
+        self._e2e_totals.append(total)
+        if recent >= E2E_SET_REJECTS:
+            self._e2e_error = True
+        elif recent == 0:
+            self._e2e_error = False
+        return (Fault.RX_TIMEOUT if late else Fault.NONE) | (Fault.E2E_ERROR if self._e2e_error else Fault.NONE)
 
     def compute(self, now_s: float) -> dict[str, dict[str, Any]]:
         """One controller cycle on the latest valid inputs; returns message -> signals to send."""

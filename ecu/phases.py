@@ -33,7 +33,7 @@ class PhaseInputs(NamedTuple):
     t_c_hat: float       #: N*m, estimated clutch torque (eq. 24)
     kiss: float          #: m, kiss-point estimate
     torque_started: bool  #: the clutch started to transmit torque (estimator / kiss learning)
-    rx_faults: Fault = Fault.NONE  #: receive faults reported by the node (plant messages past their deadline)
+    rx_faults: Fault = Fault.NONE  #: receive faults from the node; RX_TIMEOUT (stale inputs) -> FAULT, E2E_ERROR reported only
 
 
 def phase_init(gear_at_rest: int = 1) -> PhaseState:
@@ -60,7 +60,7 @@ def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration)
         s = s._replace(shift_armed=True)
     ph = s.phase
     slip = m.omega_e - m.omega_c
-    if u.rx_faults and ph != Phase.FAULT:
+    if u.rx_faults & Fault.RX_TIMEOUT and ph != Phase.FAULT:
         return _enter(s, Phase.FAULT, t)   # inputs stale: safe state until they are valid again
     limit = _timeout(cal, ph)
     if limit > 0.0 and t - s.t_entry > limit:
@@ -105,6 +105,6 @@ def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration)
             return _enter(s, Phase.GO_TO_SLIPPING, t, launch=False)
         return s
     # FAULT: leave once the inputs are valid, the clutch is open and the driver has lifted off
-    if not u.rx_faults and m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
+    if not u.rx_faults & Fault.RX_TIMEOUT and m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
         return _enter(s, Phase.STANDBY, t, target_gear=1, launch=True)
     return s

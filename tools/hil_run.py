@@ -119,6 +119,8 @@ def _check_inputs(args: argparse.Namespace) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # Ctrl-C must stop the run cleanly even when started from a shell that ignores SIGINT (background jobs)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     args = _parser().parse_args(argv)
     problem = _check_inputs(args)
     if problem:

@@ -21,7 +21,12 @@ from plant_emulator import Plant
 from plant_emulator.node import shift_kpis
 
 pytestmark = pytest.mark.slow
-KPI_FIELDS = ("E_d", "dt_engagement", "dt_shift", "omega_e_min")
+KPI_FIELDS = ("E_d", "dt_engagement", "dt_shift", "omega_e_min")   #: energies and times: the issue's 2 % budget
+#: instantaneous figures at and after lock-up: d(omega_sl)/dt at t-bar reacts to a fraction of a N*m of
+#: clutch torque (J_e = 0.2 kg m^2: 0.2 N*m -> 1 rad/s^2), so the DBC's 0.125 rpm speed resolution, seen
+#: through the estimator's derivative (eq. 24), moves it by a few percent; measured and bounded apart
+INSTANT_FIELDS = ("slip_accel_lockup", "jerk_peak")
+INSTANT_BUDGET = 0.10
 
 
 @pytest.fixture(scope="module")
@@ -75,13 +80,24 @@ def test_quantization_alone_costs_well_under_the_budget(plain):
                 assert _rel(a, b) <= 0.02, f"{p.name} {field}: {a} vs {b}"
 
 
-def test_bus_kpis_within_2_percent_of_the_in_process_runner(bus_run, plain):
-    _, kpis = bus_run
-    worst = []
-    for s, p in zip(kpis, plain.kpis):
-        for field in KPI_FIELDS:
+def _worst(kpis, ref, fields):
+    out = []
+    for s, p in zip(kpis, ref):
+        for field in fields:
             a, b = getattr(s, field), getattr(p, field)
             if math.isfinite(b) and abs(b) > 1.0 if field == "E_d" else math.isfinite(b):
-                worst.append((_rel(a, b), f"{p.name} {field}: bus {a:.4g} vs in-process {b:.4g}"))
-    worst.sort(reverse=True)
+                out.append((_rel(a, b), f"{p.name} {field}: bus {a:.4g} vs in-process {b:.4g}"))
+    return sorted(out, reverse=True)
+
+
+def test_bus_kpis_within_2_percent_of_the_in_process_runner(bus_run, plain):
+    _, kpis = bus_run
+    worst = _worst(kpis, plain.kpis, KPI_FIELDS)
     assert worst[0][0] <= 0.02, "; ".join(w for _, w in worst[:4])
+
+
+def test_bus_cost_on_the_lockup_figures_is_bounded(bus_run, plain):
+    _, kpis = bus_run
+    worst = _worst(kpis, plain.kpis, INSTANT_FIELDS)
+    print("bus cost on |dw_sl(t-)| and jerk:", "; ".join(f"{r:.1%} {w}" for r, w in worst[:3]))
+    assert worst[0][0] <= INSTANT_BUDGET, "; ".join(w for _, w in worst[:4])
