@@ -6,6 +6,7 @@ KPIs come from the plant's true states (plant_emulator.kpi); the ECU sees only M
 import itertools
 import math
 
+import numpy as np
 import pytest
 
 from hilbus.signals import Phase
@@ -17,7 +18,7 @@ SHIFTS = ["N-1", "1-2", "2-3", "3-4", "4-5"]
 
 @pytest.fixture(scope="module")
 def default_run():
-    return run_closed_loop("default", "new")
+    return run_closed_loop("default", "new", trace=True)
 
 
 def _by_name(res):
@@ -59,12 +60,22 @@ def test_lockup_is_smooth_for_the_occupants(default_run):
 
 
 def test_engagement_energy_matches_the_plants_energy_integral(default_run):
-    # independent check of E_d: the lock-up must happen at the plant's LOCKUP event time
+    """E_d (eq. 22) against an independent quadrature: the trapezoid rule over the 1 ms samples of the true
+    omega_sl * T_c, from the last sample at or before the window start (new gear in; launch: pedal press) to
+    the first at or after lock-up (the plant's LOCKUP event). Within 1 %: sampling the smooth slipping
+    integrand at 1 ms against the plant's 200 us RK4 integral costs far less than that."""
     lockups = [e.t for e in default_run.events if e.kind == "LOCKUP"]
+    t = np.array([row["true_t"] for row in default_run.trace])
+    power = np.array([row["true_omega_sl"] * row["true_T_c"] for row in default_run.trace])
+    assert [r.name for r in default_run.kpis] == SHIFTS
     for r in default_run.kpis:
-        assert any(abs(r.t_lockup - t) < 1e-9 for t in lockups)
-        assert r.t_request <= r.t_gear_in <= r.t_torque < r.t_lockup
-        assert r.E_d > 0.0
+        assert any(abs(r.t_lockup - tl) < 1e-9 for tl in lockups), r.name
+        assert r.t_request <= r.t_gear_in <= r.t_torque < r.t_lockup, r.name
+        i0 = max(int(np.searchsorted(t, r.t_gear_in + 1e-9, side="right")) - 1, 0)
+        i1 = int(np.searchsorted(t, r.t_lockup - 1e-9, side="left"))
+        e_trap = float(np.trapezoid(power[i0:i1 + 1], t[i0:i1 + 1]))
+        assert e_trap > 0.0, r.name
+        assert r.E_d == pytest.approx(e_trap, rel=0.01), r.name
 
 
 def test_kiss_point_estimate_tracks_the_true_kiss_point(default_run):
@@ -72,14 +83,20 @@ def test_kiss_point_estimate_tracks_the_true_kiss_point(default_run):
     assert abs(default_run.kiss[-1][1] - default_run.true_kiss) < 0.3e-3
 
 
-@pytest.mark.parametrize("clutch, start_mm", [("new", 18.0), ("medium", 16.0)])
+@pytest.mark.parametrize("clutch, start_mm", [("new", 18.0), ("medium", 16.0), ("new", 14.0)])
 def test_kiss_point_converges_from_a_2mm_wrong_start(clutch, start_mm):
+    """2 mm too open (18 mm on the new clutch, 16 mm on the medium) or 2 mm too closed, the dangerous side
+    (14 mm on the new clutch, true 16 mm: the bearing is sent past the kiss point into torque): within five
+    engagements the estimate is within 0.3 mm of the true kiss point and stays there; no stall, every shift
+    completes."""
     res = run_closed_loop("default", clutch, kiss_initial_mm=start_mm)
     assert abs(start_mm * 1e-3 - res.true_kiss) == pytest.approx(2e-3)
     estimates = [e for _, e, _ in res.kiss]
     assert len(estimates) >= 5
-    assert abs(estimates[4] - res.true_kiss) < 0.3e-3
+    assert all(abs(e - res.true_kiss) < 0.3e-3 for e in estimates[4:]), [round(e * 1e3, 3) for e in estimates]
+    assert [r.name for r in res.kpis] == SHIFTS
     assert all(r.complete and not r.stall for r in res.kpis)
+    assert not any(e.kind == "STALL" for e in res.events)
 
 
 @pytest.mark.parametrize("clutch, offset_mm", [("medium", 0.0), ("high", 0.0), ("new", 2.0), ("new", -2.0)])

@@ -1,10 +1,12 @@
 """Two processes on the host-local udp bus: the main job (tools/hil_run.py) is bit-identical to the
 one-process virtual-bus run, every frame of its log checks out against dbc/amt.dbc, and in realtime
-mode each message is sent at its GenMsgCycleTime."""
+mode each message is sent at its GenMsgCycleTime. (The same bit-identity on a real SocketCAN vcan0 is
+tests/vcan/test_vcan_lockstep.py::test_kpis_equal_the_virtual_bus_run, run inside tools/vcan-vm by CI.)"""
 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import statistics
 import subprocess
@@ -54,6 +56,7 @@ def main_job(tmp_path_factory):
     out = tmp_path_factory.mktemp("hil-run")
     proc = subprocess.run(
         [sys.executable, str(REPO / "tools" / "hil_run.py"), "--scenario", SCENARIO, "--out", str(out)],
+        check=False,
         capture_output=True,
         text=True,
         timeout=180,
@@ -156,7 +159,7 @@ def test_realtime_send_periods_match_the_dbc_cycle_times(udp_bus, tmp_path):
             continue
         ts = stamps[msg.frame_id]
         assert len(ts) > 100, msg.name
-        period = statistics.median(b - a for a, b in zip(ts, ts[1:]))
+        period = statistics.median(b - a for a, b in itertools.pairwise(ts))
         assert abs(period - msg.cycle_time / 1000) <= 0.1 * msg.cycle_time / 1000, f"{msg.name}: {period}"
         checked += 1
     assert checked == sum(1 for m in db.messages if m.cycle_time)
@@ -182,41 +185,3 @@ def test_ctrl_c_on_the_main_job_stops_both_nodes_with_complete_logs(tmp_path):
     frames = read_candump(tmp_path / "bus.log")
     assert len([f for f in frames if f[1] == 0x7F0]) >= len(rows) - 1
     assert "plant-emulator: stopped" in (tmp_path / "plant-console.txt").read_text()
-
-
-def _vcan0_up() -> bool:
-    from hilbus.doctor import probe_af_can, probe_interface
-
-    return probe_af_can().ok and probe_interface("vcan0").ok
-
-
-@pytest.mark.vcan
-@pytest.mark.skipif(
-    not _vcan0_up(),
-    reason="needs SocketCAN vcan0 up (run inside tools/vcan-vm); `ecu doctor` says how to get it",
-)
-def test_two_processes_on_vcan0_are_bit_identical_to_the_virtual_bus(tmp_path, virtual_csv):
-    ecu = popen("ecu.cli", "run", "--bus", "vcan0", "--mode", "lockstep")
-    try:
-        plant = cli(
-            "plant_emulator.cli",
-            "run",
-            "--bus",
-            "vcan0",
-            "--mode",
-            "lockstep",
-            "--scenario",
-            SCENARIO,
-            "--report",
-            str(tmp_path),
-            "--log",
-            str(tmp_path / "bus.log"),
-            "--timeout",
-            "20",
-            timeout=180,
-        )
-    finally:
-        ecu.send_signal(subprocess.signal.SIGINT)
-        ecu.communicate(timeout=20)
-    assert plant.returncode == 0, plant.stderr
-    assert _sha(tmp_path / "truth.csv") == _sha(virtual_csv)

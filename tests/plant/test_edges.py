@@ -81,10 +81,15 @@ def test_engine_braking_negative_slip(params):
     assert late[-1]["omega_e"] == pytest.approx(late[-1]["omega_w"] * i, rel=0.01)
 
 
+# a 1st-gear launch: slipping, clutch at the kiss point, closing at a fixed solenoid current
+LAUNCH = {"gear": 1, "v0": 2.0, "we0": 250.0, "xc0": 0.0165}
+LAUNCH_CMD = (0.775, 40.0, 1)  # (solenoid current A, engine torque request N*m, gear)
+
+
 def test_lockup_reports_true_slip_acceleration(params):
-    pl = make_plant(gear=1, v0=2.0, we0=250.0, xc0=0.0165)  # slipping, clutch at the kiss point
+    pl = make_plant(**LAUNCH)
     rec = []
-    drive(pl, 1.5, 0.775, 40.0, 1, record=rec)
+    drive(pl, 1.5, LAUNCH_CMD[0], LAUNCH_CMD[1], LAUNCH_CMD[2], record=rec)
     lock = [e for e in pl.events if e.kind == "LOCKUP"]
     assert len(lock) == 1, [e.kind for e in pl.events]
     ev = lock[0]
@@ -94,11 +99,51 @@ def test_lockup_reports_true_slip_acceleration(params):
     fit = np.polyfit(t - ev.t, sl, 2)  # the sampled slip just before lock-up, extrapolated to t_lock
     assert ev.detail["slip_accel_before"] == pytest.approx(fit[1], rel=0.1, abs=2.0)
     assert abs(ev.detail["slip_accel_before"]) > 20.0
-    je, jc = params.engine.j_e_kgm2, params.driveline.j_c_kgm2
-    assert ev.detail["clutch_accel_jump"] == pytest.approx(je / (je + jc) * ev.detail["slip_accel_before"])  # eq. (21)
     after = [r for r in rec if r["t"] > ev.t]
     assert all(r["mode"] == "engaged" for r in after)  # no chattering
     assert abs(ev.detail["slip_before"]) < params.clutch.lock_band_rad_s
+
+
+def test_clutch_acceleration_jump_at_lockup_follows_eq_21(params):
+    """Eq. (21): w_c'(t+) - w_c'(t-) = Je/(Je+Jc) * w_sl'(t-), measured on the trajectory alone.
+
+    The launch is re-run to ~1 ms before its lock-up, then stepped at 10 us (driveline step 10 us): the
+    one-sided derivatives at the LOCKUP time come from quadratic fits to the sampled omega_c and omega_sl
+    over 200 us on each side, nothing from the kernel or the event's formula. Tolerance 0.5 %: the fits
+    agree with the model's derivatives to ~0.03 % (their residual over 200 us, and w_c'' ~ 3e4 rad/s^3
+    moves w_c' by ~0.3 rad/s^2 = 0.04 % per 10 us of uncertainty in t_lock); a wrong engaged inertia
+    (Je instead of Je + Jc, i.e. Jc/Je = 7.5 %) would miss by ~6 %."""
+    je, jc = params.engine.j_e_kgm2, params.driveline.j_c_kgm2
+    current, torque, gear = LAUNCH_CMD
+    pl = make_plant(**LAUNCH)
+    drive(pl, 1.5, current, torque, gear)
+    t_coarse = next(e.t for e in pl.events if e.kind == "LOCKUP")
+
+    pl = make_plant(**LAUNCH)
+    drive(pl, (int(t_coarse / 1e-3) - 1) * 1e-3, current, torque, gear)
+    assert pl.truth()["mode"] == "slipping"
+    n_before = len(pl.events)
+    rec = [pl.truth()]
+    drive(pl, 4e-3, current, torque, gear, dt=1e-5, record=rec)
+    fine = pl.events[n_before:]
+    assert [e.kind for e in fine] == ["LOCKUP"], [e.kind for e in fine]  # and no break-away after it
+    ev = fine[0]
+    before = [r for r in rec if r["t"] < ev.t - 1e-12]
+    after = [r for r in rec if r["t"] >= ev.t - 1e-12]
+    assert all(r["mode"] == "slipping" for r in before) and all(r["mode"] == "engaged" for r in after)
+    before, after = before[-20:], after[:20]
+    assert len(after) == 20 and after[0]["t"] - before[-1]["t"] < 1.5e-5
+
+    def slope_at_lockup(rows, key):
+        return np.polyfit(as_array(rows, "t") - ev.t, as_array(rows, key), 2)[1]
+
+    slip_acc = slope_at_lockup(before, "omega_sl")
+    jump = slope_at_lockup(after, "omega_c") - slope_at_lockup(before, "omega_c")
+    assert abs(slip_acc) > 100.0  # a hard lock-up, so the jump is well above the fit noise
+    assert jump == pytest.approx(je / (je + jc) * slip_acc, rel=5e-3)  # eq. (21)
+    # and the event reports what the trajectory shows
+    assert ev.detail["slip_accel_before"] == pytest.approx(slip_acc, rel=5e-3)
+    assert ev.detail["clutch_accel_jump"] == pytest.approx(jump, rel=5e-3)
 
 
 def test_pedal_zero_and_full(params):
