@@ -1,4 +1,4 @@
-"""Plant emulator: the AMT car of Glielmo et al. (CDC 2004) as a fast hybrid model (see docs/readme-plant.md)."""
+"""Plant emulator: the AMT car of Glielmo et al. (CDC 2004) as a fast hybrid model (see docs/plant.md)."""
 
 from .params import PlantParams, load_params
 from .plant import Plant, PlantEvent
