@@ -6,8 +6,10 @@ At the start of slipping-closing an engagement is planned over a design time T:
   (the controller also pulls it gently towards the measured clutch speed, so model errors in the
   vehicle's load or inertia do not turn into clutch torque);
 - the slip reference is a quintic from the slip and slip slope at the start to zero slip with slope
-  -a_end and zero curvature at T, then a line of slope -a_end, so the slip speed and its derivative arrive at zero
-  together (|d(omega_sl)/dt| = a_end at lock-up, eq. 21) and the slip crosses zero for sure;
+  -a_end and zero curvature at T, then a line of slope -a_end. The no-lurch condition (eq. 21) wants the slip
+  and its derivative at zero together; the reference lands with a small calibrated slope instead
+  (|d(omega_sl)/dt| = a_end = 15 rad/s^2 at lock-up, a tenth of the paper's figures), because a slip that
+  approaches zero with zero slope never crosses it and the clutch would not lock in bounded time;
 - the engine-speed reference is the clutch-speed reference plus the slip reference, never below the
   no-kill floor (eq. 20).
 Upshift: the torque target is the driver's demand, made consistent with the engaged model (7) so that

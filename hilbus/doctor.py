@@ -53,28 +53,17 @@ def probe_interface(name: str = "vcan0") -> Probe:
     return Probe(f"{name} interface", True, "present and up")
 
 
-def _free_udp_port() -> int:
-    try:
-        from hilbus.bus import free_udp_port
-
-        return int(free_udp_port())
-    except Exception:  # noqa: BLE001 - any import/API problem: fall back to asking the OS
-        with socket.socket(socket.AF_INET6 if socket.has_ipv6 else socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("", 0))
-            return int(s.getsockname()[1])
-
-
 def probe_udp_multicast(timeout_s: float = 1.0) -> Probe:
     """Does a host-local udp_multicast frame (hop_limit=0) reach a second bus on a fresh port?"""
-    try:
-        import can
-    except ImportError as exc:  # pragma: no cover - python-can is a dependency
-        return Probe("udp_multicast loopback", False, f"python-can missing: {exc}")
-    port = _free_udp_port()
+    import can
+
+    from hilbus.bus import free_udp_port, open_bus
+
+    port = free_udp_port()
     a = b = None
     try:
-        a = can.Bus(interface="udp_multicast", port=port, hop_limit=0)
-        b = can.Bus(interface="udp_multicast", port=port, hop_limit=0)
+        a = open_bus(f"udp:{port}")   # the same host-local bus the nodes use (hop_limit=0)
+        b = open_bus(f"udp:{port}")
         probe = can.Message(arbitration_id=0x7FF, data=b"doctor!!", is_extended_id=False)
         a.send(probe)
         deadline = time.monotonic() + timeout_s
