@@ -34,21 +34,13 @@ def _parser():
         metavar="S",
         help="realtime: stop after S seconds of wall time",
     )
-    sub.add_parser(
-        "doctor",
-        help="probe which CAN buses this host offers and how to get vcan",
-        description="Probe AF_CAN, vcan0 and host-local udp multicast; say which --bus to use.",
-    )
+    nodecli.add_doctor_parser(sub)
     return p
 
 
 def _create_ecu(calibration: str | None):
-    from ecu import Ecu
+    from ecu import CalibrationError, Ecu
 
-    try:
-        from ecu import CalibrationError
-    except ImportError:  # pragma: no cover - older controller package
-        CalibrationError = ValueError
     if calibration is not None and not Path(calibration).is_file():
         raise UserError(
             f"calibration file {calibration} not found: pass an existing TOML file "

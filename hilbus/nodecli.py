@@ -31,6 +31,15 @@ def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return _Parser(prog=prog, description=description)
 
 
+def add_doctor_parser(sub: argparse._SubParsersAction) -> None:
+    """The ``doctor`` subcommand both CLIs have."""
+    sub.add_parser(
+        "doctor",
+        help="probe which CAN buses this host offers and how to get vcan",
+        description="Probe AF_CAN, vcan0 and host-local udp multicast; say which --bus to use.",
+    )
+
+
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """Options every ``run`` subcommand has."""
     p.add_argument(

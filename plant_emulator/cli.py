@@ -53,11 +53,7 @@ def _parser():
         help="open-loop plant demo (no ECU, no bus)",
         description="Run the plant engineer's open-loop demo (plant_emulator.demo.run_open_loop).",
     )
-    sub.add_parser(
-        "doctor",
-        help="probe which CAN buses this host offers and how to get vcan",
-        description="Probe AF_CAN, vcan0 and host-local udp multicast; say which --bus to use.",
-    )
+    nodecli.add_doctor_parser(sub)
     return p
 
 
