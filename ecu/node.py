@@ -49,7 +49,6 @@ class EcuNode:
         self.tx_schedule = Schedule.from_specs(codec.tx)
         self.rx_schedule = Schedule.from_specs(codec.rx)
         self.supervisor = RxSupervisor(codec, start=0.0)
-        self.cycle_costs_s: list[float] = []  #: per computed cycle: control + encode + send [s]
         #: running total of counted rejects at each of the last E2E_WINDOW_CYCLES computed cycles
         self._e2e_totals: deque[int] = deque([0] * E2E_WINDOW_CYCLES, maxlen=E2E_WINDOW_CYCLES)
         self._e2e_error = False
@@ -69,7 +68,8 @@ class EcuNode:
             self._e2e_error = True
         elif recent == 0:
             self._e2e_error = False
-        return (Fault.RX_TIMEOUT if late else Fault.NONE) | (Fault.E2E_ERROR if self._e2e_error else Fault.NONE)
+        e2e = Fault.E2E_ERROR if self._e2e_error else Fault.NONE
+        return (Fault.RX_TIMEOUT if late else Fault.NONE) | e2e
 
     def compute(self, now_s: float) -> dict[str, dict[str, Any]]:
         """One controller cycle on the latest valid inputs; returns message -> signals to send."""
@@ -158,11 +158,9 @@ class EcuNode:
                 self.io.codec.resync(STEP)
                 continue
             inbox.commit()
-            t0 = time.perf_counter()
             signals = self.compute(k * BASE_PERIOD_S)
             stored = [(self.io.send(name, signals[name]), name) for name in self.tx_schedule.due(k)]
             stored.append((self.io.send(STEP_ACK, mapping.step_ack_to_signals(k)[STEP_ACK]), STEP_ACK))
-            self.cycle_costs_s.append(time.perf_counter() - t0)
             last_k = k
         steps = 0 if last_k is None else last_k + 1
         summary = [
@@ -225,12 +223,10 @@ class EcuNode:
                     continue
                 started = True
                 k0 = clock.k  # the ECU's send grid starts with its first computed cycle
-            t0 = time.perf_counter()
             signals = self.compute(now)
             for name in self.tx_schedule.due_since(prev, clock.k - k0):
                 self.io.send(name, signals[name])
             prev = clock.k - k0
-            self.cycle_costs_s.append(time.perf_counter() - t0)
             k += 1
         summary = [
             f"ecu realtime: {k} control cycles",

@@ -18,7 +18,9 @@ class CycleClock:
     """Wake up every ``period_s`` on an absolute grid; measure how late each wake-up was.
 
     ``skip_missed``: after an overrun longer than a period, jump to the next future deadline (the
-    missed ones are counted in ``stats()['skipped']``) instead of running the missed cycles back to back.
+    missed ones are counted in ``stats()['skipped']`` and in ``overruns``) instead of running the missed
+    cycles back to back. The wake-up's lateness is measured from the first missed deadline, so a stall
+    shows in p99/max at its full length; the grid itself stays ``t0 + k * period``.
     """
 
     def __init__(self, period_s: float, *, spin_s: float = 200e-6, skip_missed: bool = True) -> None:
@@ -56,16 +58,17 @@ class CycleClock:
         return (time.monotonic_ns() - self._t0) / 1e9
 
     def wait(self) -> float:
-        """Block until the next deadline; return how late the wake-up was [s]."""
+        """Block until the next deadline; return how late the wake-up was [s] (from the missed one)."""
         if self._t0 is None:
             self.start()
-        deadline = self._next
+        deadline = due = self._next
         now = time.monotonic_ns()
         if now > deadline:
             self.overruns += 1
             if self.skip_missed and now - deadline >= self.period_ns:
                 missed = (now - deadline) // self.period_ns
                 self.skipped += missed
+                self.overruns += missed  # every skipped deadline was overrun too
                 deadline += missed * self.period_ns
                 self.k += missed
         else:
@@ -75,7 +78,7 @@ class CycleClock:
             while time.monotonic_ns() < deadline:
                 pass
         wake = time.monotonic_ns()
-        late = wake - deadline
+        late = wake - due  # against the deadline this wait() was for, not the one skipped to
         self.k += 1
         self._next = deadline + self.period_ns
         self._record(late, wake)

@@ -117,8 +117,8 @@ def run(args) -> int:
         )
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:
             write_runinfo(folder, info, name="runinfo-plant.json")
-        recorder = TruthRecorder(
-            report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime"
+        recorder = TruthRecorder(  # streams rows to truth.csv; keeps none in memory (realtime runs are unbounded)
+            report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime", keep_rows=False
         )
         with nodecli.stop_on_signals() as stop:
             node = PlantNode(NodeIO(bus, codec, log), plant, recorder=recorder, bus_spec=args.bus)

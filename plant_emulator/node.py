@@ -28,6 +28,7 @@ from hilbus.nodeio import NodeIO, RunResult
 from hilbus.signals import Commands
 from hilbus.summary import lateness_line, traffic_table
 from hilbus.supervision import RxSupervisor
+from plant_emulator.kpi import KpiRecorder
 
 WAIT_REPORT_S = 2.0  #: report a missing ECU after this long without an answer [s]
 RETRANSMIT_S = 0.05  #: lockstep: resend step k when the ECU's answer takes longer [s]
@@ -53,30 +54,80 @@ def _cell(value: Any) -> Any:
     return value
 
 
+FLUSH_EVERY = 100  #: truth.csv is flushed every this many rows (0.1 s simulated), so a hard kill loses little
+
+
+def _parse(cell: str) -> Any:
+    """A truth.csv cell back to its value: int, float (written by repr: exact) or string."""
+    for kind in (int, float):
+        try:
+            return kind(cell)
+        except ValueError:
+            pass
+    return cell
+
+
 class TruthRecorder:
     """The plant's true states per step, streamed to CSV: step, t_s, [bus_time_s], truth fields.
 
     ``t_s`` is the simulated time. In lockstep it is also the bus time base: every frame in the log
     is stamped with its step's time. In realtime ``bus_time_s`` is the wall clock at the step, the
     time base of the log there.
+
+    Rows go to the file as they come (flushed every ``flush_every`` rows); per step, memory keeps only
+    the KPI signals (``kpi``, a ``plant_emulator.kpi.KpiRecorder`` fed with every row after the first,
+    i.e. the state after each step, as the in-process runner records it). ``keep_rows`` (default: only
+    when there is no file) also keeps the rows in memory, for tests; with a file, ``rows`` reads it back.
     """
 
-    def __init__(self, path: str | Path | None, realtime: bool) -> None:
-        self.rows: list[dict[str, Any]] = []
+    def __init__(
+        self, path: str | Path | None, realtime: bool, *, keep_rows: bool | None = None,
+        flush_every: int = FLUSH_EVERY,
+    ) -> None:
         self.realtime = realtime
         self.path = Path(path) if path is not None else None
         self._file: IO[str] | None = open(path, "w", newline="") if path is not None else None
         self._writer: Any = None
+        keep = path is None if keep_rows is None else keep_rows
+        self._kept: list[dict[str, Any]] | None = [] if keep else None
+        self.flush_every = max(1, flush_every)
+        self.n_rows = 0
+        self.kpi: KpiRecorder | None = None  #: None when the plant's truth lacks the KPI signals (a stand-in)
+        self._kpi_checked = False
 
     def record(self, step: int, t_s: float, truth: dict[str, Any], bus_time_s: float | None = None) -> None:
-        """Add one row (and write it)."""
+        """Add one row: write it, feed the KPI signals, keep it only if asked to."""
         row = {"step": step, "t_s": t_s, **({"bus_time_s": bus_time_s} if self.realtime else {}), **truth}
-        self.rows.append(row)
+        if self._kept is not None:
+            self._kept.append(row)
         if self._file is not None:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
                 self._writer.writerow(list(row))
             self._writer.writerow([_cell(v) for v in row.values()])
+            if (self.n_rows + 1) % self.flush_every == 0:
+                self._file.flush()
+        if self.n_rows >= 1:  # row 0 is the initial state; the KPIs take the state after each step
+            if not self._kpi_checked:
+                self._kpi_checked = True
+                self.kpi = KpiRecorder() if all(f in truth for f in KpiRecorder.FIELDS) else None
+            if self.kpi is not None:
+                self.kpi.record(truth)
+        self.n_rows += 1
+
+    @property
+    def rows(self) -> list[dict[str, Any]]:
+        """All rows: the kept ones, or read back from the CSV file (values parsed back exactly)."""
+        if self._kept is not None:
+            return self._kept
+        if self.path is None:
+            raise RuntimeError("TruthRecorder(keep_rows=False) without a file keeps no rows")
+        if self._file is not None:
+            self._file.flush()
+        with open(self.path, newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, [])
+            return [dict(zip(header, map(_parse, cells))) for cells in reader]
 
     def close(self) -> None:
         """Flush and close the CSV file."""
@@ -314,15 +365,12 @@ def all_events(node: PlantNode) -> list[tuple[float, str, str]]:
 
 
 def shift_kpis(node: PlantNode) -> list[Any]:
-    """Per-shift KPIs (paper Table I) from the recorded true states after each step and the plant's events,
-    exactly as the in-process runner (tools/closed_loop.py) records them."""
-    from plant_emulator.kpi import KpiRecorder
+    """Per-shift KPIs (paper Table I) from the true states after each step (fed to the recorder's
+    ``kpi`` as they came) and the plant's events, exactly as the in-process runner records them."""
     from plant_emulator.kpi import shift_kpis as _shift_kpis
 
-    rec = KpiRecorder()
-    for row in node.recorder.rows[1:]:  # row k holds the state at t_k; the runner records after each step
-        rec.record(row)
-    return _shift_kpis(rec, node.plant.events)
+    rec = node.recorder.kpi
+    return [] if rec is None else _shift_kpis(rec, node.plant.events)
 
 
 def write_report(node: PlantNode, folder: Path | None) -> str:

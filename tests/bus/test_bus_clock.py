@@ -62,3 +62,23 @@ def test_catch_up_mode_runs_missed_cycles():
 def test_bad_period():
     with pytest.raises(ValueError):
         CycleClock(0.0)
+
+
+def test_stall_lateness_is_measured_from_the_missed_deadline():
+    """A 5 ms stall in a 1 ms loop: the wake-up is >= 4 ms late against the deadline it missed (not a few
+    µs against the one skipped to), and the skipped deadlines count as overruns; the grid is kept."""
+    clock = CycleClock(1e-3)
+    clock.start()
+    t0 = clock._t0
+    for _ in range(5):
+        clock.wait()
+    k_before = clock.k
+    time.sleep(5e-3)                      # the deliberate stall
+    late = clock.wait()
+    st = clock.stats()
+    assert late >= 4e-3 and st["lateness_max_s"] >= 4e-3
+    assert st["skipped"] >= 4
+    assert st["overruns"] >= 1 + st["skipped"]
+    assert clock.k == k_before + 1 + st["skipped"]
+    clock.wait()
+    assert 0 <= time.monotonic_ns() - (t0 + clock.k * clock.period_ns) < clock.period_ns

@@ -1,0 +1,78 @@
+"""The plant node's truth recorder streams: with a file it keeps no rows (memory does not grow with the run
+beyond the KPI signals), flushes at a bounded interval, writes the same bytes as a recorder that keeps its
+rows, reads them back exactly, and feeds the KPI recorder with the state after each step."""
+
+from __future__ import annotations
+
+import csv
+import tracemalloc
+from pathlib import Path
+
+from plant_emulator.kpi import KpiRecorder
+from plant_emulator.node import FLUSH_EVERY, TruthRecorder
+
+
+def _truth(k: int) -> dict:
+    """A truth row shaped like the plant's: ~60 fields, floats, ints, bools, a string."""
+    t = k * 1e-3
+    row = {"t": t, "omega_e": 100.0 + t / 3.0, "T_c": 40.0 * t, "dissipated": 7.0 * t, "vehicle_accel": 0.1,
+           "gear": 1 + k // 1000, "pedal": 0.3, "omega_w": t / 7.0, "locked": k % 2 == 0, "mode": "slipping"}
+    row.update({f"x{i}": t * (i + 0.5) / 3.0 for i in range(50)})
+    return row
+
+
+def _peak_bytes(path: Path, n: int) -> int:
+    rec = TruthRecorder(path, realtime=True)
+    tracemalloc.start()
+    try:
+        for k in range(n):
+            rec.record(k, k * 1e-3, _truth(k), bus_time_s=1e9 + k * 1e-3)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+        rec.close()
+
+
+def test_memory_does_not_grow_with_the_run_beyond_the_kpi_signals(tmp_path):
+    short, long = _peak_bytes(tmp_path / "a.csv", 2000), _peak_bytes(tmp_path / "b.csv", 6000)
+    per_row = (long - short) / 4000
+    row_size = len((tmp_path / "b.csv").read_bytes()) / 6000
+    # a kept row costs ~ its CSV size and more (a dict of Python objects); the KPI signals 60 B a step
+    assert per_row < 0.1 * row_size, f"{per_row:.0f} B per row (a CSV row is {row_size:.0f} B)"
+    assert per_row < 200
+
+
+def test_streamed_file_equals_the_kept_rows_file_and_reads_back_exactly(tmp_path):
+    streamed = TruthRecorder(tmp_path / "s.csv", realtime=False)
+    kept = TruthRecorder(tmp_path / "k.csv", realtime=False, keep_rows=True)
+    for k in range(300):
+        streamed.record(k, k * 1e-3, _truth(k))
+        kept.record(k, k * 1e-3, _truth(k))
+    back = streamed.rows  # read from the file while it is still open
+    streamed.close(), kept.close()
+    assert (tmp_path / "s.csv").read_bytes() == (tmp_path / "k.csv").read_bytes()
+    assert back == kept.rows and back[7]["omega_e"] == _truth(7)["omega_e"] and back[8]["locked"]
+    assert TruthRecorder(None, realtime=False).rows == []  # without a file the rows are kept (tests)
+
+
+def test_csv_is_flushed_at_a_bounded_interval(tmp_path):
+    path = tmp_path / "t.csv"
+    rec = TruthRecorder(path, realtime=False)
+    for k in range(FLUSH_EVERY + FLUSH_EVERY // 2):
+        rec.record(k, k * 1e-3, _truth(k))
+    with open(path, newline="") as f:
+        on_disk = list(csv.reader(f))
+    rec.close()
+    assert FLUSH_EVERY <= len(on_disk) - 1 <= FLUSH_EVERY + FLUSH_EVERY // 2  # a hard kill now loses < 100
+
+
+def test_kpi_recorder_gets_the_state_after_each_step(tmp_path):
+    rec = TruthRecorder(tmp_path / "t.csv", realtime=False)
+    for k in range(50):
+        rec.record(k, k * 1e-3, _truth(k))
+    rec.close()
+    assert isinstance(rec.kpi, KpiRecorder)
+    assert list(rec.kpi.t) == [_truth(k)["t"] for k in range(1, 50)]  # row 0 (initial state) left out
+    stand_in = TruthRecorder(None, realtime=False)
+    stand_in.record(0, 0.0, {"omega_e": 1.0}), stand_in.record(1, 1e-3, {"omega_e": 1.0})
+    assert stand_in.kpi is None  # a truth without the KPI signals: no KPIs, no error
