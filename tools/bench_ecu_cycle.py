@@ -101,6 +101,27 @@ def _cyclictest(cycles: int) -> subprocess.Popen | None:
     )
 
 
+def _cyclictest_stats(out: str) -> dict[str, int] | None:
+    """p50/p99 from cyclictest's histogram (-h) and its avg/max summary lines (microseconds)."""
+    hist = [tuple(map(int, m.groups())) for m in re.finditer(r"^(\d+)\s+(\d+)\s*$", out, re.MULTILINE)]
+    avg = re.search(r"Avg Latencies:\s*(\d+)", out)
+    top = re.search(r"Max Latencies:\s*(\d+)", out)
+    total = sum(n for _, n in hist)
+    if not hist or avg is None or top is None or total == 0:
+        return None
+    overflow = re.search(r"Histogram Overflows:\s*(\d+)", out)
+    total += int(overflow.group(1)) if overflow else 0
+    stats = {"avg": int(avg.group(1)), "max": int(top.group(1))}
+    for name, q in (("p50", 0.50), ("p99", 0.99)):
+        seen, stats[name] = 0, stats["max"]
+        for us, n in hist:
+            seen += n
+            if seen >= q * total:
+                stats[name] = us
+                break
+    return stats
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="ECU per-cycle cost and 1 ms cycle lateness")
     ap.add_argument("--cycles", type=int, default=20000, help="cycles for the cost measurement (>= 10000)")
@@ -148,12 +169,16 @@ def main(argv: list[str] | None = None) -> int:
         )
     else:
         out, _ = ct.communicate()
-        found = re.search(r"Min:\s*(\d+)\s+Act:\s*\d+\s+Avg:\s*(\d+)\s+Max:\s*(\d+)", out)
-        if found:
-            lo, avg, hi = found.groups()
-            print(f"  cyclictest alongside (1 ms, SCHED_OTHER): min {lo} us, avg {avg} us, max {hi} us")
-        else:
+        ref = _cyclictest_stats(out)
+        if ref is None:
             print(f"  cyclictest output not understood: {out.strip()[-200:]}")
+        else:
+            ours = clock.stats()
+            print(f"  cyclictest alongside (1 ms, SCHED_OTHER, wake-up latency): p50 {ref['p50']} us, "
+                  f"p99 {ref['p99']} us, avg {ref['avg']} us, max {ref['max']} us")
+            p99 = ours["lateness_p99_s"] * 1e6
+            print(f"  our 1 ms lateness p99 / cyclictest p99 = {p99:.0f} / {ref['p99']} us "
+                  f"= {p99 / max(ref['p99'], 1):.2f} (below 1: the spin before each deadline hides the timer latency)")
     return 0
 
 
