@@ -144,13 +144,9 @@ def run(args) -> int:
 
 
 def demo() -> int:
-    """``plant-emulator demo``: the open-loop fallback, if the plant package provides one."""
-    try:
-        from plant_emulator.demo import run_open_loop
-    except ImportError:
-        return fail(
-            PROG, "no open-loop demo in this installation (plant_emulator.demo.run_open_loop missing)"
-        )
+    """``plant-emulator demo``: the plant alone, driven open loop (no ECU, no bus)."""
+    from plant_emulator.demo import run_open_loop
+
     result = run_open_loop()
     return result if isinstance(result, int) else EXIT_OK
 
