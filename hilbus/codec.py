@@ -13,7 +13,9 @@ Receive rule (per message, AUTOSAR E2E P11 counter 0..14, ``delta = (counter - l
 * ``delta > MaxDeltaCounter``: accepted (the CRC is good, so the data is real; AUTOSAR would report
   WRONGSEQUENCE and resynchronise) with ``Decoded.jump`` set so the caller counts it, or rejected as
   ``counter_jump`` with ``Codec(..., reject_counter_jumps=True)``;
-* the first frame of a message (or the first after ``resync``) is accepted with any valid counter.
+* the first frame of a message (or the first after ``resync``) is accepted with any valid counter;
+* a frame that passed E2E but carries a value outside its signal's DBC [min|max] (e.g. gear 6): ``range``
+  (its counter is taken: the frame was transported correctly, its content is implausible).
 """
 
 from __future__ import annotations
@@ -29,8 +31,10 @@ from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
 DEFAULT_DBC: Path = Path(__file__).resolve().parent.parent / "dbc" / "amt.dbc"
 
-REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "not_rx")
+REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range",
+                                   "not_rx")
 P11_COUNTER_MODULO = 15  #: E2E P11 alive counter runs 0..14
+RANGE_EPS = 1e-9         #: relative slack of the [min|max] check (scaled raw values are floats)
 
 
 class DbcError(Exception):
@@ -303,6 +307,10 @@ class Codec:
         values = layout.message.decode(data, decode_choices=False, scaling=True)
         del values[layout.counter_name]
         del values[layout.crc_name]
+        for sig, lo, hi in layout.clamp:
+            v = values[sig]
+            if v < lo - RANGE_EPS * (1.0 + abs(lo)) or v > hi + RANGE_EPS * (1.0 + abs(hi)):
+                return Rejected("range", frame_id, spec.name)
         return Decoded(spec.name, values, counter, msg.timestamp, lost, jump)
 
     def resync(self, name: str | None = None) -> None:

@@ -12,7 +12,7 @@ def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = Non
     timeouts, rejected by reason), then frames of other DBC messages and unknown ids."""
     sent = sent or {}
     codec = supervisor.codec
-    short = {"length": "len", "crc": "crc", "counter_repeat": "rep", "counter_jump": "jmp"}
+    short = {"length": "len", "crc": "crc", "counter_repeat": "rep", "counter_jump": "jmp", "range": "rng"}
     head = (f"{'message':<22} {'id':>5} {'dir':>3} {'sent':>8} {'recv':>8} {'lost':>6} {'jump':>5} {'tmo':>4} "
             + " ".join(f"{s:>5}" for s in short.values()))
     lines = [f"bus traffic of node {codec.node}", head, "-" * len(head)]
@@ -30,7 +30,8 @@ def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = Non
         ids = ", ".join(f"{fid:#x}×{n}" for fid, n in sorted(supervisor.unknown.items()))
         lines.append(f"unknown ids: {ids}")
     lines.append(f"total rejected: {supervisor.total_rejected()} (len = wrong DLC, crc = E2E check failed, "
-                 f"rep = repeated counter, jmp = counter jump rejected; lost/jump = accepted with a counter gap)")
+                 f"rep = repeated counter, jmp = counter jump rejected, rng = value outside the DBC range; "
+                 f"lost/jump = accepted with a counter gap)")
     return "\n".join(lines)
 
 

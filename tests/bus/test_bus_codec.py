@@ -136,7 +136,7 @@ def test_bit_flips_are_rejected(node, name):
     """Every 1- and 2-bit flip is rejected. 3-bit flips: the P11 CRC-8 (polynomial 0x1D, odd weight) has
     Hamming distance 3 at these lengths, so a few 3-bit patterns are undetectable by any P11 receiver; the
     codec must reject every other one, and the undetectable share must stay near the 1/256 of a random
-    pattern (measured 0.44-0.50 %)."""
+    pattern (measured 0.44-0.50 %); the DBC range check rejects some of those too."""
     tx, rx = Codec(node), Codec("ECU" if node == "PLANT" else "PLANT")
     spec = tx.tx[name]
     rng = random.Random(spec.data_id)
@@ -154,8 +154,9 @@ def test_bit_flips_are_rejected(node, name):
             total += 1
             if undetectable_by_crc8(bytes(error)):
                 assert nbits == 3, f"{nbits}-bit pattern {error.hex()} must never pass a CRC-8"
-                assert isinstance(out, Decoded)
-                passed += 1
+                # past the CRC, only the DBC range check can still catch it
+                assert isinstance(out, Decoded) or out.reason == "range"
+                passed += isinstance(out, Decoded)
             else:
                 assert isinstance(out, Rejected) and out.reason == "crc", (nbits, error.hex())
         if nbits == 3:
@@ -289,3 +290,37 @@ def test_message_specs_come_from_the_dbc(plant, ecu):
     assert ecu.rx["HIL_Step"].cycle_time_s is None and ecu.rx["HIL_Step"].send_type == "OnEvent"
     assert plant.rx["HIL_StepAck"].cycle_time_s is None
     assert ecu.bitrate == 1_000_000
+
+
+def _protected(msg, raw: dict[str, int], data_id: int) -> bytearray:
+    """A frame of ``msg`` with raw signal values written as given (no range check) and a valid P11 CRC,
+    the CRC computed here with the independent bitwise CRC-8 over data id (low, high byte) and bytes 1..n-1."""
+    values = {s.name: raw.get(s.name, 0) for s in msg.signals}
+    data = bytearray(msg.encode(values, scaling=False, strict=False, padding=False))
+    data[0] = crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + bytes(data[1:]))
+    return data
+
+
+def test_a_crc_valid_frame_with_an_out_of_range_value_is_rejected(ecu):
+    """Gear 6 does not exist (GearEngaged [0|5] in 3 bits): E2E passes, the plausibility check must not."""
+    spec = ecu.rx["PLANT_Gearbox"]
+    msg = DB.get_message_by_name("PLANT_Gearbox")
+    good = _protected(msg, {"GearEngaged": 5, "Gearbox_Counter": 1}, spec.data_id)
+    bad = _protected(msg, {"GearEngaged": 6, "Gearbox_Counter": 2}, spec.data_id)
+    assert e2e_p11_check(bytearray(bad), spec.data_id)          # the transport is intact
+    ecu.resync()
+    assert isinstance(ecu.decode(frame(spec.frame_id, good)), Decoded)
+    out = ecu.decode(frame(spec.frame_id, bad))
+    assert isinstance(out, Rejected) and out.reason == "range"
+
+
+@pytest.mark.parametrize("node,name", tx_messages())
+def test_values_at_the_dbc_limits_are_not_range_rejected(node, name):
+    tx = Codec(node)
+    rx = Codec("PLANT" if node == "ECU" else "ECU")
+    spec = tx.tx[name]
+    if name not in rx.rx:
+        pytest.skip(f"{name} has no receiver node")
+    for limits in (spec.minimum, spec.maximum):
+        out = rx.decode(tx.encode(name, dict(limits)))
+        assert isinstance(out, Decoded), (name, limits, out)
