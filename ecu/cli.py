@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from hilbus import nodecli
-from hilbus.nodecli import EXIT_OK, UserError, fail
+from hilbus.nodecli import UserError, fail
 
 PROG = "ecu"
 
@@ -93,10 +93,7 @@ def run(args) -> int:
         bus.shutdown()
     for line in result.summary:
         print(line)
-    if result.exit_code != EXIT_OK:
-        return fail(PROG, result.reason)
-    print(result.reason)
-    return EXIT_OK
+    return nodecli.finish(PROG, result)
 
 
 def _packaged_calibration() -> str:

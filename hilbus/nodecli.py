@@ -142,3 +142,11 @@ def fail(prog: str, message: str) -> int:
     """Print a one-line error to stderr; return the usage exit code."""
     print(f"{prog}: {message}" if not message.startswith(prog) else message, file=sys.stderr)
     return EXIT_USAGE
+
+
+def finish(prog: str, result: Any) -> int:
+    """A node run's outcome: its reason on stdout and exit 0, or a one-line error and exit 2."""
+    if result.exit_code != EXIT_OK:
+        return fail(prog, result.reason)
+    print(result.reason)
+    return EXIT_OK

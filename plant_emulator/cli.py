@@ -137,10 +137,7 @@ def run(args) -> int:
     table = write_report(node, report_dir)
     if table:
         print(table)
-    if result.exit_code != EXIT_OK:
-        return fail(PROG, result.reason)
-    print(result.reason)
-    return EXIT_OK
+    return nodecli.finish(PROG, result)
 
 
 def demo() -> int:

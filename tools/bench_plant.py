@@ -75,7 +75,7 @@ def run_ivp(scenario: str, seconds: float, method: str, rtol: float):
         evaluate(xx, z, p, u, dx, aux)
         return dx.copy()
 
-    n = int(round(seconds / 1e-3))
+    n = round(seconds / 1e-3)
     t_wall = time.perf_counter()
     t = 0.0
     for _ in range(n):

@@ -10,6 +10,7 @@ import can
 import cantools
 import pytest
 from e2e.p11 import e2e_p11_check
+from e2e_oracle import crc8_sae_j1850, p11_crc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,17 +18,6 @@ from hilbus.codec import DEFAULT_DBC, REJECT_REASONS, Codec, Decoded, Rejected
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
 NODES = ("ECU", "PLANT")
-
-
-def crc8_sae_j1850(data: bytes) -> int:
-    """Bitwise CRC-8 SAE J1850 as E2E profile 11 uses it (poly 0x1D, init 0, no final xor); written here
-    independently of the codec, which calls autosar-e2e."""
-    crc = 0
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc
 
 
 _CODECS = {node: Codec(node) for node in NODES}  # shared by the hypothesis tests (loading a DBC takes ~20 ms)
@@ -110,7 +100,7 @@ def test_crc_matches_independent_implementations(node, name):
         msg = codec.encode(name, values)
         data = bytes(msg.data)
         assert len(data) == spec.length and msg.dlc == spec.length
-        assert data[0] == crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + data[1:])
+        assert data[0] == p11_crc(data, data_id)
         assert e2e_p11_check(bytearray(data), data_id)
         assert not e2e_p11_check(bytearray(data), data_id ^ 0x0001)
 
@@ -297,7 +287,7 @@ def _protected(msg, raw: dict[str, int], data_id: int) -> bytearray:
     the CRC computed here with the independent bitwise CRC-8 over data id (low, high byte) and bytes 1..n-1."""
     values = {s.name: raw.get(s.name, 0) for s in msg.signals}
     data = bytearray(msg.encode(values, scaling=False, strict=False, padding=False))
-    data[0] = crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + bytes(data[1:]))
+    data[0] = p11_crc(data, data_id)
     return data
 
 

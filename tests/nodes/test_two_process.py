@@ -16,6 +16,7 @@ from collections import defaultdict
 
 import cantools
 import pytest
+from e2e_oracle import p11_crc
 from nodetools import REPO, cli, popen, read_candump
 from pairs import run_lockstep_pair
 
@@ -29,17 +30,6 @@ SCENARIO = "launch_1_2"
 
 def _sha(path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def _crc8_sae_j1850(data: bytes) -> int:
-    """CRC-8, polynomial 0x1D, start 0x00, no final XOR: the E2E profile 11 CRC, written out here as an
-    independent oracle for the codec's autosar-e2e computation."""
-    crc = 0
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc
 
 
 def _role(msg, role: str) -> str:
@@ -111,7 +101,7 @@ def test_every_frame_decodes_counters_advance_crcs_verify(main_job):
         assert len(data) == msg.length
         values = msg.decode(data, decode_choices=False)  # raises on a frame that does not fit the DBC
         data_id = int(msg.dbc.attributes["E2EDataID"].value)
-        assert data[0] == _crc8_sae_j1850(bytes([data_id & 0xFF, data_id >> 8]) + data[1:]), msg.name
+        assert data[0] == p11_crc(data, data_id), msg.name
         assert abs(ts * 1000 - round(ts * 1000)) < 1e-6  # lockstep: stamped with the step time
         counter = data[1] & 0x0F
         assert counter <= 14 and values[_role(msg, "MessageCounter")] == counter

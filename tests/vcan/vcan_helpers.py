@@ -14,6 +14,8 @@ import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from e2e_oracle import p11_crc
+
 REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "dbc" / "amt.dbc"
 SCENARIOS = REPO / "plant_emulator" / "data" / "scenarios"
@@ -81,21 +83,6 @@ def parse_candump(text: str) -> tuple[list[Frame], list[str]]:
         ts, chan, fid, data = m.groups()
         frames.append(Frame(float(ts), chan, int(fid, 16), len(fid) == 8, bytes.fromhex(data)))
     return frames, other
-
-
-def crc8_sae_j1850_zero(data: bytes) -> int:
-    """CRC-8, polynomial 0x1D, initial value 0x00, no reflection, no final XOR (E2E profiles 1 and 11)."""
-    crc = 0
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc
-
-
-def p11_crc(data: bytes, data_id: int) -> int:
-    """E2E P11 CRC (DataIDMode BOTH, CRC in byte 0) of a payload."""
-    return crc8_sae_j1850_zero(bytes([data_id & 0xFF, (data_id >> 8) & 0xFF]) + bytes(data[1:]))
 
 
 def with_bad_crc(data: bytes, data_id: int) -> bytes:
