@@ -5,14 +5,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from hilbus import nodecli
-from hilbus.nodecli import UserError, fail
+from hilbus.cli import common
+from hilbus.cli.common import UserError, fail
 
 PROG = "ecu"
 
 
 def _parser():
-    p = nodecli.make_parser(PROG, "AMT gearshift / dry-clutch controller ECU as a CAN bus node.")
+    p = common.make_parser(PROG, "AMT gearshift / dry-clutch controller ECU as a CAN bus node.")
     sub = p.add_subparsers(dest="command", required=True, metavar="{run,doctor}")
     run = sub.add_parser(
         "run",
@@ -20,7 +20,7 @@ def _parser():
         description="Run the ECU node. Start the plant with the same --bus and --mode "
         "(plant-emulator run --bus ... --mode ...).",
     )
-    nodecli.add_run_arguments(run)
+    common.add_run_arguments(run)
     run.add_argument(
         "--calibration",
         default=None,
@@ -29,12 +29,12 @@ def _parser():
     )
     run.add_argument(
         "--duration",
-        type=nodecli.positive,
+        type=common.positive,
         default=None,
         metavar="S",
         help="realtime: stop after S seconds of wall time",
     )
-    nodecli.add_doctor_parser(sub)
+    common.add_doctor_parser(sub)
     return p
 
 
@@ -58,15 +58,15 @@ def _create_ecu(calibration: str | None):
 def run(args) -> int:
     """``ecu run``: validate inputs, open bus and log, run the node, print the summary."""
     from ecu.node import EcuNode
-    from hilbus.nodeio import NodeIO
-    from hilbus.runinfo import FileRef, RunInfo, write_runinfo
+    from hilbus.runtime.endpoint import NodeIO
+    from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 
-    codec = nodecli.load_codec("ECU", args.dbc)
+    codec = common.load_codec("ECU", args.dbc)
     ecu = _create_ecu(args.calibration)
-    bus = nodecli.open_bus(args.bus)
+    bus = common.open_bus(args.bus)
     log = None
     try:
-        log = nodecli.open_log(args.log)
+        log = common.open_log(args.log)
         if args.log is not None:
             write_runinfo(
                 Path(args.log).parent,
@@ -81,7 +81,7 @@ def run(args) -> int:
                 ),
                 name="runinfo-ecu.json",
             )
-        with nodecli.stop_on_signals() as stop:
+        with common.stop_on_signals() as stop:
             node = EcuNode(NodeIO(bus, codec, log), ecu, bus_spec=args.bus)
             if args.mode == "lockstep":
                 result = node.run_lockstep(stop, timeout_s=args.timeout)
@@ -93,7 +93,7 @@ def run(args) -> int:
         bus.shutdown()
     for line in result.summary:
         print(line)
-    return nodecli.finish(PROG, result)
+    return common.finish(PROG, result)
 
 
 def _packaged_calibration() -> str:
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ecu`` command."""
     args = _parser().parse_args(argv)
     if args.command == "doctor":
-        from hilbus import doctor
+        from hilbus.cli import doctor
 
         return doctor.main()
     try:

@@ -1,7 +1,7 @@
 """The ECU: one 1 ms base cycle of the gearshift controller (section III of the paper).
 
 ``ecu_step`` is the functional core (state in, state out); :class:`Ecu` is the thin shell that keeps
-the state between cycles. The ECU sees only :class:`hilbus.signals.Measurements`, as over the bus.
+the state between cycles. The ECU sees only :class:`hilbus.contract.signals.Measurements`, as over the bus.
 
 Per phase (Fig. 5):
 - STANDBY / FAULT: clutch open, engine-speed loop at idle, gear 1 requested (launch waits for the pedal).
@@ -45,7 +45,7 @@ from ecu.references import (
 )
 from ecu.speed_loops import C3State, clutch_speed_loop, engine_speed_loop, synchro_loop
 from ecu.torque_loop import torque_loop
-from hilbus.signals import Commands, EcuStatus, Fault, Measurements, Phase
+from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase
 
 _ENGINE_LOOP_PHASES = (Phase.STANDBY, Phase.SLIPPING_CLOSING, Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION,
                        Phase.GO_TO_SLIPPING, Phase.FAULT)

@@ -1,6 +1,6 @@
 """The ECU as a bus node: receive the plant's frames, run the controller, send commands and status.
 
-Two timing modes (the lockstep protocol is described in ``hilbus.lockstep``):
+Two timing modes (the lockstep protocol is described in ``hilbus.runtime.lockstep``):
 - ``realtime``: own 1 ms cycle on the monotonic clock with absolute deadlines; each message at its DBC
   cycle time; latest valid values (one-cycle transport delay). The node-level policy: a plant message
   past its receive deadline (``RxSupervisor``, 3 x cycle) sets ``Fault.RX_TIMEOUT`` and the controller
@@ -19,13 +19,13 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from hilbus import mapping
-from hilbus.clock import CycleClock
-from hilbus.lockstep import BASE_PERIOD_S, STEP, STEP_ACK, Schedule, StepInbox
-from hilbus.nodeio import NodeIO, RunResult
-from hilbus.signals import Fault
-from hilbus.summary import lateness_line, traffic_table
-from hilbus.supervision import RxSupervisor
+from hilbus.contract import mapping
+from hilbus.runtime.clock import CycleClock
+from hilbus.runtime.lockstep import BASE_PERIOD_S, STEP, STEP_ACK, Schedule, StepInbox
+from hilbus.runtime.endpoint import NodeIO, RunResult
+from hilbus.contract.signals import Fault
+from hilbus.cli.summary import lateness_line, traffic_table
+from hilbus.bus.supervision import RxSupervisor
 
 WAIT_REPORT_S = 2.0  #: report a missing peer after this long without frames [s]
 POLL_S = 0.05  #: lockstep receive poll, so a stop request is seen quickly [s]

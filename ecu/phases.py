@@ -12,7 +12,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from ecu.calibration import N_GEARS, Calibration
-from hilbus.signals import Fault, Measurements, Phase, Synchro
+from hilbus.contract.signals import Fault, Measurements, Phase, Synchro
 
 
 class PhaseState(NamedTuple):

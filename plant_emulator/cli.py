@@ -5,14 +5,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from hilbus import nodecli
-from hilbus.nodecli import EXIT_OK, UserError, fail
+from hilbus.cli import common
+from hilbus.cli.common import EXIT_OK, UserError, fail
 
 PROG = "plant-emulator"
 
 
 def _parser():
-    p = nodecli.make_parser(
+    p = common.make_parser(
         PROG,
         "AMT plant emulator (engine, dry clutch, actuator, driveline, vehicle, "
         "driver) as a CAN bus node; the lockstep time master.",
@@ -24,7 +24,7 @@ def _parser():
         description="Run the plant node. Start the ECU with the same --bus and --mode "
         "(ecu run --bus ... --mode ...).",
     )
-    nodecli.add_run_arguments(run)
+    common.add_run_arguments(run)
     run.add_argument(
         "--scenario",
         default="default",
@@ -36,7 +36,7 @@ def _parser():
     )
     run.add_argument(
         "--duration",
-        type=nodecli.positive,
+        type=common.positive,
         default=None,
         metavar="S",
         help="simulated seconds to run (default: the scenario's own length)",
@@ -53,7 +53,7 @@ def _parser():
         help="open-loop plant demo (no ECU, no bus)",
         description="Run the plant engineer's open-loop demo (plant_emulator.demo.run_open_loop).",
     )
-    nodecli.add_doctor_parser(sub)
+    common.add_doctor_parser(sub)
     return p
 
 
@@ -81,20 +81,20 @@ def _params_file() -> Path | None:
 
 def run(args) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
-    from hilbus.lockstep import BASE_PERIOD_S
-    from hilbus.nodeio import NodeIO
-    from hilbus.runinfo import FileRef, RunInfo, write_runinfo
+    from hilbus.runtime.lockstep import BASE_PERIOD_S
+    from hilbus.runtime.endpoint import NodeIO
+    from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
     from plant_emulator.node import PlantNode, TruthRecorder, write_report
 
-    codec = nodecli.load_codec("PLANT", args.dbc)
+    codec = common.load_codec("PLANT", args.dbc)
     plant, scenario_file = _create_plant(args.scenario, args.clutch)
     duration = args.duration if args.duration is not None else plant.scenario.duration_s
     n_steps = round(duration / BASE_PERIOD_S)
-    bus = nodecli.open_bus(args.bus)
+    bus = common.open_bus(args.bus)
     log = recorder = None
     report_dir = Path(args.report) if args.report else None
     try:
-        log = nodecli.open_log(args.log)
+        log = common.open_log(args.log)
         if report_dir is not None:
             try:
                 report_dir.mkdir(parents=True, exist_ok=True)
@@ -120,7 +120,7 @@ def run(args) -> int:
         recorder = TruthRecorder(  # streams rows to truth.csv; keeps none in memory (realtime runs are unbounded)
             report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime", keep_rows=False
         )
-        with nodecli.stop_on_signals() as stop:
+        with common.stop_on_signals() as stop:
             node = PlantNode(NodeIO(bus, codec, log), plant, recorder=recorder, bus_spec=args.bus)
             if args.mode == "lockstep":
                 result = node.run_lockstep(n_steps, stop, timeout_s=args.timeout)
@@ -137,7 +137,7 @@ def run(args) -> int:
     table = write_report(node, report_dir)
     if table:
         print(table)
-    return nodecli.finish(PROG, result)
+    return common.finish(PROG, result)
 
 
 def demo() -> int:
@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``plant-emulator`` command."""
     args = _parser().parse_args(argv)
     if args.command == "doctor":
-        from hilbus import doctor
+        from hilbus.cli import doctor
 
         return doctor.main()
     if args.command == "demo":

@@ -15,7 +15,7 @@ import argparse
 import sys
 import time
 
-from hilbus.signals import Commands, Measurements
+from hilbus.contract.signals import Commands, Measurements
 
 from .engine import full_load_torque
 from .plant import Plant, kmh, rpm

@@ -1,6 +1,6 @@
 """The plant emulator as a bus node: publish measurements, apply the ECU's commands, record true states.
 
-Two timing modes (the lockstep protocol is described in ``hilbus.lockstep``):
+Two timing modes (the lockstep protocol is described in ``hilbus.runtime.lockstep``):
 - ``lockstep``: the plant is the time master. At step k it sends the frames due at k, then
   ``HIL_Step(k)``, and advances only when ``HIL_StepAck(k)`` and every ECU frame due at k arrived,
   resending step k (same bytes) when the answer takes longer than ``retransmit_s``.
@@ -21,13 +21,13 @@ from enum import Enum
 from pathlib import Path
 from typing import IO, Any
 
-from hilbus import mapping
-from hilbus.clock import CycleClock
-from hilbus.lockstep import BASE_PERIOD_S, STEP, STEP_ACK, Schedule, StepInbox
-from hilbus.nodeio import NodeIO, RunResult
-from hilbus.signals import Commands
-from hilbus.summary import lateness_line, traffic_table
-from hilbus.supervision import RxSupervisor
+from hilbus.contract import mapping
+from hilbus.runtime.clock import CycleClock
+from hilbus.runtime.lockstep import BASE_PERIOD_S, STEP, STEP_ACK, Schedule, StepInbox
+from hilbus.runtime.endpoint import NodeIO, RunResult
+from hilbus.contract.signals import Commands
+from hilbus.cli.summary import lateness_line, traffic_table
+from hilbus.bus.supervision import RxSupervisor
 from plant_emulator.kpi import KpiRecorder
 
 WAIT_REPORT_S = 2.0  #: report a missing ECU after this long without an answer [s]

@@ -1,5 +1,5 @@
 """The plant as the bench sees it: :class:`Plant` wraps the pure kernel state (flat arrays) with the
-driver scenario, the signal types of :mod:`hilbus.signals`, and an event log."""
+driver scenario, the signal types of :mod:`hilbus.contract.signals`, and an event log."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hilbus.signals import Commands, Measurements, Synchro
+from hilbus.contract.signals import Commands, Measurements, Synchro
 
 from . import layout as L
 from .clutch import characteristic_torque, release_load

@@ -12,7 +12,7 @@ import random
 import statistics
 import time
 
-from hilbus.codec import Codec, Decoded
+from hilbus.bus.codec import Codec, Decoded
 
 
 def _percentiles(ns: list[int]) -> tuple[float, float]:

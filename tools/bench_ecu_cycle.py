@@ -31,12 +31,12 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from ecu import Ecu
-from hilbus import mapping
-from hilbus.clock import CycleClock
-from hilbus.codec import Codec
-from hilbus.lockstep import BASE_PERIOD_S, Schedule
-from hilbus.summary import lateness_line
-from hilbus.supervision import RxSupervisor
+from hilbus.contract import mapping
+from hilbus.runtime.clock import CycleClock
+from hilbus.bus.codec import Codec
+from hilbus.runtime.lockstep import BASE_PERIOD_S, Schedule
+from hilbus.cli.summary import lateness_line
+from hilbus.bus.supervision import RxSupervisor
 from plant_emulator import Plant
 
 

@@ -9,8 +9,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from hilbus.busload import LOAD_LIMIT, bus_load, format_bus_load
-from hilbus.codec import DEFAULT_DBC, DbcError
+from hilbus.bus.load import LOAD_LIMIT, bus_load, format_bus_load
+from hilbus.bus.codec import DEFAULT_DBC, DbcError
 
 
 def main(argv: list[str] | None = None) -> int:

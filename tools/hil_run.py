@@ -27,9 +27,9 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
-from hilbus.bus import free_udp_port
-from hilbus.codec import DEFAULT_DBC
-from hilbus.runinfo import FileRef, RunInfo, write_runinfo
+from hilbus.bus.interface import free_udp_port
+from hilbus.bus.codec import DEFAULT_DBC
+from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 
 EXIT_USAGE = 2
 

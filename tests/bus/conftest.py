@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from hilbus.bus import free_udp_port
-from hilbus.codec import Codec
+from hilbus.bus.interface import free_udp_port
+from hilbus.bus.codec import Codec
 
 
 @pytest.fixture(scope="session")

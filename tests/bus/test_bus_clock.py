@@ -7,7 +7,7 @@ import time
 
 import pytest
 
-from hilbus.clock import CycleClock
+from hilbus.runtime.clock import CycleClock
 
 
 def test_no_drift_over_two_seconds():

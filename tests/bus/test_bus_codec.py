@@ -14,7 +14,7 @@ from e2e_oracle import crc8_sae_j1850, p11_crc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hilbus.codec import DEFAULT_DBC, REJECT_REASONS, Codec, Decoded, Rejected
+from hilbus.bus.codec import DEFAULT_DBC, REJECT_REASONS, Codec, Decoded, Rejected
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
 NODES = ("ECU", "PLANT")

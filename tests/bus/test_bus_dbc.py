@@ -8,8 +8,8 @@ from pathlib import Path
 import cantools
 import pytest
 
-from hilbus.codec import DEFAULT_DBC, Codec, DbcError, load_dbc
-from hilbus.signals import Fault, Phase, Synchro
+from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError, load_dbc
+from hilbus.contract.signals import Fault, Phase, Synchro
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
 FAST = {"PLANT_Speeds", "PLANT_ClutchLoop", "ECU_Actuation"}

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from hilbus.busload import bus_load, frame_bits_nominal, frame_bits_worst
+from hilbus.bus.load import bus_load, frame_bits_nominal, frame_bits_worst
 
 TOOL = Path(__file__).resolve().parents[2] / "tools" / "busload.py"
 

@@ -13,8 +13,8 @@ import can
 import cantools
 import pytest
 
-from hilbus.buslog import BusLog, LogError
-from hilbus.codec import DEFAULT_DBC, Codec
+from hilbus.bus.log import BusLog, LogError
+from hilbus.bus.codec import DEFAULT_DBC, Codec
 
 SUFFIXES = (".log", ".asc", ".blf")
 
@@ -67,8 +67,8 @@ def test_unknown_extension_and_unwritable_path(tmp_path):
 
 CHILD = textwrap.dedent("""
     import sys, time
-    from hilbus.buslog import BusLog, termination_raises
-    from hilbus.codec import Codec
+    from hilbus.bus.log import BusLog, termination_raises
+    from hilbus.bus.codec import Codec
     plant = Codec("PLANT")
     log = BusLog(sys.argv[1])
     n = 0

@@ -9,8 +9,8 @@ import random
 
 import pytest
 
-from hilbus.codec import Codec
-from hilbus.mapping import (
+from hilbus.bus.codec import Codec
+from hilbus.contract.mapping import (
     commands_to_signals,
     measurements_to_signals,
     quantize,
@@ -24,7 +24,7 @@ from hilbus.mapping import (
     step_ack_to_signals,
     step_to_signals,
 )
-from hilbus.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
 
 RPM = 60.0 / (2 * math.pi)
 

@@ -10,16 +10,16 @@ from pathlib import Path
 import can
 import pytest
 
-from hilbus.bus import BusSpec, BusUnavailable, free_udp_port, open_bus, parse_bus_spec
-from hilbus.codec import Codec
-from hilbus.mapping import (
+from hilbus.bus.interface import BusSpec, BusUnavailable, free_udp_port, open_bus, parse_bus_spec
+from hilbus.bus.codec import Codec
+from hilbus.contract.mapping import (
     commands_to_signals,
     measurements_to_signals,
     signals_to_commands,
     signals_to_measurements,
 )
-from hilbus.signals import Commands, Measurements, Synchro
-from hilbus.supervision import RxSupervisor
+from hilbus.contract.signals import Commands, Measurements, Synchro
+from hilbus.bus.supervision import RxSupervisor
 
 
 @pytest.mark.parametrize("spec,interface,channel,kwargs", [

@@ -5,9 +5,9 @@ from __future__ import annotations
 import can
 import pytest
 
-from hilbus.codec import Codec, Rejected
-from hilbus.summary import lateness_line, traffic_table
-from hilbus.supervision import RxState, RxSupervisor
+from hilbus.bus.codec import Codec, Rejected
+from hilbus.cli.summary import lateness_line, traffic_table
+from hilbus.bus.supervision import RxState, RxSupervisor
 
 
 def test_first_timeout_then_ok_then_timeout():

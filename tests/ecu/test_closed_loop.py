@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from hilbus.signals import Phase
+from hilbus.contract.signals import Phase
 from plant_emulator.kpi import PAPER_TABLE_I
 from tools.closed_loop import run_closed_loop
 

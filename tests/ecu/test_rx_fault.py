@@ -4,7 +4,7 @@ state, the plant sees the clutch open and the engine kept alive, and the ECU rec
 from __future__ import annotations
 
 from ecu import Ecu
-from hilbus.signals import Fault, Phase
+from hilbus.contract.signals import Fault, Phase
 from plant_emulator import Plant
 
 DT = 1e-3

@@ -3,7 +3,7 @@
 import dataclasses
 
 from ecu import Ecu, load_calibration
-from hilbus.signals import Fault, Phase
+from hilbus.contract.signals import Fault, Phase
 from plant_emulator import Plant
 
 

@@ -13,6 +13,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 @pytest.fixture
 def udp_bus() -> str:
     """A host-local udp bus spec on a port nobody uses right now."""
-    from hilbus.bus import free_udp_port
+    from hilbus.bus.interface import free_udp_port
 
     return f"udp:{free_udp_port()}"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from hilbus.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
 
 
 @dataclass

@@ -9,8 +9,8 @@ from typing import Any
 import can
 
 from ecu.node import EcuNode
-from hilbus.codec import Codec
-from hilbus.nodeio import NodeIO
+from hilbus.bus.codec import Codec
+from hilbus.runtime.endpoint import NodeIO
 from plant_emulator.node import PlantNode, TruthRecorder
 
 

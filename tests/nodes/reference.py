@@ -3,7 +3,7 @@
 ``run_reference(..., quantize=, hold=)`` is tools/closed_loop.py's step ordering (measurements at t_k,
 ECU once, plant over [t_k, t_k+1)) with, optionally, what the bus contract does to the exchanged
 values, written here independently of the node code:
-- ``quantize``: every signal goes through its DBC resolution and [min|max] (``hilbus.mapping.quantize_*``);
+- ``quantize``: every signal goes through its DBC resolution and [min|max] (``hilbus.contract.mapping.quantize_*``);
 - ``hold``: a message is refreshed only at its GenMsgCycleTime (a 10 ms message every 10th step) and
   held in between, starting from the DBC start values.
 With both, the result is what a lockstep bus run must reproduce exactly.
@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from ecu import Ecu
-from hilbus import mapping
-from hilbus.codec import Codec
+from hilbus.contract import mapping
+from hilbus.bus.codec import Codec
 from plant_emulator import Plant
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, shift_kpis
 

@@ -16,7 +16,7 @@ from pairs import run_lockstep_pair
 from reference import run_reference
 
 from ecu import Ecu
-from hilbus.bus import open_bus
+from hilbus.bus.interface import open_bus
 from plant_emulator import Plant
 from plant_emulator.node import shift_kpis
 
@@ -71,7 +71,7 @@ def test_five_upshift_scenario_completes_over_the_bus(bus_run):
 
 
 def test_quantization_alone_costs_well_under_the_budget(plain):
-    """The DBC resolutions (hilbus.mapping quantization, every message every step) versus no bus."""
+    """The DBC resolutions (hilbus.contract.mapping quantization, every message every step) versus no bus."""
     quant = run_reference("default", quantize=True)
     for q, p in zip(quant.kpis, plain.kpis):
         for field in KPI_FIELDS:

@@ -13,9 +13,9 @@ from fakes import FakeEcu, FakePlant
 from pairs import LossyBus, run_lockstep_pair
 from reference import closed_loop
 
-from hilbus import mapping
-from hilbus.bus import open_bus
-from hilbus.codec import Codec
+from hilbus.contract import mapping
+from hilbus.bus.interface import open_bus
+from hilbus.bus.codec import Codec
 
 N = 600  # steps (0.6 s simulated): every message period occurs many times
 
@@ -109,7 +109,7 @@ def test_udp_echoes_are_ignored_and_results_match_virtual(udp_bus):
 @pytest.mark.parametrize("who", ["ecu", "plant"])
 def test_node_alone_reports_missing_peer_and_gives_up(who):
     from ecu.node import EcuNode
-    from hilbus.nodeio import NodeIO
+    from hilbus.runtime.endpoint import NodeIO
     from plant_emulator.node import PlantNode, TruthRecorder
 
     bus = open_bus(f"virtual:alone-{who}")

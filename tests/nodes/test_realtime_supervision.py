@@ -14,10 +14,10 @@ from fakes import FakeEcu, FakePlant
 from pairs import run_lockstep_pair
 
 from ecu.node import E2E_SET_REJECTS, E2E_WINDOW_CYCLES, EcuNode
-from hilbus.bus import open_bus
-from hilbus.codec import Codec, Decoded
-from hilbus.nodeio import NodeIO
-from hilbus.signals import Fault
+from hilbus.bus.interface import open_bus
+from hilbus.bus.codec import Codec, Decoded
+from hilbus.runtime.endpoint import NodeIO
+from hilbus.contract.signals import Fault
 from plant_emulator.node import PlantNode, TruthRecorder
 
 

@@ -21,7 +21,7 @@ from nodetools import REPO, cli, popen, read_candump
 from pairs import run_lockstep_pair
 
 from ecu import Ecu
-from hilbus.bus import open_bus
+from hilbus.bus.interface import open_bus
 from plant_emulator import Plant
 
 DBC = REPO / "dbc" / "amt.dbc"

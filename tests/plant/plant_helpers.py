@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hilbus.signals import Commands
+from hilbus.contract.signals import Commands
 from plant_emulator import Plant
 from plant_emulator import layout as L
 from plant_emulator.scenario import InitialState, Scenario

@@ -98,7 +98,7 @@ def test_full_current_opens_to_end_stop(params):
 
 def _time_to(params, x_target, current, x0):
     pl = make_plant(gear=0, xc0=x0)
-    from hilbus.signals import Commands
+    from hilbus.contract.signals import Commands
     while pl.truth()["x_c"] < x_target:
         pl.step(Commands(current, 0.0, 0.0, 0))
         assert pl.t < 1.0

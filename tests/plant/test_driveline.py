@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from plant_helpers import drive, make_plant
 
-from hilbus.signals import Synchro
+from hilbus.contract.signals import Synchro
 from plant_emulator.driveline import simplified_rhs
 from plant_emulator.vehicle import road_load
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from plant_helpers import as_array, drive, make_plant, make_scenario
 
-from hilbus.signals import Commands
+from hilbus.contract.signals import Commands
 from plant_emulator import Plant
 from plant_emulator import layout as L
 

@@ -7,7 +7,7 @@ import pytest
 from plant_helpers import make_plant
 from scipy.integrate import solve_ivp
 
-from hilbus.signals import Commands
+from hilbus.contract.signals import Commands
 from plant_emulator import layout as L
 from plant_emulator.kernel import evaluate
 

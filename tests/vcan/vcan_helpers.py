@@ -2,7 +2,7 @@
 
 The E2E check here is written from the AUTOSAR E2E profile 11 description in dbc/amt.dbc (CRC-8 SAE J1850,
 polynomial 0x1D, start 0x00, no final XOR, over the 16-bit data id low byte first, then every payload byte
-but the CRC byte; DataIDMode BOTH), independently of hilbus.codec, which uses autosar-e2e.
+but the CRC byte; DataIDMode BOTH), independently of hilbus.bus.codec, which uses autosar-e2e.
 """
 
 from __future__ import annotations

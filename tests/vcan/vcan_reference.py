@@ -17,10 +17,10 @@ def run(out: Path, scenario: str = "launch_1_2") -> int:
     """Lockstep run of ``scenario`` on a private virtual channel; 0 when both nodes finished cleanly."""
     from ecu import Ecu
     from ecu.node import EcuNode
-    from hilbus.bus import open_bus
-    from hilbus.codec import Codec
-    from hilbus.lockstep import BASE_PERIOD_S
-    from hilbus.nodeio import NodeIO
+    from hilbus.bus.interface import open_bus
+    from hilbus.bus.codec import Codec
+    from hilbus.runtime.lockstep import BASE_PERIOD_S
+    from hilbus.runtime.endpoint import NodeIO
     from plant_emulator import Plant
     from plant_emulator.node import PlantNode, TruthRecorder, write_report
 

@@ -107,7 +107,7 @@ def stop_on_signals() -> Iterator[threading.Event]:
 
 def load_codec(node: str, dbc: str | None) -> Any:
     """The node's codec; a bad DBC becomes a UserError."""
-    from hilbus.codec import DEFAULT_DBC, Codec, DbcError
+    from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
 
     try:
         return Codec(node, dbc if dbc is not None else DEFAULT_DBC)
@@ -117,8 +117,8 @@ def load_codec(node: str, dbc: str | None) -> Any:
 
 def open_bus(spec: str) -> Any:
     """Open the bus of ``spec``; an unavailable bus becomes a UserError with the fix."""
-    from hilbus.bus import BusUnavailable
-    from hilbus.bus import open_bus as _open
+    from hilbus.bus.interface import BusUnavailable
+    from hilbus.bus.interface import open_bus as _open
 
     try:
         return _open(spec)
@@ -130,7 +130,7 @@ def open_log(path: str | None) -> Any:
     """The bus log writer for ``path`` (format by extension), or None."""
     if path is None:
         return None
-    from hilbus.buslog import BusLog, LogError
+    from hilbus.bus.log import BusLog, LogError
 
     try:
         return BusLog(path)

@@ -1,4 +1,4 @@
-"""Between the SI dataclasses of :mod:`hilbus.signals` and the DBC's engineering-unit signal dicts.
+"""Between the SI dataclasses of :mod:`hilbus.contract.signals` and the DBC's engineering-unit signal dicts.
 
 Each ``*_to_signals`` returns ``{message name: {signal name: value}}`` ready for ``Codec.encode``; each
 ``signals_to_*`` takes the latest decoded values per message (e.g. ``RxSupervisor.latest``, which starts
@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from hilbus.codec import Codec
-from hilbus.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+from hilbus.bus.codec import Codec
+from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
 
 RPM_PER_RAD_S = 30.0 / math.pi  #: rpm per rad/s
 MM_PER_M = 1000.0

@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 
-from hilbus.codec import REJECT_REASONS, Codec, Decoded, Rejected
+from hilbus.bus.codec import REJECT_REASONS, Codec, Decoded, Rejected
 
 DEFAULT_TIMEOUT_CYCLES = 3.0
 

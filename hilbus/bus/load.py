@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from hilbus.codec import DEFAULT_DBC, load_dbc, message_specs
+from hilbus.bus.codec import DEFAULT_DBC, load_dbc, message_specs
 
 LOAD_LIMIT = 0.50  #: worst-case cyclic load allowed (safety-critical powertrain convention)
 

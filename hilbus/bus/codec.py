@@ -29,7 +29,7 @@ import can
 import cantools
 from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
-DEFAULT_DBC: Path = Path(__file__).resolve().parent.parent / "dbc" / "amt.dbc"
+DEFAULT_DBC: Path = Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc"
 
 REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range",
                                    "not_rx")

@@ -16,7 +16,7 @@ from typing import Any
 
 import can
 
-from hilbus.codec import Decoded, Rejected
+from hilbus.bus.codec import Decoded, Rejected
 
 
 @dataclass

@@ -57,7 +57,7 @@ def probe_udp_multicast(timeout_s: float = 1.0) -> Probe:
     """Does a host-local udp_multicast frame (hop_limit=0) reach a second bus on a fresh port?"""
     import can
 
-    from hilbus.bus import free_udp_port, open_bus
+    from hilbus.bus.interface import free_udp_port, open_bus
 
     port = free_udp_port()
     a = b = None

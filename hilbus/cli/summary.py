@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from hilbus.supervision import RxSupervisor
+from hilbus.bus.supervision import RxSupervisor
 
 
 def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = None) -> str:

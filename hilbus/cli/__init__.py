@@ -1,0 +1,1 @@
+"""What the ecu and plant-emulator command lines share: options, errors, doctor, run info, summaries."""
