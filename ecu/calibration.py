@@ -168,6 +168,18 @@ class Phases:
 
 
 @dataclass(frozen=True, slots=True)
+class RxCalibration:
+    """What the ECU does with late plant inputs (``ecu/input_monitor.py``; reasoning in docs/ecu.md)."""
+
+    hold_after: float                   #: s, fast inputs older than this: outputs held, loops paused
+    slow_fresh: float                   #: s, a 10 ms input counts as fresh up to this age (recovery debounce)
+    fault_time_fast: float              #: s, fault-tolerant time of the 1 ms inputs: safe state beyond it
+    fault_time_slow: float              #: s, fault-tolerant time of the 10 ms inputs
+    recovery_time: float                #: s, inputs fresh without a break this long: leave the safe state
+    open_current: float                 #: A, safe state without position feedback: open-loop opening current
+
+
+@dataclass(frozen=True, slots=True)
 class Calibration:
     """The whole calibration data set."""
 
@@ -184,6 +196,7 @@ class Calibration:
     synchro_loop: SynchroLoop
     references: References
     phases: Phases
+    rx: RxCalibration
 
     def with_nominal_offset(self, offset_m: float) -> Calibration:
         """Same calibration with the nominal characteristic (and initial kiss point) shifted by offset_m."""
@@ -200,7 +213,7 @@ _SECTIONS: dict[str, type] = {
     "cycle": Cycle, "model": Model, "engine": Engine, "clutch": Clutch, "estimator": Estimator,
     "kiss_point": KissPoint, "position_loop": PositionLoop, "engine_speed_loop": EngineSpeedLoop,
     "clutch_speed_loop": ClutchSpeedLoop, "torque_loop": TorqueLoop, "synchro_loop": SynchroLoop,
-    "references": References, "phases": Phases,
+    "references": References, "phases": Phases, "rx": RxCalibration,
 }
 _PER_GEAR = {
     ("model", "gear_ratios"), ("model", "J_clutch_side"), ("model", "J_sync"),
@@ -270,6 +283,13 @@ def _check(cal: Calibration) -> None:
     p = cal.position_loop
     if not p.i_min < p.i_null < p.i_max:
         raise CalibrationError("calibration [position_loop] needs i_min < i_null < i_max")
+    rx = cal.rx
+    if not 0.0 < rx.hold_after < rx.fault_time_fast:
+        raise CalibrationError("calibration [rx] needs 0 < hold_after < fault_time_fast")
+    if not 0.0 < rx.slow_fresh < rx.fault_time_slow or rx.recovery_time <= 0.0:
+        raise CalibrationError("calibration [rx] needs 0 < slow_fresh < fault_time_slow and recovery_time > 0")
+    if not p.i_null < rx.open_current <= p.i_max:
+        raise CalibrationError("calibration [rx].open_current must open the valve: i_null < open_current <= i_max")
 
 
 def calibration_from_dict(raw: dict[str, Any]) -> Calibration:

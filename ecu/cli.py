@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -11,7 +12,7 @@ from hilbus.cli.common import UserError, fail
 PROG = "ecu"
 
 
-def _parser():
+def _parser() -> argparse.ArgumentParser:
     p = common.make_parser(PROG, "AMT gearshift / dry-clutch controller ECU as a CAN bus node.")
     sub = p.add_subparsers(dest="command", required=True, metavar="{run,doctor}")
     run = sub.add_parser(
@@ -55,14 +56,16 @@ def _create_ecu(calibration: str | None):
         ) from None
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``ecu run``: validate inputs, open bus and log, run the node, print the summary."""
-    from ecu.node import EcuNode
-    from hilbus.runtime.endpoint import NodeIO
+    from ecu.node import EcuApp
+    from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 
     codec = common.load_codec("ECU", args.dbc)
     ecu = _create_ecu(args.calibration)
+    host_options(args)
+    spec = transport_spec(args.transport)
     bus = common.open_bus(args.bus)
     log = None
     try:
@@ -78,22 +81,24 @@ def run(args) -> int:
                     calibration=FileRef.of(
                         args.calibration or "packaged", args.calibration or _packaged_calibration()
                     ),
+                    extra={"transport": spec.to_mapping() if spec is not None else None},
                 ),
                 name="runinfo-ecu.json",
             )
-        with common.stop_on_signals() as stop:
-            node = EcuNode(NodeIO(bus, codec, log), ecu, bus_spec=args.bus)
-            if args.mode == "lockstep":
-                result = node.run_lockstep(stop, timeout_s=args.timeout)
-            else:
-                result = node.run_realtime(stop, timeout_s=args.timeout, duration_s=args.duration)
+        app = EcuApp(ecu, bus_spec=args.bus)
+        node = run_node(app, args, codec, bus, log, master=False, peer="plant", spec=spec,
+                        duration_s=args.duration)
     finally:
         if log is not None:
             log.close()
         bus.shutdown()
-    for line in result.summary:
+    for line in summary_lines(node, "ecu"):
         print(line)
-    return common.finish(PROG, result)
+    st = app.last_status
+    if st is not None:
+        print(f"ecu: {app.computed} control cycles, last phase {st.phase.name}, receive fault episodes "
+              f"{st.fault_episodes}, cycles with inputs held {ecu.signals().get('held_cycles', 0)}")
+    return common.finish(PROG, node.result)
 
 
 def _packaged_calibration() -> str:

@@ -19,6 +19,7 @@ Per phase (Fig. 5):
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,9 +29,10 @@ from ecu.calibration import N_GEARS, Calibration, load_calibration, per_gear
 from ecu.clutch_map import InverseMap
 from ecu.driver_demand import drag, full_load, pedal_torque
 from ecu.estimator import EstimatorState, estimator_init, estimator_step, lowpass
+from ecu.input_monitor import MonitorState, Verdict, monitor_step
 from ecu.kiss_point import KissState, kiss_init, kiss_step
 from ecu.lookup import clamp, interp, ramp_toward, smoothstep
-from ecu.phases import PhaseInputs, PhaseState, next_phase, phase_init
+from ecu.phases import STANDSTILL_SPEED, PhaseInputs, PhaseState, next_phase, phase_init, recovery_phase
 from ecu.pi import PiGains, pi_bumpless
 from ecu.position_loop import position_loop
 from ecu.references import (
@@ -45,7 +47,7 @@ from ecu.references import (
 )
 from ecu.speed_loops import C3State, clutch_speed_loop, engine_speed_loop, synchro_loop
 from ecu.torque_loop import torque_loop
-from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase
+from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase
 
 _ENGINE_LOOP_PHASES = (Phase.STANDBY, Phase.SLIPPING_CLOSING, Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION,
                        Phase.GO_TO_SLIPPING, Phase.FAULT)
@@ -104,6 +106,9 @@ class EcuState(NamedTuple):
     te_lock: float = 0.0     #: N*m, engine torque request at lock-up (start of the ENGAGED hand-over)
     slow_in: tuple = ()      #: (gear, synchro, pedal, shift_request) sampled by the last slow task
     slow_out: tuple = (0.0, 1)  #: (synchronizer torque N*m, gear request) issued by the last slow task
+    mon: MonitorState = MonitorState()  #: input monitor (late / lost inputs, recovery)
+    cmd: Commands | None = None         #: outputs of the last cycle (held while the inputs are late)
+    status: EcuStatus | None = None
 
 
 def _omega_sync(cal: Calibration, omega_w: float, gear: int) -> float:
@@ -119,8 +124,11 @@ def _road_load_at_clutch(cal: Calibration, omega_w: float, gear: int) -> float:
 def ecu_init(cal: Calibration, m: Measurements) -> EcuState:
     """State on the first sample: at rest, clutch held where it is, engine request = what the engine gives."""
     gear = m.gear if 1 <= m.gear <= N_GEARS else 1
+    ph = phase_init(1)
+    if abs(m.omega_w) >= STANDSTILL_SPEED:  # started (or restarted) with the car moving: resume from what it measures
+        ph = recovery_phase(ph, m, PhaseInputs(0.0, m.engine_torque, cal.clutch.kiss_initial, False), cal)
     return EcuState(
-        0, phase_init(1 if m.omega_w < 1.0 else gear), estimator_init(m.omega_e, m.engine_torque),
+        0, ph, estimator_init(m.omega_e, m.engine_torque),
         kiss_init(cal.clutch.kiss_initial, m.x_c), cal.clutch.kiss_initial - InverseMap.from_clutch(cal.clutch).kiss,
         0.0, C3State(0.0, 0.0), 0.0, 0.0, 0.0, 0.0, m.x_c, m.engine_torque, m.omega_e, 0.0, m.omega_c, m.omega_c, 0.0, 0.0,
         None, -1.0, 0.0, 0.0, gear)
@@ -148,13 +156,28 @@ def _plan(d: Derived, s: EcuState, m: Measurements, ph: PhaseState, tc_start: fl
                            **common)
 
 
-def ecu_step(d: Derived, s: EcuState, m: Measurements,
-             rx_faults: Fault = Fault.NONE) -> tuple[EcuState, Commands, EcuStatus]:
-    """Exactly one base cycle. ``rx_faults``: the node's receive supervision (Fault.RX_TIMEOUT when plant
-    messages are past their deadline) puts the controller in its safe state (Phase.FAULT)."""
+def _held(s: EcuState, mon: MonitorState, dt: float) -> tuple[EcuState, Commands, EcuStatus]:
+    """Inputs late but within the fault-tolerant time: the last outputs again, every loop and phase clock
+    paused (the phase entry time moves with the clock, so references and timeouts do not advance)."""
+    ph = s.ph._replace(t_entry=s.ph.t_entry + dt)
+    status = dataclasses.replace(s.status, inputs_held=True) if s.status is not None else None
+    return s._replace(k=s.k + 1, ph=ph, mon=mon, status=status), s.cmd, status
+
+
+def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
+             e2e_error: bool = False) -> tuple[EcuState, Commands, EcuStatus]:
+    """Exactly one base cycle. ``ages``: how old each measurement message's latest value is (from the
+    node's receive supervision): late fast inputs hold the outputs, lost ones lead to the safe state
+    (Phase.FAULT) and their return to a recovery (``ecu/input_monitor.py``). ``e2e_error``: the node's
+    debounced E2E fault, reported in the status."""
     cal = d.cal
     dt = cal.cycle.dt
     md, en, cl, pr = cal.model, cal.engine, cal.clutch, cal.phases
+    mon, verdict = monitor_step(s.mon, ages, cal.rx, dt)
+    if verdict is Verdict.HELD and s.cmd is not None:
+        return _held(s, mon, dt)
+    rx_faults = (Fault.RX_TIMEOUT if verdict is Verdict.LOST else Fault.NONE) | (
+        Fault.E2E_ERROR if e2e_error else Fault.NONE)
     # slow task (10 ms): the 10 ms signals are sampled here and held in between, as the bus delivers them
     slow_tick = s.k % cal.cycle.slow_every == 0
     slow_in = (m.gear, m.synchro, m.pedal, m.shift_request)
@@ -182,7 +205,8 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements,
     started = observed or (tc_hat - kiss.bias > 2.0 * cal.kiss_point.threshold)
 
     # --- phase
-    ph = next_phase(ph0, m, PhaseInputs(t, tc_hat, kiss.estimate, started, rx_faults), cal)
+    ph = next_phase(ph0, m, PhaseInputs(t, tc_hat, kiss.estimate, started, rx_faults,
+                                        verdict is Verdict.RECOVERED), cal)
     entered = ph.phase != ph0.phase
     phase = ph.phase
     g_new = ph.target_gear
@@ -337,6 +361,13 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements,
     # --- position loop
     cur, i_pos, sat = position_loop(cal.position_loop, i_pos, x_ref, (x_ref - s.x_ref) / dt, m.x_c, dt)
     sat_time = s.sat_time + dt if sat and phase != Phase.ENGAGED else 0.0
+    if phase == Phase.FAULT and verdict is Verdict.LOST:
+        # safe state on lost inputs: without fresh feedback a loop would integrate on stale values, so the
+        # clutch is opened open-loop and the engine left to its own idle governor
+        if ages.clutch_loop > cal.rx.hold_after:
+            cur, i_pos, sat_time = cal.rx.open_current, 0.0, 0.0
+        if ages.speeds > cal.rx.hold_after:
+            te_ref = 0.0
 
     faults = ph.timeout | rx_faults
     if m.omega_e < en.omega_min:
@@ -347,11 +378,11 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements,
         faults |= Fault.SENSOR_RANGE
 
     slow_out = (ts, gear_request) if slow_tick else s.slow_out
+    cmd = Commands(cur, te_ref, slow_out[0], slow_out[1])
+    status = EcuStatus(phase, g_new, tc_hat, kiss.estimate, faults, mon.episodes, False)
     new = EcuState(k, ph, est, kiss, shift, i_engine, c3, i_torque, tc_ref_f, i_pos, i_sync, x_ref, te_ref,
                    omega_e_ref, d_omega_e_ref, omega_c_ref, omega_c_f, tc_ref, ts, plan, sync_dir, sat_time, tc_hat,
-                   gear_request, te_lock, slow_in, slow_out)
-    cmd = Commands(cur, te_ref, slow_out[0], slow_out[1])
-    status = EcuStatus(phase, g_new, tc_hat, kiss.estimate, faults)
+                   gear_request, te_lock, slow_in, slow_out, mon, cmd, status)
     return new, cmd, status
 
 
@@ -386,11 +417,11 @@ class Ecu:
     def state(self) -> EcuState | None:
         return self._s
 
-    def step(self, m: Measurements, rx_faults: Fault = Fault.NONE) -> tuple[Commands, EcuStatus]:
-        """One 1 ms cycle on ``m``; ``rx_faults`` from the node's receive supervision (stale inputs)."""
+    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
+        """One 1 ms cycle on ``m``; ``ages`` and ``e2e_error`` from the node's receive supervision."""
         if self._s is None:
             self._s = ecu_init(self.calibration, m)
-        self._s, cmd, status = ecu_step(self._d, self._s, m, rx_faults)
+        self._s, cmd, status = ecu_step(self._d, self._s, m, ages, e2e_error)
         self._status = status
         return cmd, status
 
@@ -422,4 +453,6 @@ class Ecu:
             "i_position": s.i_pos,
             "i_synchro": s.i_sync,
             "faults": int(self._status.faults) if self._status is not None else 0,
+            "fault_episodes": s.mon.episodes,
+            "held_cycles": s.mon.held_cycles,
         }

@@ -5,6 +5,10 @@
 starts). Launch: 0 standby -> 5 -> 1 in gear 1. Every transition is on measured conditions, with
 hysteresis or a dwell; a phase that overruns its bounded time raises Fault.PHASE_TIMEOUT and goes to
 FAULT (clutch open, engine at idle), which is left to STANDBY once the driver lifts off.
+
+Missing inputs (the input monitor's RX_TIMEOUT) also lead to FAULT; once the inputs are back for the
+recovery time the ECU resumes from what it measures (:func:`recovery_phase`), with no pedal lift needed.
+The same choice puts an ECU that starts (or restarts) with the car already moving into the right phase.
 """
 
 from __future__ import annotations
@@ -33,7 +37,37 @@ class PhaseInputs(NamedTuple):
     t_c_hat: float       #: N*m, estimated clutch torque (eq. 24)
     kiss: float          #: m, kiss-point estimate
     torque_started: bool  #: the clutch started to transmit torque (estimator / kiss learning)
-    rx_faults: Fault = Fault.NONE  #: receive faults from the node; RX_TIMEOUT (stale inputs) -> FAULT, E2E_ERROR reported only
+    rx_faults: Fault = Fault.NONE  #: RX_TIMEOUT (inputs lost past the fault-tolerant time) -> FAULT; E2E_ERROR reported only
+    recovered: bool = False  #: the input monitor cleared RX_TIMEOUT this cycle: resume from the measurements
+
+
+STANDSTILL_SPEED = 1.0  #: rad/s, wheel speed below which the car counts as standing (start-up, recovery)
+
+
+def _recovery_gear(m: Measurements, cal: Calibration) -> int:
+    """Gear to engage when the car is found moving in neutral: the highest whose synchronous engine speed
+    is above the lowest planned engine speed + 50 %, else 1st."""
+    model = cal.model
+    for gear in range(N_GEARS, 0, -1):
+        if m.omega_w * model.gear_ratios[gear - 1] * model.final_drive >= 1.5 * cal.engine.omega_ref_floor:
+            return gear
+    return 1
+
+
+def recovery_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """Phase to resume in from what the ECU measures: at a standstill STANDBY (gear 1, launch); moving with
+    a gear in and the clutch locked ENGAGED; moving with a gear in otherwise GO_TO_SLIPPING (then
+    SLIPPING_CLOSING re-engages); moving in neutral SYNCHRONIZATION towards a gear that suits the speed."""
+    t, p = u.t, cal.phases
+    if abs(m.omega_w) < STANDSTILL_SPEED:
+        return _enter(s, Phase.STANDBY, t, target_gear=1, from_gear=m.gear, launch=True, timeout=Fault.NONE)
+    if 1 <= m.gear <= N_GEARS and m.synchro == Synchro.IN_GEAR:
+        closed = m.x_c < u.kiss - cal.clutch.open_detect and abs(m.omega_e - m.omega_c) < p.slip_lock
+        phase = Phase.ENGAGED if closed else Phase.GO_TO_SLIPPING
+        return _enter(s, phase, t, target_gear=m.gear, from_gear=m.gear, launch=False, timeout=Fault.NONE)
+    gear = _recovery_gear(m, cal)
+    return _enter(s, Phase.SYNCHRONIZATION, t, target_gear=gear, from_gear=m.gear, launch=False,
+                  timeout=Fault.NONE)
 
 
 def phase_init(gear_at_rest: int = 1) -> PhaseState:
@@ -104,7 +138,10 @@ def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration)
         if m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
             return _enter(s, Phase.GO_TO_SLIPPING, t, launch=False)
         return s
-    # FAULT: leave once the inputs are valid, the clutch is open and the driver has lifted off
+    # FAULT: after missing inputs, resume from the measurements once they are back; after a phase
+    # timeout, once the clutch is open and the driver has lifted off
+    if u.recovered:
+        return recovery_phase(s, m, u, cal)
     if not u.rx_faults & Fault.RX_TIMEOUT and m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
         return _enter(s, Phase.STANDBY, t, target_gear=1, launch=True)
     return s

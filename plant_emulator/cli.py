@@ -81,15 +81,17 @@ def _params_file() -> Path | None:
 
 def run(args) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
-    from hilbus.runtime.lockstep import BASE_PERIOD_S
-    from hilbus.runtime.endpoint import NodeIO
+    from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
-    from plant_emulator.node import PlantNode, TruthRecorder, write_report
+    from hilbus.runtime.schedule import BASE_PERIOD_S
+    from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, write_report, write_summary
 
     codec = common.load_codec("PLANT", args.dbc)
     plant, scenario_file = _create_plant(args.scenario, args.clutch)
     duration = args.duration if args.duration is not None else plant.scenario.duration_s
     n_steps = round(duration / BASE_PERIOD_S)
+    host_options(args)
+    spec = transport_spec(args.transport, plant.scenario.transport)
     bus = common.open_bus(args.bus)
     log = recorder = None
     report_dir = Path(args.report) if args.report else None
@@ -107,11 +109,12 @@ def run(args) -> int:
             dbc=FileRef.of(str(codec.dbc_path)),
             scenario=FileRef.of(args.scenario, scenario_file),
             clutch=args.clutch,
-            seed=None,
+            seed=spec.seed if spec is not None else None,
             extra={
                 "duration_s": duration,
                 "steps": n_steps,
-                "seed_note": "the plant and driver have no random inputs",
+                "seed_note": "the plant and driver have no random inputs; the seed is the transport model's",
+                "transport": spec.to_mapping() if spec is not None else None,
                 "plant_params": FileRef.of("packaged", _params_file()).as_dict(),
             },
         )
@@ -120,24 +123,34 @@ def run(args) -> int:
         recorder = TruthRecorder(  # streams rows to truth.csv; keeps none in memory (realtime runs are unbounded)
             report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime", keep_rows=False
         )
-        with common.stop_on_signals() as stop:
-            node = PlantNode(NodeIO(bus, codec, log), plant, recorder=recorder, bus_spec=args.bus)
-            if args.mode == "lockstep":
-                result = node.run_lockstep(n_steps, stop, timeout_s=args.timeout)
-            else:
-                result = node.run_realtime(n_steps, stop, timeout_s=args.timeout)
+        app = PlantApp(plant, recorder, n_steps, command_loss_s=plant.params.watchdog.command_loss_s,
+                       bus_spec=args.bus, realtime=args.mode == "realtime")
+        node = run_node(app, args, codec, bus, log, master=True, peer="ECU", spec=spec)
     finally:
         if recorder is not None:
             recorder.close()
         if log is not None:
             log.close()
         bus.shutdown()
-    for line in result.summary:
+    for line in summary_lines(node, "plant"):
         print(line)
-    table = write_report(node, report_dir)
+    seen = ecu_seen(node.supervisor)
+    if seen["status_received"]:
+        print(f"ECU as it reported itself at the end: phase {seen['phase']}, receive fault episodes "
+              f"{seen['fault_episodes']}, fault bits {seen['faults']:#x}")
+    table = write_report(app, report_dir)
     if table:
         print(table)
-    return common.finish(PROG, result)
+    if report_dir is not None:
+        r = node.result
+        write_summary(app, report_dir, {
+            "exit_code": r.exit_code, "reason": r.reason, "mode": r.mode, "cycles": r.steps, "wall_s": r.wall_s,
+            "clock": dict(r.clock) if r.clock is not None else None, "protocol": r.protocol, "ecu": seen,
+            "watchdog_events": [e.kind + " " + e.detail for e in app.watchdog.events], "host": node.host_lines,
+            "rx": {n: {"received": c.received, "timeouts": c.timeouts, "longest_gap_s": c.longest_gap_s}
+                   for n, c in node.supervisor.counts.items()},
+        })
+    return common.finish(PROG, node.result)
 
 
 def demo() -> int:

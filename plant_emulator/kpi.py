@@ -17,13 +17,29 @@ Per shift (N-1 launch, then each upshift):
   the 1st-gear shuffle, so it sees the lock-up itself, the driveline oscillation it excites and the ECU's
   engine-torque hand-over after it; nothing is smoothed away.
 Nothing here reads the ECU.
+
+The windows on the 1 ms samples (after each step), exactly: "the sample at t" is the first sample with
+time >= t - 1e-12 (the last sample if none); t_next is the next shift's request (inf for the last shift).
+E_d is dissipated at the lock-up sample minus dissipated at the sample BEFORE the gear-in sample; t_torque
+is searched from the gear-in sample while the sample time is < t_next; lock-ups and break-aways count from
+t_torque - 1 ms; the jerk takes the differences ending at the samples after the lock-up sample, up to and
+including the sample at min(t_lockup + window, t_next); omega_e_min runs from the request's sample to the
+sample at min(t_lockup + window, t_next) included (no lock-up: to the sample at t_next, or the end of run);
+a STALL counts in [t_request, t_lockup + window] (no lock-up: [t_request, t_next or the last sample]), not
+cut at t_next. A launch is the first sample with pedal > pedal_on, if the car is then in 1st at rest.
+
+Two ways to get the rows, one implementation: :class:`ShiftKpiTracker`, fed online after each step (the
+step's events, then the truth), holds O(1) per shift in progress; :class:`KpiRecorder` keeps the KPI
+signals of every cycle (60 B) for callers that hand over the events only at the end, and
+:func:`shift_kpis` replays such a recording through the tracker.
 """
 
 from __future__ import annotations
 
 import math
 from array import array
-from collections.abc import Iterable
+from collections import deque
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -64,7 +80,9 @@ class ShiftKpi:
 class KpiRecorder:
     """Collects the few true signals the KPIs need, one call per bus cycle (after ``plant.step``).
 
-    Packed float64/int arrays (60 bytes a cycle, exact values), not Python lists of objects."""
+    Packed float64/int arrays (60 bytes a cycle, exact values), not Python lists of objects: this grows
+    with the run (~216 MB a simulated hour). A caller that sees the plant's events as they happen should
+    feed a :class:`ShiftKpiTracker` instead (flat memory, the same rows)."""
 
     FIELDS = ("t", "omega_e", "T_c", "dissipated", "vehicle_accel", "gear", "pedal", "omega_w")
 
@@ -89,87 +107,416 @@ class KpiRecorder:
         self.omega_w.append(truth["omega_w"])
 
 
-def _index_at(ts: Any, t: float) -> int:
-    """First sample index with time >= t (len(ts) if none)."""
-    lo, hi = 0, len(ts)
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if ts[mid] < t - 1e-12:
-            lo = mid + 1
+_TOL = 1e-12   #: s, the windows' tolerance: "the sample at t" is the first sample with time >= t - _TOL
+_BAND = 1e-3   #: s, a lock-up / break-away up to this long before t_torque still belongs to the engagement
+_KEEP = 2e-3   #: s, how far back the tracker keeps events and samples (the lock band's look-back + margin)
+
+# sample tuple layout (the KPI signals of one cycle)
+_T, _WE, _TC, _ED, _VA, _GEAR, _PEDAL, _WW = range(8)
+_REPLAY = object()   # marks a look-back replay (no omega_e_min value for a window closing there)
+
+
+class _Lock:
+    """A LOCKUP that may be the final lock-up of its shift, with what is known about it so far."""
+
+    __slots__ = ("t", "acc", "nb", "d_lk", "jerk", "open", "w")
+
+    def __init__(self, t: float, acc: float, nb: int) -> None:
+        self.t = t
+        self.acc = acc             # |slip_accel_before|
+        self.nb = nb               # BREAKAWAY events in [t_torque - 1 ms, t)
+        self.d_lk: float | None = None  # dissipated at the lock-up sample (first sample >= t); None: not yet
+        self.jerk = 0.0            # max |da/dt| over the samples after the lock-up sample, inside the window
+        self.open = True           # the jerk / omega_e_min window has not closed yet
+        self.w: float | None = None  # omega_e_min over [t_request, window end] once the window closed
+
+
+class _Shift:
+    """One shift in progress: O(1) running state (plus the few lock-ups that may still be its last)."""
+
+    __slots__ = ("key", "name", "g1", "t_req", "t_in", "need_gin", "t_next", "scan", "d_in", "t_tq", "band",
+                 "locks", "nb_total", "nb_nolock", "wmin", "nl_open", "w_nl", "s_min")
+
+    def __init__(self, key: int, name: str, g1: int, t_req: float) -> None:
+        self.key = key               # row order: -1 the launch, then the shift requests in order
+        self.name = name
+        self.g1 = g1
+        self.t_req = t_req
+        self.t_in = math.nan         # new gear in (launch: the pedal press)
+        self.need_gin = True         # still looking for the GEAR_IN (a shift request's)
+        self.t_next = math.inf       # the next shift's request: closes this shift's window (inf: not yet)
+        self.scan = 0                # 0 before the gear-in sample, 1 looking for torque, 2 done
+        self.d_in = math.nan         # dissipated at the sample before the gear-in sample
+        self.t_tq = math.nan
+        self.band = math.nan         # t_torque - 1 ms, once t_torque is known
+        self.locks: list[_Lock] = []  # candidates for the final lock-up, in event order (the last one wins)
+        self.nb_total = 0            # BREAKAWAY events at or after band (any time)
+        self.nb_nolock = 0           # BREAKAWAY events in [band, t_next) (used when no lock-up)
+        self.wmin: float | None = None  # running min of omega_e from the request's sample on
+        self.nl_open = True          # the omega_e_min window without a lock-up (ends at t_next) still open
+        self.w_nl: float | None = None
+        self.s_min = math.inf        # earliest STALL at or after t_request
+
+
+class ShiftKpiTracker:
+    """Table I KPIs computed online, with bounded memory: after each plant step feed the events of that step
+    (``on_events``, in the plant's order) and then the true state after the step (``on_sample``, a dict with
+    at least :attr:`FIELDS`, e.g. ``plant.truth()``); ``finish()`` (or :attr:`rows`) returns the rows, the
+    same as the batch definition of the module docstring, bit for bit, as :func:`shift_kpis` returns them.
+
+    Memory: O(1) per shift in progress (a handful of floats; the last ~2 ms of events and samples for the
+    lock band's look-back) plus the finished rows; nothing grows with the run length.
+
+    Feeding contract (met by "events of the step, then the sample after it"): sample times increase
+    (by more than 1 ns) and, when a sample with time t is fed, every event with a time earlier than t has
+    been fed. Events may carry sub-step times earlier than the sample they precede, or equal to it. Each
+    sample is processed when the next one arrives (or at ``finish``), so every event that can decide
+    something about a sample is known by then.
+
+    ``window`` must be at least 1 ms (the lock band): a shorter window would need samples the tracker has
+    already folded.
+
+    In a loop that steps the plant::
+
+        tracker, seen = ShiftKpiTracker(), 0
+        for ...:
+            plant.step(cmd, dt)
+            tracker.on_events(plant.events[seen:])
+            seen = len(plant.events)
+            tracker.on_sample(plant.truth())
+        rows = tracker.finish()
+    """
+
+    FIELDS = KpiRecorder.FIELDS
+
+    def __init__(self, torque_threshold: float = 2.0, window: float = 1.0, pedal_on: float = 0.01) -> None:
+        if not window >= _BAND:
+            raise ValueError(f"KPI window {window!r} s: must be at least {_BAND:g} s")
+        self.torque_threshold = torque_threshold
+        self.window = window
+        self.pedal_on = pedal_on
+        self._pending: tuple | None = None   # newest sample, processed when the next one arrives
+        self._prev: tuple | None = None      # last processed sample
+        self._ring: deque[tuple] = deque()   # processed samples of the last _KEEP seconds
+        self._buf: list[Any] = []            # LOCKUP/BREAKAWAY/STALL/GEAR_IN of the last _KEEP s, fed order
+        self._active: list[_Shift] = []
+        self._await_gin: list[_Shift] = []   # complete but for the (late or missing) gear-in time
+        self._done: dict[int, ShiftKpi] = {}
+        self._launch_checked = False
+        self._launch: _Shift | None = None
+        self._first_request = math.inf
+        self._last_request: _Shift | None = None
+        self._n_requests = 0
+        self._t_new = -math.inf              # time of the newest sample fed
+        self._n = 0
+        self._rows: list[ShiftKpi] | None = None
+
+    # -- feeding ----------------------------------------------------------------------------------------
+    def on_events(self, events: Iterable[Any]) -> None:
+        """The plant events of the step just taken (``PlantEvent``-like: t, kind, detail), in plant order."""
+        if self._rows is not None:
+            raise RuntimeError("ShiftKpiTracker: fed after finish()")
+        for e in events:
+            kind = e.kind
+            if kind == "SHIFT_REQUEST":
+                self._on_request(e)
+            elif kind in ("LOCKUP", "BREAKAWAY", "STALL", "GEAR_IN"):
+                self._buf.append(e)
+                if kind == "LOCKUP":
+                    for s in self._active:
+                        if s.band == s.band:   # t_torque known
+                            self._add_lock(s, e)
+                elif kind == "BREAKAWAY":
+                    t = e.t
+                    for s in self._active:
+                        if s.band <= t:   # False while band is NaN (no t_torque yet)
+                            s.nb_total += 1
+                            for c in s.locks:
+                                if t < c.t:
+                                    c.nb += 1
+                            if t < s.t_next:
+                                s.nb_nolock += 1
+                elif kind == "STALL":
+                    t = e.t
+                    for s in self._active:
+                        if s.t_req <= t < s.s_min:
+                            s.s_min = t
+                else:
+                    self._on_gear_in(e)
+
+    def on_sample(self, truth: Mapping[str, Any]) -> None:
+        """The true state after the step (``plant.truth()``): needs the :attr:`FIELDS`."""
+        self._sample(truth["t"], truth["omega_e"], truth["T_c"], truth["dissipated"], truth["vehicle_accel"],
+                     truth["gear"], truth["pedal"], truth["omega_w"])
+
+    def _sample(self, t: float, omega_e: float, T_c: float, dissipated: float, vehicle_accel: float,
+                gear: int, pedal: float, omega_w: float) -> None:
+        if self._rows is not None:
+            raise RuntimeError("ShiftKpiTracker: fed after finish()")
+        t = float(t)
+        if not t > self._t_new + 1e-9:
+            raise ValueError(f"KPI sample at t={t!r} s: sample times must increase (last {self._t_new!r} s)")
+        cur = (t, float(omega_e), float(T_c), float(dissipated), float(vehicle_accel), int(gear),
+               float(pedal), float(omega_w))
+        self._t_new = t
+        self._n += 1
+        if self._pending is not None:
+            self._process(self._pending)
+        self._pending = cur
+        if self._buf:
+            cut = t - _KEEP
+            self._buf = [e for e in self._buf if e.t >= cut]
+        for s in self._active:
+            locks = s.locks
+            if len(locks) > 1:   # a lock-up before the newest sample is inside the window: beats the earlier
+                for k in range(len(locks) - 1, 0, -1):
+                    if locks[k].t < t:
+                        del locks[:k]
+                        break
+
+    # -- results ----------------------------------------------------------------------------------------
+    def finish(self) -> list[ShiftKpi]:
+        """Process the last sample and return every shift's row (launch first, then each shift request);
+        NaN fields where a shift did not complete. Idempotent; feeding afterwards is an error."""
+        if self._rows is None:
+            last = self._pending
+            if last is not None:
+                self._process(last)
+                self._pending = None
+            rows = dict(self._done)
+            if last is not None:
+                for s in self._active + self._await_gin:
+                    rows[s.key] = self._row(s, last)
+            self._active, self._await_gin = [], []
+            self._rows = [rows[k] for k in sorted(rows)] if self._n else []
+        return list(self._rows)
+
+    @property
+    def rows(self) -> list[ShiftKpi]:
+        """The rows at the end of the run (calls :meth:`finish`)."""
+        return self.finish()
+
+    @property
+    def completed(self) -> list[ShiftKpi]:
+        """The rows already final during the run (shifts whose windows are over), in row order."""
+        if self._rows is not None:
+            return list(self._rows)
+        return [self._done[k] for k in sorted(self._done)]
+
+    # -- events -----------------------------------------------------------------------------------------
+    def _on_request(self, e: Any) -> None:
+        t = e.t
+        g0 = int(e.detail.get("from_gear", 0))
+        g1 = g0 + int(e.detail.get("direction", 1))
+        if self._last_request is not None:
+            self._set_next(self._last_request, t)
         else:
-            hi = mid
-    return lo
+            self._first_request = t
+            if self._launch is not None:
+                self._set_next(self._launch, t)
+        s = _Shift(self._n_requests, f"{g0}-{g1}", g1, t)
+        self._n_requests += 1
+        for x in self._buf:   # a GEAR_IN fed before the request but not earlier than it (ties)
+            if x.kind == "GEAR_IN" and x.t >= t and x.detail.get("gear") == g1:
+                s.t_in, s.need_gin = x.t, False
+                break
+        self._init_stall(s)
+        self._active.append(s)
+        self._last_request = s
+
+    def _on_gear_in(self, e: Any) -> None:
+        t, g = e.t, e.detail.get("gear")
+        for s in self._active:
+            if s.need_gin and t >= s.t_req and g == s.g1:
+                s.t_in, s.need_gin = t, False
+        if self._await_gin:
+            still = []
+            for s in self._await_gin:
+                if t >= s.t_req and g == s.g1:
+                    s.t_in, s.need_gin = t, False
+                    self._done[s.key] = self._row(s, None)
+                else:
+                    still.append(s)
+            self._await_gin = still
+
+    def _init_stall(self, s: _Shift) -> None:
+        for x in self._buf:
+            if x.kind == "STALL" and s.t_req <= x.t < s.s_min:
+                s.s_min = x.t
+
+    def _set_next(self, s: _Shift, t: float) -> None:
+        s.t_next = t
+        if s.band == s.band:
+            s.locks = [c for c in s.locks if c.t < t][-1:]
+            s.nb_nolock = s.nb_total - sum(1 for x in self._buf
+                                           if x.kind == "BREAKAWAY" and s.band <= x.t and not x.t < t)
+
+    def _add_lock(self, s: _Shift, e: Any) -> None:
+        t = e.t
+        if not (s.band <= t < s.t_next):
+            return
+        nb = s.nb_total - sum(1 for x in self._buf if x.kind == "BREAKAWAY" and s.band <= x.t and not x.t < t)
+        c = _Lock(t, abs(float(e.detail.get("slip_accel_before", math.nan))), nb)
+        if s.t_next < math.inf or t < self._t_new:   # surely inside the window: the earlier ones are beaten
+            s.locks = [c]
+        else:
+            s.locks.append(c)
+
+    # -- samples ----------------------------------------------------------------------------------------
+    def _process(self, cur: tuple) -> None:
+        prev = self._prev
+        if not self._launch_checked and cur[_PEDAL] > self.pedal_on:
+            self._launch_checked = True   # the launch: the first pedal press, with the car at rest in 1st
+            if cur[_GEAR] == 1 and abs(cur[_WW]) < 0.5:
+                s = _Shift(-1, "N-1", 1, cur[_T])
+                s.t_in, s.need_gin = cur[_T], False
+                s.t_next = self._first_request
+                self._init_stall(s)
+                self._launch = s
+                self._active.insert(0, s)
+        if self._active:
+            t = cur[_T]
+            finished = []
+            for s in self._active:
+                self._step(s, prev, cur)
+                if s.t_next < t and self._complete(s, t):
+                    finished.append(s)
+            for s in finished:
+                self._active.remove(s)
+                if s.need_gin:
+                    self._await_gin.append(s)
+                else:
+                    self._done[s.key] = self._row(s, None)
+        ring = self._ring
+        ring.append(cur)
+        cut = cur[_T] - _KEEP
+        while ring[0][_T] < cut:
+            ring.popleft()
+        self._prev = cur
+
+    def _step(self, s: _Shift, prev: tuple | None, cur: tuple) -> None:
+        t = cur[_T]
+        w_before = s.wmin
+        if prev is not None:
+            if s.nl_open and not prev[_T] < s.t_next - _TOL:
+                s.nl_open, s.w_nl = False, w_before
+            for c in s.locks:
+                if c.open:
+                    self._feed_lock(s, c, prev, cur, w_before)
+        if not t < s.t_req - _TOL:
+            w = cur[_WE]
+            if w_before is None or w < w_before:
+                s.wmin = w
+        if s.scan == 0 and not s.need_gin and math.isfinite(s.t_in) and not t < s.t_in - _TOL:
+            s.scan = 1
+            s.d_in = (prev if prev is not None else cur)[_ED]
+        if s.scan == 1:
+            if t >= s.t_next:
+                s.scan = 2
+            elif abs(cur[_TC]) > self.torque_threshold:
+                s.scan = 2
+                self._detect(s, prev, cur, w_before)
+
+    def _detect(self, s: _Shift, prev: tuple | None, cur: tuple, w_before: float | None) -> None:
+        """t_torque found at ``cur``: the lock-ups and break-aways from 1 ms before it belong to the shift."""
+        t_tq = cur[_T]
+        band = t_tq - _BAND
+        s.t_tq, s.band = t_tq, band
+        brk = [x.t for x in self._buf if x.kind == "BREAKAWAY" and band <= x.t]
+        s.nb_total = len(brk)
+        s.nb_nolock = sum(1 for b in brk if b < s.t_next)
+        for e in self._buf:
+            if e.kind == "LOCKUP":
+                self._add_lock(s, e)
+        for c in s.locks:   # a lock-up in the band may lie before cur: replay the kept samples
+            p = None
+            for r in self._ring:
+                if p is not None or c.d_lk is None:
+                    self._feed_lock(s, c, p, r, _REPLAY)
+                p = r
+            if c.open:
+                self._feed_lock(s, c, prev, cur, w_before)
+
+    def _feed_lock(self, s: _Shift, c: _Lock, prev: tuple | None, cur: tuple, w_before: Any) -> None:
+        """One sample for lock-up candidate ``c``: its E_d sample, then the jerk over the window after it;
+        ``w_before`` is omega_e_min up to the sample before ``cur`` (the window's value if it ends there)."""
+        if c.d_lk is None:
+            if not cur[_T] < c.t - _TOL:
+                c.d_lk = cur[_ED]
+            return
+        if not prev[_T] < min(c.t + self.window, s.t_next) - _TOL:   # cur is past the window's end sample
+            if w_before is _REPLAY:   # cannot happen with window >= band: the window ends after cur
+                raise RuntimeError("ShiftKpiTracker: a KPI window closed inside the lock band's look-back")
+            c.open, c.w = False, w_before
+            return
+        h = cur[_T] - prev[_T]
+        if h > 0:
+            c.jerk = max(c.jerk, abs(cur[_VA] - prev[_VA]) / h)
+
+    def _complete(self, s: _Shift, t: float) -> bool:
+        """Nothing fed from now on (events at or after t, later samples) can change the row but t_gear_in."""
+        if s.scan == 0 and not (s.need_gin or not math.isfinite(s.t_in)):
+            return False   # gear in known, its sample not reached yet
+        if s.scan == 1:
+            return False
+        if s.scan == 2 and s.band == s.band and s.locks:
+            c = s.locks[-1]
+            return c.d_lk is not None and not c.open and t > max(c.t + self.window, s.t_req)
+        return not s.nl_open and t > max(s.t_next, s.t_req)
+
+    def _row(self, s: _Shift, last: tuple | None) -> ShiftKpi:
+        t_lk = acc = e_d = dte = dts = jerk = math.nan
+        n_break = 0
+        c = s.locks[-1] if s.band == s.band and s.locks else None
+        if s.band == s.band:   # t_torque found
+            n_break = c.nb if c is not None else s.nb_nolock
+        if c is not None:
+            t_lk, acc = c.t, c.acc
+            d_lk = c.d_lk if c.d_lk is not None else last[_ED]
+            e_d = d_lk - s.d_in
+            dte = t_lk - s.t_tq
+            dts = t_lk - s.t_req
+            jerk = c.jerk
+            t_win_end = t_lk + self.window
+            w = c.w if not c.open else s.wmin
+        else:
+            t_win_end = s.t_next if math.isfinite(s.t_next) else last[_T]
+            w = s.w_nl if not s.nl_open else s.wmin
+        stall = s.s_min <= max(t_win_end, s.t_req)
+        return ShiftKpi(s.name, s.g1, s.t_req, s.t_in, s.t_tq, t_lk, e_d, dte, dts, acc,
+                        math.nan if w is None else w, jerk, stall, n_break)
 
 
 def shift_kpis(rec: KpiRecorder, events: Iterable[Any], torque_threshold: float = 2.0,
                window: float = 1.0, pedal_on: float = 0.01) -> list[ShiftKpi]:
-    """KPIs of every shift found in the recording: the launch from rest, then each upshift request."""
+    """KPIs of every shift found in a recording: the launch from rest, then each shift request. Replays the
+    recording through :class:`ShiftKpiTracker` (the one implementation): each event just before the first
+    sample later than it (and after every event listed before it)."""
     events = list(events)
-    ts = rec.t
-    if not ts:
+    n = len(rec.t)
+    if not n:
         return []
-    lockups = [e for e in events if e.kind == "LOCKUP"]
-    breakaways = [e.t for e in events if e.kind == "BREAKAWAY"]
-    stalls = [e.t for e in events if e.kind == "STALL"]
-    starts: list[tuple[str, int, float, float]] = []   # (name, to_gear, t_request, t_gear_in)
-    # launch: the pedal is pressed with the car at rest in 1st
-    for i, p in enumerate(rec.pedal):
-        if p > pedal_on:
-            if rec.gear[i] == 1 and abs(rec.omega_w[i]) < 0.5:
-                starts.append(("N-1", 1, ts[i], ts[i]))
-            break
-    for e in events:
-        if e.kind != "SHIFT_REQUEST":
-            continue
-        g0 = int(e.detail.get("from_gear", 0))
-        g1 = g0 + int(e.detail.get("direction", 1))
-        gin = next((x.t for x in events if x.kind == "GEAR_IN" and x.t >= e.t and x.detail.get("gear") == g1),
-                   math.nan)
-        starts.append((f"{g0}-{g1}", g1, e.t, gin))
-    out = []
-    for n, (name, g1, t_req, t_in) in enumerate(starts):
-        t_next = starts[n + 1][2] if n + 1 < len(starts) else math.inf
-        t_tq = t_lk = acc = math.nan
-        n_break = 0
-        if math.isfinite(t_in):
-            i0 = _index_at(ts, t_in)
-            for i in range(i0, len(ts)):
-                if ts[i] >= t_next:
-                    break
-                if abs(rec.T_c[i]) > torque_threshold:
-                    t_tq = ts[i]
-                    break
-        if math.isfinite(t_tq):
-            locks = [e for e in lockups if t_tq - 1e-3 <= e.t < t_next]
-            if locks:
-                lk = locks[-1]  # a lock, break-away and re-lock engagement ends at its last lock
-                t_lk = lk.t
-                acc = abs(float(lk.detail.get("slip_accel_before", math.nan)))
-            t_last = t_lk if locks else t_next
-            n_break = sum(1 for b in breakaways if t_tq - 1e-3 <= b < t_last)
-        e_d = dts = dte = jerk = math.nan
-        if math.isfinite(t_lk):
-            i_in = max(_index_at(ts, t_in) - 1, 0)
-            i_lk = min(_index_at(ts, t_lk), len(ts) - 1)
-            e_d = rec.dissipated[i_lk] - rec.dissipated[i_in]
-            dte = t_lk - t_tq
-            dts = t_lk - t_req
-            i_end = min(_index_at(ts, min(t_lk + window, t_next)), len(ts) - 1)
-            jerk = 0.0
-            for i in range(i_lk + 1, i_end + 1):
-                h = ts[i] - ts[i - 1]
-                if h > 0:
-                    jerk = max(jerk, abs(rec.vehicle_accel[i] - rec.vehicle_accel[i - 1]) / h)
-            t_win_end = t_lk + window
-        else:
-            t_win_end = t_next if math.isfinite(t_next) else ts[-1]
-        i_a = _index_at(ts, t_req)
-        i_b = min(_index_at(ts, min(t_win_end, t_next)), len(ts) - 1)
-        w_min = min(rec.omega_e[i_a:i_b + 1]) if i_b >= i_a else math.nan
-        stall = any(t_req <= s <= max(t_win_end, t_req) for s in stalls)
-        out.append(
-            ShiftKpi(name, g1, t_req, t_in, t_tq, t_lk, e_d, dte, dts, acc, w_min, jerk, stall, n_break))
-    return out
+    tr = ShiftKpiTracker(torque_threshold, window, pedal_on)
+    # suffix minimum of the event times: events[:k] is the prefix that holds every event earlier than a sample
+    suf = [math.inf] * (len(events) + 1)
+    for k in range(len(events) - 1, -1, -1):
+        t = events[k].t
+        suf[k] = t if t < suf[k + 1] else suf[k + 1]
+    j = 0
+    ts, we, tc, ed, va, gear, pedal, ww = (rec.t, rec.omega_e, rec.T_c, rec.dissipated, rec.vehicle_accel,
+                                           rec.gear, rec.pedal, rec.omega_w)
+    sample = tr._sample
+    for i in range(n):
+        t = ts[i]
+        if suf[j] < t:
+            k = j
+            while suf[k] < t:
+                k += 1
+            tr.on_events(events[j:k])
+            j = k
+        sample(t, we[i], tc[i], ed[i], va[i], gear[i], pedal[i], ww[i])
+    tr.on_events(events[j:])
+    return tr.finish()
 
 
 def format_table(rows: list[ShiftKpi], title: str = "") -> str:

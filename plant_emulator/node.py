@@ -1,46 +1,30 @@
-"""The plant emulator as a bus node: publish measurements, apply the ECU's commands, record true states.
+"""The plant emulator as a bus node: the step hook the node runtime drives, and the run's records.
 
-Two timing modes (the lockstep protocol is described in ``hilbus.runtime.lockstep``):
-- ``lockstep``: the plant is the time master. At step k it sends the frames due at k, then
-  ``HIL_Step(k)``, and advances only when ``HIL_StepAck(k)`` and every ECU frame due at k arrived,
-  resending step k (same bytes) when the answer takes longer than ``retransmit_s``.
-- ``realtime``: own 1 ms cycle with absolute deadlines, latest valid commands (one-cycle transport
-  delay). Node-level policy on an ECU-command timeout: the last commands are held for the receive
-  deadline (``RxSupervisor``, 3 x cycle), then de-energised (solenoid 0 A, engine torque request 0,
-  synchronizer torque 0, gear request held), recorded as an event.
+:class:`PlantApp` is what the plant gives ``hilbus.runtime`` (realtime loop or lockstep master): each
+cycle it applies the ECU's commands as its actuator drivers see them (``command_watchdog``: hold the
+last valid command, de-energise after the command-loss time), integrates the elapsed base cycles,
+records the true states, and returns the measurements to publish. :class:`TruthRecorder` streams the
+true states to truth.csv; ``write_report`` writes the KPI table and the events after the run.
 """
 
 from __future__ import annotations
 
 import csv
-import threading
+import json
+import math
 import time
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict
 from enum import Enum
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
 
-from hilbus.contract import mapping
-from hilbus.runtime.clock import CycleClock
-from hilbus.runtime.lockstep import BASE_PERIOD_S, STEP, STEP_ACK, Schedule, StepInbox
-from hilbus.runtime.endpoint import NodeIO, RunResult
-from hilbus.contract.signals import Commands
-from hilbus.cli.summary import lateness_line, traffic_table
 from hilbus.bus.supervision import RxSupervisor
-from plant_emulator.kpi import KpiRecorder
-
-WAIT_REPORT_S = 2.0  #: report a missing ECU after this long without an answer [s]
-RETRANSMIT_S = 0.05  #: lockstep: resend step k when the ECU's answer takes longer [s]
-
-
-@dataclass(frozen=True)
-class NodeEvent:
-    """Something the plant node did by itself (de-energising on an ECU timeout, recovering)."""
-
-    t: float
-    kind: str
-    detail: str
+from hilbus.contract import mapping
+from hilbus.contract.signals import Commands, Measurements
+from hilbus.runtime.app import Outputs
+from hilbus.runtime.schedule import BASE_PERIOD_S
+from plant_emulator.command_watchdog import CommandWatchdog
+from plant_emulator.kpi import ShiftKpi, ShiftKpiTracker, format_table
 
 
 def _cell(value: Any) -> Any:
@@ -74,10 +58,9 @@ class TruthRecorder:
     is stamped with its step's time. In realtime ``bus_time_s`` is the wall clock at the step, the
     time base of the log there.
 
-    Rows go to the file as they come (flushed every ``flush_every`` rows); per step, memory keeps only
-    the KPI signals (``kpi``, a ``plant_emulator.kpi.KpiRecorder`` fed with every row after the first,
-    i.e. the state after each step, as the in-process runner records it). ``keep_rows`` (default: only
-    when there is no file) also keeps the rows in memory, for tests; with a file, ``rows`` reads it back.
+    Rows go to the file as they come (flushed every ``flush_every`` rows) and nothing is kept per step;
+    ``keep_rows`` (default: only when there is no file) keeps the rows in memory, for tests; with a file,
+    ``rows`` reads it back.
     """
 
     def __init__(
@@ -92,11 +75,9 @@ class TruthRecorder:
         self._kept: list[dict[str, Any]] | None = [] if keep else None
         self.flush_every = max(1, flush_every)
         self.n_rows = 0
-        self.kpi: KpiRecorder | None = None  #: None when the plant's truth lacks the KPI signals (a stand-in)
-        self._kpi_checked = False
 
     def record(self, step: int, t_s: float, truth: dict[str, Any], bus_time_s: float | None = None) -> None:
-        """Add one row: write it, feed the KPI signals, keep it only if asked to."""
+        """Add one row: write it, keep it only if asked to."""
         row = {"step": step, "t_s": t_s, **({"bus_time_s": bus_time_s} if self.realtime else {}), **truth}
         if self._kept is not None:
             self._kept.append(row)
@@ -107,12 +88,6 @@ class TruthRecorder:
             self._writer.writerow([_cell(v) for v in row.values()])
             if (self.n_rows + 1) % self.flush_every == 0:
                 self._file.flush()
-        if self.n_rows >= 1:  # row 0 is the initial state; the KPIs take the state after each step
-            if not self._kpi_checked:
-                self._kpi_checked = True
-                self.kpi = KpiRecorder() if all(f in truth for f in KpiRecorder.FIELDS) else None
-            if self.kpi is not None:
-                self.kpi.record(truth)
         self.n_rows += 1
 
     @property
@@ -136,6 +111,19 @@ class TruthRecorder:
             self._file = None
 
 
+class PlantModel(Protocol):
+    """What the node needs of a plant (``plant_emulator.Plant``; tests use stand-ins)."""
+
+    t: float
+    events: list[Any]
+
+    def measurements(self) -> Measurements: ...
+
+    def step(self, commands: Commands, dt: float = BASE_PERIOD_S) -> None: ...
+
+    def truth(self) -> dict[str, Any]: ...
+
+
 def warm_up(plant: Any) -> None:
     """Compile the plant's JIT kernel before the run loop, not while the peer waits: a plant that offers
     ``warm_up`` (the real one steps a throwaway twin) does it; a stand-in needs nothing."""
@@ -144,211 +132,75 @@ def warm_up(plant: Any) -> None:
         warm()
 
 
-class PlantNode:
-    """One plant on one bus handle; ``run_lockstep`` / ``run_realtime`` return a RunResult."""
+class PlantApp:
+    """The plant as a node of the runtime: ``n_steps`` base cycles of physics, then done."""
 
-    def __init__(
-        self,
-        io: NodeIO,
-        plant: Any,
-        *,
-        recorder: TruthRecorder,
-        bus_spec: str = "",
-        out: Callable[[str], None] = print,
-    ) -> None:
-        self.io = io
+    name = "plant-emulator"
+    start_messages = mapping.COMMAND_MESSAGES
+
+    def __init__(self, plant: PlantModel, recorder: TruthRecorder, n_steps: int, *, command_loss_s: float,
+                 bus_spec: str = "", realtime: bool = False) -> None:
         self.plant = plant
         self.recorder = recorder
+        self.n_steps = n_steps
+        self.watchdog = CommandWatchdog(command_loss_s)
         self.bus_spec = bus_spec
-        self.out = out
-        codec = io.codec
-        self.tx_schedule = Schedule.from_specs(codec.tx)
-        self.rx_schedule = Schedule.from_specs(codec.rx)
-        self.supervisor = RxSupervisor(codec, start=0.0)
-        self.events: list[NodeEvent] = []
-        self._deenergised = False
-        self._last_commands: Commands | None = None
+        self.realtime = realtime
+        self.steps = 0
+        self._done = False
+        self.last_commands: Commands | None = None
+        #: Table I KPIs online from the true state after each step (None for a stand-in without those signals)
+        self.kpi: ShiftKpiTracker | None = None
+        self._events_seen = 0
+        warm_up(plant)
+        self._truth = plant.truth()  # the state the next step starts from (row `steps` of truth.csv)
+        if all(f in self._truth for f in ShiftKpiTracker.FIELDS):
+            self.kpi = ShiftKpiTracker()
 
-    def _step_plant(self, k: int, t_s: float, commands: Commands, bus_time_s: float | None = None) -> None:
-        self.recorder.record(k, t_s, self.plant.truth(), bus_time_s)
-        self.plant.step(commands, dt=BASE_PERIOD_S)
+    @property
+    def done(self) -> bool:
+        return self._done
 
-    def _missing_ecu(self, mode: str, detail: str) -> str:
+    def peer_hint(self, mode: str) -> str:
         if self.bus_spec.startswith("virtual"):
-            hint = (
-                "a virtual bus joins nodes of one process only: use --bus udp:PORT or vcan0 for two processes"
-            )
-        else:
-            hint = f"start `ecu run --bus {self.bus_spec or '...'} --mode {mode}`"
-        return f"plant-emulator: no ECU on {self.bus_spec or 'the bus'}{detail}; {hint}"
+            return "a virtual bus joins nodes of one process only: use --bus udp:PORT or vcan0 for two processes"
+        return f"start `ecu run --bus {self.bus_spec or '...'} --mode {mode}`"
 
-    def _summary(self, mode: str, k: int, wall_s: float, clock: CycleClock | None = None) -> list[str]:
-        sim = k * BASE_PERIOD_S
-        speed = f" ({sim / wall_s:.1f}x real time)" if wall_s > 0 else ""
-        lines = [f"plant {mode}: {k} steps, {sim:.3f} s simulated in {wall_s:.2f} s wall{speed}"]
-        if clock is not None:
-            lines.append(lateness_line(clock.stats()))
-        return lines + [traffic_table(self.supervisor, self.io.counts.sent)] + self.io.tx_lines()
+    def _publish(self) -> Outputs:
+        return mapping.measurements_to_signals(self.plant.measurements())
 
-    # -- lockstep -------------------------------------------------------------------------------
-    def run_lockstep(
-        self,
-        n_steps: int,
-        stop: threading.Event | None = None,
-        timeout_s: float | None = None,
-        retransmit_s: float = RETRANSMIT_S,
-    ) -> RunResult:
-        """Run ``n_steps`` steps as time master; stop on ``stop`` or an ECU silent for ``timeout_s``."""
-        stop = stop or threading.Event()
-        warm_up(self.plant)  # a JIT compilation now, not while the ECU waits for step 1
-        inbox = StepInbox()
-        k = 0
-        self.io.sim_clock = lambda: k * BASE_PERIOD_S
-        start = time.monotonic()
-        answered = False
-        code, reason = 0, "plant-emulator: stopped"
-        while k < n_steps and not stop.is_set():
-            sim_t = k * BASE_PERIOD_S
-            signals = {
-                **mapping.measurements_to_signals(self.plant.measurements()),
-                **mapping.step_to_signals(k),
-            }
-            frames = [(self.io.send(name, signals[name]), name) for name in self.tx_schedule.due(k) + [STEP]]
-            due_in = self.rx_schedule.due(k)
-            acked = False
-            sent_at = last_answer = time.monotonic()
-            reported = False
-            while not stop.is_set():
-                result = self.io.recv(timeout=max(0.0, sent_at + retransmit_s - time.monotonic()))
-                now = time.monotonic()
-                if result is not None:
-                    last_answer = now
-                    decoded = self.supervisor.on_frame(result, sim_t)
-                    if decoded is not None:
-                        if decoded.name == STEP_ACK:
-                            acked = (
-                                acked
-                                or int(decoded.signals[mapping.STEP_ACK_SIGNAL]) == k % mapping.STEP_MODULO
-                            )
-                        else:
-                            inbox.offer(decoded)
-                    if acked and inbox.has_all(due_in):
-                        break
-                    continue
-                if now - sent_at < retransmit_s:
-                    continue
-                silent = now - last_answer
-                if timeout_s is not None and silent >= timeout_s:
-                    code = 2
-                    reason = self._missing_ecu(
-                        "lockstep",
-                        f" within {timeout_s:g} s"
-                        if not answered
-                        else f" (silent for {timeout_s:g} s at step {k})",
-                    )
-                    break
-                if not answered and not reported and silent >= WAIT_REPORT_S:
-                    self.out(
-                        f"plant-emulator: waiting for the ECU on {self.bus_spec or 'the bus'}: no "
-                        f"HIL_StepAck after {silent:.0f} s (start `ecu run --bus {self.bus_spec or '...'} "
-                        f"--mode lockstep`)"
-                    )
-                    reported = True
-                for msg, name in frames:
-                    self.io.send_message(msg, name, resend=True)
-                sent_at = now
-            if code or stop.is_set():
+    def idle(self, t_s: float, rx: RxSupervisor) -> Outputs:
+        """Before the ECU is there: publish the initial state, do not step."""
+        return self._publish()
+
+    def cycle(self, k: int, t_s: float, rx: RxSupervisor, elapsed: int) -> Outputs:
+        """Apply the commands (as the drivers see them at ``t_s``) over ``elapsed`` base cycles: physical time
+        does not stop, so after an overrun the missed cycles are caught up with the same commands."""
+        if elapsed == 0:  # the first cycle only publishes the initial state
+            return self._publish()
+        commands = self.watchdog.commands(t_s, rx, float(self.plant.t))
+        self.last_commands = commands
+        bus_time = time.time if self.realtime else None
+        for _ in range(elapsed):
+            if self.steps >= self.n_steps:
                 break
-            answered = True
-            inbox.commit()
-            self._step_plant(k, sim_t, mapping.signals_to_commands(self.supervisor.latest))
-            k += 1
-        if k == n_steps:
-            self.recorder.record(k, k * BASE_PERIOD_S, self.plant.truth())
-            reason = "plant-emulator: done"
-        return RunResult(code, reason, self._summary("lockstep", k, time.monotonic() - start), k)
-
-    # -- realtime -------------------------------------------------------------------------------
-    def commands_now(self, now_s: float) -> Commands:
-        """Latest valid ECU commands, or de-energised ones once a command message missed its deadline."""
-        late = [n for n in self.supervisor.timed_out(now_s) if n in mapping.COMMAND_MESSAGES]
-        if late:
-            if not self._deenergised:
-                self._deenergised = True
-                self.events.append(
-                    NodeEvent(
-                        float(self.plant.t),
-                        "ECU_TIMEOUT",
-                        f"{', '.join(late)} missed the deadline: de-energised",
-                    )
-                )
-            gear = self._last_commands.gear_request if self._last_commands else 0
-            return Commands(
-                solenoid_current=0.0, engine_torque_request=0.0, synchro_torque=0.0, gear_request=gear
-            )
-        if self._deenergised:
-            self._deenergised = False
-            self.events.append(NodeEvent(float(self.plant.t), "ECU_RECOVERED", "ECU commands valid again"))
-        self._last_commands = mapping.signals_to_commands(self.supervisor.latest)
-        return self._last_commands
-
-    def run_realtime(
-        self, n_steps: int, stop: threading.Event | None = None, timeout_s: float | None = None
-    ) -> RunResult:
-        """Publish at the DBC cycle times; step the plant once every ECU command message was seen."""
-        stop = stop or threading.Event()
-        self.io.sim_clock = None
-        warm_up(self.plant)
-        clock = CycleClock(BASE_PERIOD_S)
-        clock.start()
-        start = time.monotonic()
-        last_rx = 0.0
-        k = k0 = 0
-        prev = -1
-        started = reported = False
-        code, reason = 0, "plant-emulator: stopped"
-        while k < n_steps and not stop.is_set():
-            clock.wait()
-            now = time.monotonic() - start
-            for result in self.io.drain():
-                if self.supervisor.on_frame(result, now) is not None:
-                    last_rx = now
-            if timeout_s is not None and now - last_rx >= timeout_s:
-                code = 2
-                reason = self._missing_ecu(
-                    "realtime",
-                    f" within {timeout_s:g} s"
-                    if not started
-                    else f" (silent for {timeout_s:g} s at step {k})",
-                )
-                break
-            if not started and self.supervisor.all_received(mapping.COMMAND_MESSAGES):
-                started, k0 = True, clock.k  # simulated time starts with the first cycle the ECU is there
-            signals = mapping.measurements_to_signals(self.plant.measurements())
-            for name in self.tx_schedule.due_since(prev, clock.k):
-                self.io.send(name, signals[name])
-            prev = clock.k
-            if not started:
-                if not reported and now >= WAIT_REPORT_S:
-                    self.out(
-                        f"plant-emulator: waiting for the ECU on {self.bus_spec or 'the bus'} (start "
-                        f"`ecu run --bus {self.bus_spec or '...'} --mode realtime`)"
-                    )
-                    reported = True
-                continue
-            commands = self.commands_now(now)
-            # Physical time does not stop: after an overrun, catch up the skipped cycles (same commands).
-            while k <= clock.k - k0 and k < n_steps:
-                self._step_plant(k, float(self.plant.t), commands, bus_time_s=time.time())
-                k += 1
-        if k == n_steps:
-            code, reason = 0, "plant-emulator: done"
-            self.recorder.record(k, float(self.plant.t), self.plant.truth(), time.time())
-        return RunResult(code, reason, self._summary("realtime", k, time.monotonic() - start, clock), k)
+            self.recorder.record(self.steps, self.steps * BASE_PERIOD_S, self._truth, bus_time() if bus_time else None)
+            self.plant.step(commands, dt=BASE_PERIOD_S)
+            self.steps += 1
+            self._truth = self.plant.truth()
+            if self.kpi is not None:
+                events = self.plant.events
+                self.kpi.on_events(events[self._events_seen:])
+                self._events_seen = len(events)
+                self.kpi.on_sample(self._truth)
+        if self.steps >= self.n_steps and not self._done:
+            self.recorder.record(self.steps, self.steps * BASE_PERIOD_S, self._truth, bus_time() if bus_time else None)
+            self._done = True
+        return self._publish()
 
 
 # -- report ------------------------------------------------------------------------------------------
-def all_events(node: PlantNode) -> list[tuple[float, str, str]]:
+def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
     """The plant's physical events and the node's own events, by time: (t [s], kind, detail)."""
     out = [
         (
@@ -360,26 +212,41 @@ def all_events(node: PlantNode) -> list[tuple[float, str, str]]:
         )
         for e in node.plant.events
     ]
-    out += [(e.t, e.kind, e.detail) for e in node.events]
+    out += [(e.t, e.kind, e.detail) for e in node.watchdog.events]
     return sorted(out, key=lambda e: e[0])
 
 
-def shift_kpis(node: PlantNode) -> list[Any]:
-    """Per-shift KPIs (paper Table I) from the true states after each step (fed to the recorder's
-    ``kpi`` as they came) and the plant's events, exactly as the in-process runner records them."""
-    from plant_emulator.kpi import shift_kpis as _shift_kpis
-
-    rec = node.recorder.kpi
-    return [] if rec is None else _shift_kpis(rec, node.plant.events)
+def shift_kpis(node: PlantApp) -> list[ShiftKpi]:
+    """Per-shift KPIs (paper Table I) from the true states after each step and the plant's events, fed to
+    the node's tracker as they came (the same rows as the in-process runner's)."""
+    return [] if node.kpi is None else node.kpi.finish()
 
 
-def write_report(node: PlantNode, folder: Path | None) -> str:
+def _json_value(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return _cell(v) if isinstance(v, (bool, Enum)) else v
+
+
+def ecu_seen(rx: RxSupervisor) -> dict[str, Any]:
+    """What the ECU last reported in ECU_Status, as the plant received it (None before any status)."""
+    if rx.last_rx.get(mapping.STATUS) is None:
+        return {"status_received": False}
+    st = mapping.signals_to_status(rx.latest)
+    return {"status_received": True, "phase": st.phase.name, "fault_episodes": st.fault_episodes,
+            "faults": int(st.faults)}
+
+
+def write_summary(node: PlantApp, folder: Path, run: dict[str, Any]) -> None:
+    """run.json: how the run ended, its timing and protocol figures and the per-shift KPIs, for scripts
+    (the benchmarks read it) next to the human-readable kpi.txt."""
+    kpis = [{k: _json_value(v) for k, v in asdict(r).items()} | {"complete": r.complete} for r in shift_kpis(node)]
+    (folder / "run.json").write_text(json.dumps({**run, "plant_steps": node.steps, "kpis": kpis}, indent=1) + "\n")
+
+
+def write_report(node: PlantApp, folder: Path | None) -> str:
     """Write events.csv and kpi.csv/kpi.txt into ``folder`` (truth.csv is streamed by the recorder);
     returns the printed KPI table."""
-    from dataclasses import asdict
-
-    from plant_emulator.kpi import format_table
-
     kpis = shift_kpis(node)
     table = format_table(kpis, "per-shift KPIs (plant's true states; paper Table I alongside)")
     if folder is None:

@@ -183,6 +183,13 @@ class ActuatorParams:
 
 
 @dataclass(frozen=True, slots=True)
+class WatchdogParams:
+    """What the plant's actuator drivers do when the ECU's commands stop (not part of the kernel)."""
+
+    command_loss_s: float       #: hold the last command this long, then de-energise (0 A, no torque request)
+
+
+@dataclass(frozen=True, slots=True)
 class IntegrationParams:
     """Fixed-step integration: actuator RK4 sub-step [s]; driveline step = ratio * sub-step (1 = joint RK4)."""
 
@@ -201,6 +208,7 @@ class PlantParams:
     vehicle: VehicleParams
     actuator: ActuatorParams
     integration: IntegrationParams
+    watchdog: WatchdogParams
     source: str = ""
 
     def pack(self, wear: str = "new") -> np.ndarray:
@@ -228,6 +236,7 @@ _SECTIONS = {
     "vehicle": VehicleParams,
     "actuator": ActuatorParams,
     "integration": IntegrationParams,
+    "watchdog": WatchdogParams,
 }
 
 

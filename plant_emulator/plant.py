@@ -17,6 +17,7 @@ from .params import PlantParams, load_params
 from .scenario import Driver, Scenario, load_scenario
 
 _IN_GEAR, _SYNCHRONIZING, _NEUTRAL_IDLE = Synchro.IN_GEAR, Synchro.SYNCHRONIZING, Synchro.NEUTRAL_IDLE
+_NSUB_CACHE = 8   #: distinct step lengths whose sub-step count Plant.step keeps (then starts over)
 
 
 
@@ -174,6 +175,8 @@ class Plant:
             nsub += self._ratio - nsub % self._ratio
         if nsub >= L.XCH_LEN:
             raise ValueError(f"plant step dt={dt} s is too long for the {self._h} s sub-step: use dt <= 0.4 s")
+        if len(self._nsub) >= _NSUB_CACHE:   # a cache, not a record: a caller whose dt varies every step
+            self._nsub.clear()               # (a wall-clock dt) must not grow it by ~76 B a step
         self._nsub[dt] = nsub
         return nsub
 

@@ -1,15 +1,22 @@
 """Driver / scenario: accelerator pedal over time (piecewise linear) and shift requests, either at given
 times or when the engine speed exceeds a threshold in a given gear. The shift request is held until the
-gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/scenarios/*.toml``)."""
+gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/scenarios/*.toml``).
+
+A scenario may carry a ``[transport]`` table (seed, delay_cycles, ``[[transport.rule]]``): deterministic
+transport faults for the bus run, validated by :meth:`hilbus.runtime.transport_model.TransportSpec.from_mapping`
+and exposed as :attr:`Scenario.transport` (None without the table). As for every other top-level key, the
+loader ignores top-level keys it does not know; inside ``[transport]`` unknown keys are errors."""
 
 from __future__ import annotations
 
 import bisect
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
+
+from hilbus.runtime.transport_model import TransportSpec
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +56,7 @@ class Scenario:
     initial: InitialState = field(default_factory=InitialState)
     grade_rad: float | None = None
     description: str = ""
+    transport: TransportSpec | None = None   #: ``[transport]`` table: transport faults (None: no model)
 
     def pedal(self, t: float) -> float:
         """Accelerator pedal [0..1] at time t [s] (piecewise linear, held beyond the ends)."""
@@ -142,6 +150,8 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
                       grade_rad=d.get("grade_rad"), description=d.get("description", ""))
     except (KeyError, TypeError) as exc:
         raise ValueError(f"scenario file {p}: bad or missing entry ({exc})") from None
+    if "transport" in d:  # TransportSpecError is a ValueError with a one-line message naming the file
+        sc = replace(sc, transport=TransportSpec.from_mapping(d["transport"], where=str(p)))
     if len(sc.pedal_time_s) != len(sc.pedal_value) or len(sc.pedal_time_s) < 1:
         raise ValueError(f"scenario file {p}: pedal.time_s and pedal.value need the same length")
     if not 0 <= sc.initial.gear <= 5:

@@ -62,7 +62,30 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="the plant gives up when the ECU is silent this long (default 20)",
     )
+    p.add_argument("--transport", default=None, metavar="FILE",
+                   help="transport faults for both nodes: a TOML file with a [transport] table (default: the "
+                   "scenario's own [transport] table, if it has one)")
+    rt = p.add_argument_group("realtime host settings (passed to both nodes)")
+    rt.add_argument("--cpus", default="auto", metavar="P,E|auto|none",
+                    help="CPUs for the plant and the ECU (default auto: 0 and 1 where the machine has two; none: "
+                    "let the scheduler place them)")
+    rt.add_argument("--rt-priority", type=int, default=None, metavar="N", help="SCHED_FIFO priority for both nodes")
+    rt.add_argument("--mlock", action="store_true", help="lock both nodes' memory")
     return p
+
+
+def _cpus(spec: str) -> tuple[int, int] | None:
+    """(plant CPU, ECU CPU) or None; 'auto' pins only where two CPUs are available to us."""
+    if spec == "none":
+        return None
+    if spec == "auto":
+        allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+        return (allowed[0], allowed[1]) if len(allowed) >= 2 else None
+    try:
+        plant, ecu = (int(x) for x in spec.split(","))
+    except ValueError:
+        raise SystemExit(f"hil_run: --cpus {spec!r}: give two CPU numbers, e.g. --cpus 0,1, or auto / none") from None
+    return plant, ecu
 
 
 def _pump(stream, sinks: list, prefix: str = "") -> None:
@@ -104,6 +127,14 @@ def _stop(proc: subprocess.Popen, grace_s: float = 10.0) -> int:
     return proc.wait()
 
 
+def _scenario_transport_file(scenario: str) -> str | None:
+    """The scenario file itself when it has a [transport] table (so the ECU applies the same model)."""
+    from plant_emulator.scenario import load_scenario, scenarios_dir
+
+    path = Path(scenario) if Path(scenario).suffix else scenarios_dir() / f"{scenario}.toml"
+    return str(path) if load_scenario(scenario).transport is not None else None
+
+
 def _check_inputs(args: argparse.Namespace) -> str:
     """One-line reason why the scenario or calibration cannot be used, or "" (before any process starts)."""
     from ecu import CalibrationError, load_calibration
@@ -116,6 +147,12 @@ def _check_inputs(args: argparse.Namespace) -> str:
     except (CalibrationError, ValueError, OSError) as exc:
         return " ".join(str(exc).split())
     return ""
+
+
+def _scenario_duration(scenario: str) -> float:
+    from plant_emulator.scenario import load_scenario
+
+    return float(load_scenario(scenario).duration_s)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -136,9 +173,17 @@ def main(argv: list[str] | None = None) -> int:
     bus = f"udp:{args.port or free_udp_port()}"
     py = sys.executable
     common = ["--bus", bus, "--mode", args.mode]
+    if args.rt_priority is not None:
+        common += ["--rt-priority", str(args.rt_priority)]
+    if args.mlock:
+        common += ["--mlock"]
+    transport = args.transport or _scenario_transport_file(args.scenario)
+    if transport:
+        common += ["--transport", str(Path(transport).resolve())]
+    cpus = _cpus(args.cpus) if args.mode == "realtime" else None
     # The ECU gets no --timeout: this script stops it when the plant is done, and a plant that is slow
     # to start (a JIT compilation on a loaded machine) must not make it give up.
-    ecu_cmd = [py, "-m", "ecu.cli", "run", *common]
+    ecu_cmd = [py, "-m", "ecu.cli", "run", *common] + (["--cpu", str(cpus[1])] if cpus else [])
     if args.calibration:
         ecu_cmd += ["--calibration", str(Path(args.calibration).resolve())]
     scenario = str(Path(args.scenario).resolve()) if Path(args.scenario).suffix else args.scenario
@@ -158,7 +203,7 @@ def main(argv: list[str] | None = None) -> int:
         str(run_dir / "bus.log"),
         "--report",
         str(run_dir),
-    ]
+    ] + (["--cpu", str(cpus[0])] if cpus else [])
     if args.duration:
         plant_cmd += ["--duration", f"{args.duration:g}"]
     write_runinfo(
@@ -191,6 +236,11 @@ def main(argv: list[str] | None = None) -> int:
         f"hil_run: {args.mode} on {bus} (udp_multicast, hop_limit=0), scenario {args.scenario}, "
         f"run folder {run_dir}"
     )
+    cyclictest = None
+    if args.mode == "realtime":
+        from hilbus.runtime.host import Cyclictest
+
+        cyclictest = Cyclictest(args.duration or _scenario_duration(args.scenario))
     ecu, ecu_pump, ecu_file = _start(ecu_cmd, run_dir / "ecu-console.txt", echo=False, prefix="")
     plant = plant_pump = plant_file = None
     interrupted = False
@@ -213,7 +263,12 @@ def main(argv: list[str] | None = None) -> int:
         for f in (ecu_file, plant_file):
             if f is not None:
                 f.close()
-    ecu_last = (run_dir / "ecu-console.txt").read_text().strip().splitlines()[-1:]
+    ecu_lines = (run_dir / "ecu-console.txt").read_text().strip().splitlines()
+    ecu_last = ecu_lines[-1:]
+    if args.mode == "realtime":
+        print("ecu " + next((ln for ln in ecu_lines if ln.startswith("cycle ")), "lateness: not reported"))
+        if cyclictest is not None:
+            print(cyclictest.line())
     if interrupted:
         print(f"hil_run: stopped by Ctrl-C; logs complete in {run_dir}")
         return 0

@@ -58,6 +58,8 @@ class MessageSpec:
     minimum: Mapping[str, float] = field(hash=False)  #: physical [min] per application signal
     maximum: Mapping[str, float] = field(hash=False)  #: physical [max] per application signal
     max_delta_counter: int = 2       #: E2EMaxDeltaCounter
+    timeout_s: float | None = None   #: GenMsgTimeoutTime [s]: receive deadline; None = no deadline
+    timeout_action: str = "hold"     #: RxTimeoutAction past the deadline: "hold" (last valid value) or "replace"
     counter_signal: str = ""
     crc_signal: str = ""
     is_extended_id: bool = False
@@ -188,6 +190,14 @@ def _message_spec(db: cantools.database.Database, msg: cantools.database.Message
     if not counter or not crc:
         raise DbcError(f"{where} needs one SigType \"MessageCounter\" and one \"MessageChecksum\" signal")
     cycle_ms = msg.cycle_time
+    timeout_ms = _attr(msg, db, "GenMsgTimeoutTime")
+    action = str(_attr(msg, db, "RxTimeoutAction") or "Hold").lower()
+    if action not in ("hold", "replace"):
+        raise DbcError(f"{where} has RxTimeoutAction {action!r}; use \"Hold\" or \"Replace\"")
+    timeout_s = float(timeout_ms) / 1000.0 if timeout_ms else None
+    if timeout_s is not None and cycle_ms and timeout_s < cycle_ms / 1000.0:
+        raise DbcError(f"{where}: GenMsgTimeoutTime {timeout_ms} ms is shorter than its cycle time {cycle_ms} ms; "
+                       f"declare at least one cycle (typically 3)")
     return MessageSpec(
         name=msg.name, frame_id=msg.frame_id, length=msg.length,
         cycle_time_s=cycle_ms / 1000.0 if cycle_ms else None, send_type=str(send_type),
@@ -195,6 +205,7 @@ def _message_spec(db: cantools.database.Database, msg: cantools.database.Message
         receivers=frozenset(msg.receivers), signals=tuple(app), initial=initial,
         minimum=minimum, maximum=maximum, max_delta_counter=int(max_delta),
         counter_signal=counter, crc_signal=crc, is_extended_id=msg.is_extended_frame,
+        timeout_s=timeout_s, timeout_action=action,
     )
 
 
@@ -273,8 +284,27 @@ class Codec:
         return msg.arbitration_id in self._own_ids and not msg.is_extended_id
 
     # --- receive ----------------------------------------------------------------------------------
-    def decode(self, msg: can.Message) -> Decoded | Rejected:
-        """Check and decode a received frame; never raises for any payload."""
+    def damaged(self, msg: can.Message) -> Rejected | None:
+        """The reason an RX frame is unusable whatever its sequence (id, length, E2E CRC), or None. For a
+        transport layer that groups frames before they are decoded; touches no counter state."""
+        layout = self._by_id.get((msg.arbitration_id, bool(msg.is_extended_id)))
+        if layout is None or msg.is_error_frame:
+            return Rejected("unknown_id", msg.arbitration_id)
+        spec = layout.spec
+        if not layout.is_rx:
+            return Rejected("not_rx", msg.arbitration_id, spec.name)
+        data = msg.data
+        if msg.is_remote_frame or data is None or len(data) != spec.length:
+            return Rejected("length", msg.arbitration_id, spec.name)
+        if not e2e_p11_check(data if isinstance(data, bytearray) else bytearray(data), spec.data_id):
+            return Rejected("crc", msg.arbitration_id, spec.name)
+        return None
+
+    def decode(self, msg: can.Message, sequence: bool = True) -> Decoded | Rejected:
+        """Check and decode a received frame; never raises for any payload.
+
+        ``sequence=False`` checks id, length, CRC and range but not the alive counter, and leaves the
+        counter state alone: for protocol markers whose retransmissions repeat their counter on purpose."""
         frame_id = msg.arbitration_id
         layout = self._by_id.get((frame_id, bool(msg.is_extended_id)))
         if layout is None or msg.is_error_frame:
@@ -293,7 +323,7 @@ class Codec:
         last = layout.last_rx_counter
         lost = 0
         jump = False
-        if last is not None:
+        if sequence and last is not None:
             delta = (counter - last) % P11_COUNTER_MODULO
             if delta == 0:
                 return Rejected("counter_repeat", frame_id, spec.name)
@@ -303,7 +333,8 @@ class Codec:
                     return Rejected("counter_jump", frame_id, spec.name)
                 jump = True
             lost = delta - 1
-        layout.last_rx_counter = counter
+        if sequence:
+            layout.last_rx_counter = counter
         values = layout.message.decode(data, decode_choices=False, scaling=True)
         del values[layout.counter_name]
         del values[layout.crc_name]

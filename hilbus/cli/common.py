@@ -66,11 +66,26 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--timeout",
-        type=float,
+        type=positive,
         default=None,
         metavar="S",
-        help="give up when the peer sent nothing for S seconds (exit 2 if it never appeared)",
+        help="give up when the peer sent nothing valid for S seconds (exit 2 if it never appeared)",
     )
+    p.add_argument(
+        "--transport",
+        default=None,
+        metavar="FILE",
+        help="deterministic transport faults on what this node receives: a TOML file with a [transport] table "
+        "(seed, delay_cycles, [[transport.rule]] drops/bursts/late/duplicates per message)",
+    )
+    rt = p.add_argument_group("realtime host settings")
+    rt.add_argument("--rt-priority", type=int, default=None, metavar="N",
+                    help="run at SCHED_FIFO priority N (1..99; needs root or CAP_SYS_NICE)")
+    rt.add_argument("--cpu", type=int, default=None, metavar="N", help="pin the process to CPU N")
+    rt.add_argument("--mlock", action="store_true", help="lock the process's memory (no page faults in the loop)")
+    rt.add_argument("--spin-us", type=float, default=0.0, metavar="US",
+                    help="busy-wait the last US microseconds before each deadline (only with a CPU of its own; "
+                    "never with --rt-priority; default 0: sleep)")
 
 
 def positive(value: str) -> float:

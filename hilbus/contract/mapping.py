@@ -10,23 +10,27 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Protocol
 
 from hilbus.bus.codec import Codec
-from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+from hilbus.contract.signals import Commands, EcuStatus, Fault, InputAges, Measurements, Phase, Synchro
 
 RPM_PER_RAD_S = 30.0 / math.pi  #: rpm per rad/s
 MM_PER_M = 1000.0
 BAR_PER_PA = 1e-5
 PERCENT_PER_UNIT = 100.0
 
-SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER = ("PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver")
-ACTUATION, GEARBOX_CMD, STATUS = ("ECU_Actuation", "ECU_GearboxCmd", "ECU_Status")
-MEASUREMENT_MESSAGES: tuple[str, ...] = (SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER)
-COMMAND_MESSAGES: tuple[str, ...] = (ACTUATION, GEARBOX_CMD)
-STATUS_MESSAGES: tuple[str, ...] = (STATUS,)
-STEP_MESSAGE, STEP_SIGNAL = "HIL_Step", "StepIndex"              #: lockstep: plant -> ECU, after step k's frames
-STEP_ACK_MESSAGE, STEP_ACK_SIGNAL = "HIL_StepAck", "StepAckIndex"  #: lockstep: ECU -> plant, after its frames
-STEP_MODULO = 1 << 32
+from hilbus.contract.messages import (  # noqa: F401  (re-exported: the mapping's users pick messages by role)
+    ACTUATION,
+    CLUTCH_LOOP,
+    COMMAND_MESSAGES,
+    DRIVER,
+    GEARBOX,
+    GEARBOX_CMD,
+    MEASUREMENT_MESSAGES,
+    SPEEDS,
+    STATUS,
+)
 
 FAULT_SIGNALS: dict[Fault, str] = {
     Fault.RX_TIMEOUT: "FaultRxTimeout",
@@ -37,7 +41,20 @@ FAULT_SIGNALS: dict[Fault, str] = {
     Fault.ACTUATOR_SATURATED: "FaultActuatorSaturated",
 }
 
+EPISODE_MODULO = 32  #: ECU_Status.FaultEpisodes is 5 bits wide
+
 Latest = Mapping[str, Mapping[str, float]]
+
+
+class AgeSource(Protocol):
+    """Anything that tells the age of a received message's latest valid value (``RxSupervisor``)."""
+
+    def age(self, name: str, now: float) -> float: ...
+
+
+def input_ages(rx: AgeSource, now: float) -> InputAges:
+    """ECU side: the age of each measurement message at ``now`` (from the receive supervision)."""
+    return InputAges(rx.age(SPEEDS, now), rx.age(CLUTCH_LOOP, now), rx.age(GEARBOX, now), rx.age(DRIVER, now))
 
 
 def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:
@@ -96,6 +113,8 @@ def status_to_signals(s: EcuStatus) -> dict[str, dict[str, float]]:
     }
     for flag, name in FAULT_SIGNALS.items():
         values[name] = 1 if s.faults & flag else 0
+    values["FaultEpisodes"] = s.fault_episodes % EPISODE_MODULO
+    values["InputsHeld"] = 1 if s.inputs_held else 0
     return {STATUS: values}
 
 
@@ -113,17 +132,9 @@ def signals_to_status(latest: Latest) -> EcuStatus:
         clutch_torque_estimate=float(v["ClutchTorqueEstimate"]),
         kiss_point_estimate=v["KissPointEstimate"] / MM_PER_M,
         faults=faults,
+        fault_episodes=round(v.get("FaultEpisodes", 0)),
+        inputs_held=bool(v.get("InputsHeld", 0)),
     )
-
-
-def step_to_signals(k: int) -> dict[str, dict[str, float]]:
-    """Lockstep marker of step ``k`` (plant -> ECU)."""
-    return {STEP_MESSAGE: {STEP_SIGNAL: k % STEP_MODULO}}
-
-
-def step_ack_to_signals(k: int) -> dict[str, dict[str, float]]:
-    """Lockstep acknowledgement of step ``k`` (ECU -> plant)."""
-    return {STEP_ACK_MESSAGE: {STEP_ACK_SIGNAL: k % STEP_MODULO}}
 
 
 def _quantized(codec: Codec, per_message: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:

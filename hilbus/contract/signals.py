@@ -79,4 +79,31 @@ class EcuStatus:
     clutch_torque_estimate: float    #: T_c hat of eq. (24) [N*m]
     kiss_point_estimate: float       #: x_c bar, estimated kiss point [m]
     faults: Fault
+    fault_episodes: int = 0          #: receive fault episodes since start (safe state entered on missing inputs)
+    inputs_held: bool = False        #: fast inputs older than the hold limit: outputs held, loops paused
+
+
+@dataclass(frozen=True, slots=True)
+class InputAges:
+    """Age of the latest valid value of each measurement message at this cycle [s]: the time since its
+    last valid frame arrived (AUTOSAR COM deadline monitoring); ``inf`` = never received. The ECU's
+    input monitor turns them into hold / safe state / recovery."""
+
+    speeds: float = 0.0          #: PLANT_Speeds (omega_e, omega_c, omega_w), 1 ms
+    clutch_loop: float = 0.0     #: PLANT_ClutchLoop (x_c, p_a, T_e), 1 ms
+    gearbox: float = 0.0         #: PLANT_Gearbox (gear, synchro), 10 ms
+    driver: float = 0.0          #: PLANT_Driver (pedal, shift request), 10 ms
+
+    @property
+    def fast(self) -> float:
+        """Age of the older of the two 1 ms messages [s]."""
+        return max(self.speeds, self.clutch_loop)
+
+    @property
+    def slow(self) -> float:
+        """Age of the older of the two 10 ms messages [s]."""
+        return max(self.gearbox, self.driver)
+
+
+FRESH = InputAges()  #: every input received this cycle (the in-process bench)
 

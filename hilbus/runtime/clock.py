@@ -1,9 +1,11 @@
 """Fixed-period cycle clock on ``time.monotonic_ns`` with absolute deadlines (no drift).
 
 Deadline k is ``t0 + k * period``, never "last wake-up + period", so lateness does not accumulate.
-``wait()`` sleeps until ``spin_s`` before the deadline, then spins (the kernel's timer slack and the
-scheduler make a plain sleep ~50-100 µs late). Lateness is kept in a 1 µs histogram (fixed memory for
-any run length) for p50/p99/max.
+``wait()`` sleeps to the deadline; with ``spin_s`` > 0 it sleeps to ``spin_s`` before it and busy-waits
+the rest. Spinning removes the sleep's wake-up latency (timer slack, scheduler) but burns a core: it pays
+only for a node with a core of its own, never at SCHED_FIFO (the RT throttling then takes the time back
+in 50-100 ms chunks; ``hilbus.runtime.host``). Lateness is kept in a 1 µs histogram (fixed memory for any
+run length) for p50/p99/max.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ class CycleClock:
     shows in p99/max at its full length; the grid itself stays ``t0 + k * period``.
     """
 
-    def __init__(self, period_s: float, *, spin_s: float = 200e-6, skip_missed: bool = True) -> None:
+    def __init__(self, period_s: float, *, spin_s: float = 0.0, skip_missed: bool = True) -> None:
         if not period_s > 0:
             raise ValueError(f"period_s must be > 0, got {period_s}")
         self.period_ns = round(period_s * 1e9)
@@ -51,6 +53,11 @@ class CycleClock:
     def period_s(self) -> float:
         return self.period_ns / 1e9
 
+    @property
+    def t0_s(self) -> float:
+        """Monotonic time of deadline 0 [s]."""
+        return (self._t0 or 0) / 1e9
+
     def now_s(self) -> float:
         """Seconds since deadline 0 (monotonic)."""
         if self._t0 is None:
@@ -72,13 +79,14 @@ class CycleClock:
                 deadline += missed * self.period_ns
                 self.k += missed
         else:
-            remaining = deadline - now - self.spin_ns
-            if remaining > 0:
-                time.sleep(remaining / 1e9)
-            while time.monotonic_ns() < deadline:
-                pass
+            target = deadline - self.spin_ns
+            while (remaining := target - time.monotonic_ns()) > 0:  # a sleep never ends early, but its
+                time.sleep(remaining / 1e9)                          # float seconds may round down
+            if self.spin_ns:
+                while time.monotonic_ns() < deadline:
+                    pass
         wake = time.monotonic_ns()
-        late = wake - due  # against the deadline this wait() was for, not the one skipped to
+        late = max(0, wake - due)  # against the deadline this wait() was for, not the one skipped to
         self.k += 1
         self._next = deadline + self.period_ns
         self._record(late, wake)

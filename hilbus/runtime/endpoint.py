@@ -1,58 +1,57 @@
-"""A node's side of the bus: send through the codec and log, receive and drop own echoes.
+"""A node's side of the bus: send through the codec and the log, receive raw frames without own echoes.
 
-Both nodes use it the same way: ``send(name, signals)`` encodes (counter + CRC filled by the codec),
-sends, logs and counts; ``recv(timeout)`` returns the next checked frame from the peer
-(``Decoded`` or ``Rejected``, for the node's ``RxSupervisor`` to account) or None. Own frames echoed
-back (udp_multicast on Linux) are skipped and counted; so are packets python-can cannot unpack.
+``send(name, signals)`` encodes (counter and CRC filled by the codec), sends, logs and counts;
+``recv(timeout)`` / ``drain()`` return the raw frames from other senders, logged as they arrive. Checking
+them (E2E, counters, ranges) is the receive path's job (``hilbus.runtime.receive``), after the transport
+model if one is configured. Own frames echoed back (udp_multicast on Linux) and packets python-can cannot
+unpack are skipped and counted.
 """
 
 from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import can
 
-from hilbus.bus.codec import Decoded, Rejected
+from hilbus.bus.codec import Codec
 
 
-@dataclass
-class RunResult:
-    """How a node run ended: exit code (0 done or stopped, 2 peer missing), one-line reason, summary."""
+class FrameLog(Protocol):
+    """What the endpoint needs of a bus log (``hilbus.bus.log.BusLog``)."""
 
-    exit_code: int
-    reason: str
-    summary: list[str] = field(default_factory=list)
-    steps: int = 0
+    def log(self, msg: can.Message) -> None: ...
 
 
 @dataclass
 class TxCounts:
     """Frames sent and resent (lockstep retransmissions) per message; echoes and undecodable packets."""
 
-    sent: Counter = field(default_factory=Counter)
-    resent: Counter = field(default_factory=Counter)
+    sent: Counter[str] = field(default_factory=Counter)
+    resent: Counter[str] = field(default_factory=Counter)
+    received: int = 0
     echoes: int = 0
     undecodable: int = 0
 
 
-class NodeIO:
+class Endpoint:
     """Bus + codec + optional log for one node.
 
-    Frame timestamps (what the log shows): in realtime, wall time at send and the bus's receive time;
-    in lockstep the node sets ``sim_clock`` to the simulated step time and every frame, sent or
-    received, is stamped with it, so the log is the same run to run and on every backend.
+    Frame timestamps (what the log shows): in realtime, wall time at send and the bus's receive time; in
+    lockstep the runtime sets ``sim_clock`` to the simulated step time and every frame, sent or received,
+    is stamped with it, so the log is the same run to run and on every backend.
     """
 
-    def __init__(self, bus: can.BusABC, codec: Any, log: Any = None) -> None:
+    def __init__(self, bus: can.BusABC, codec: Codec, log: FrameLog | None = None) -> None:
         self.bus = bus
         self.codec = codec
         self.log = log
         self.sim_clock: Callable[[], float] | None = None
         self.counts = TxCounts()
+        self._own = codec.own
 
     def _now(self) -> float:
         return self.sim_clock() if self.sim_clock is not None else time.time()
@@ -65,23 +64,30 @@ class NodeIO:
             self.log.log(msg)
         (self.counts.resent if resend else self.counts.sent)[name] += 1
 
-    def send(self, name: str, signals: dict[str, Any]) -> can.Message:
+    def send(self, name: str, signals: Mapping[str, float]) -> can.Message:
         """Encode and send ``name``; returns the frame (lockstep nodes keep it for resending)."""
-        msg = self.codec.encode(name, signals, timestamp=self._now())
+        msg = self.codec.encode(name, signals, timestamp=0.0)
         self.send_message(msg, name)
         return msg
 
-    def recv(self, timeout: float | None) -> Decoded | Rejected | None:
-        """Next checked frame from the peer within ``timeout`` s; None on timeout, an echo or a bad packet."""
-        try:
-            msg = self.bus.recv(timeout=timeout)
-        except can.CanOperationError:  # e.g. a foreign packet on the udp group:port
-            self.counts.undecodable += 1
-            return None
-        return None if msg is None else self._accept(msg)
+    def recv(self, timeout: float) -> can.Message | None:
+        """The next frame from another sender within ``timeout`` s, or None."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                msg = self.bus.recv(timeout=max(0.0, deadline - time.monotonic()))
+            except can.CanOperationError:  # e.g. a foreign packet on the udp group:port
+                self.counts.undecodable += 1
+                msg = None
+            if msg is None:
+                if time.monotonic() >= deadline:
+                    return None
+                continue
+            if self._accept(msg):
+                return msg
 
-    def drain(self) -> list[Decoded | Rejected]:
-        """Every checked frame already waiting (non-blocking)."""
+    def drain(self) -> list[can.Message]:
+        """Every frame from other senders already waiting (non-blocking)."""
         out = []
         while True:
             try:
@@ -91,19 +97,19 @@ class NodeIO:
                 continue
             if msg is None:
                 return out
-            result = self._accept(msg)
-            if result is not None:
-                out.append(result)
+            if self._accept(msg):
+                out.append(msg)
 
-    def _accept(self, msg: can.Message) -> Decoded | Rejected | None:
-        if self.codec.own(msg):
+    def _accept(self, msg: can.Message) -> bool:
+        if self._own(msg):
             self.counts.echoes += 1
-            return None
+            return False
+        self.counts.received += 1
         if self.sim_clock is not None:
             msg.timestamp = self.sim_clock()
         if self.log is not None:
             self.log.log(msg)
-        return self.codec.decode(msg)
+        return True
 
     def tx_lines(self) -> list[str]:
         """Resends, echoes and undecodable packets, for the exit summary (when any)."""

@@ -1,121 +1,258 @@
-"""The lockstep protocol shared by both nodes: the send schedule per step and the step inbox.
+"""Lockstep: the plant is the time master and both nodes compute exactly once per step, on every backend.
 
-The plant is the time master. At step k it sends the frames due at k (a message with a 10 ms
-``GenMsgCycleTime`` on a 1 ms base cycle is due every 10th step), then ``HIL_Step(k)``. The ECU, on
-``HIL_Step(k)``, computes exactly once on that step's inputs, sends its frames due at k, then
-``HIL_StepAck(k)``. The plant advances only when the ack for k and every ECU frame due at k arrived;
-otherwise it resends step k (same bytes) after a timeout, because udp_multicast may lose frames. The
-ECU answers a repeated step k by resending its stored step-k frames without recomputing.
+Protocol (per step k, base cycle 1 ms of simulated time):
 
-Duplicates are recognised by the E2E alive counter: a resent frame carries the counter it had the first
-time, so the codec rejects it as ``counter_repeat`` once the original arrived; the inbox checks the
-counter again so a frame is never used twice.
+* the master sends its data frames due at k, then ``HIL_Step(k, n)`` with n = how many it sent;
+* the follower keeps the master's data frames that arrive between two markers. On ``HIL_Step(k, n)``
+  holding exactly n frames of n different messages, it computes once on them, sends its frames due at
+  k, then ``HIL_StepAck(k, m)``; holding fewer (a frame was lost) it waits for the resend;
+* the master advances when ``HIL_StepAck(k, m)`` comes with exactly m of the follower's frames before it.
+  Otherwise, after ``retransmit_s``, it resends step k (the same bytes); a follower that already
+  computed step k answers a repeated ``HIL_Step(k)`` by resending its stored answer, never recomputing.
+
+Duplicates and stale answers are recognised by the step index in the markers, never by the E2E alive
+counters: those belong to the data and are checked by the codec, on exactly one copy of each frame per
+step. So a follower that restarts (its counters start anew) is taken at the next complete step, and the
+master never hangs on a counter it has already seen. Markers are checked for CRC, length and range only
+(``Codec.decode(sequence=False)``): a retransmission repeats its counter on purpose.
+
+Peer silence: the master counts the time since the last complete answer, the follower the time since
+the last valid marker; frames that fail their checks, or ids the node does not expect, keep nobody
+alive. ``timeout_s`` then ends the run with a one-line reason (exit code 2 when the peer never came or
+the master went silent mid-run; a follower whose master stopped ends with 0).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, field
-from typing import Any
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
 
-STEP = "HIL_Step"  #: PLANT -> ECU, step index, sent after the plant's frames of that step
-STEP_ACK = "HIL_StepAck"  #: ECU -> PLANT, echoes the index, sent after the ECU's frames of that step
-LOCKSTEP_MESSAGES = (STEP, STEP_ACK)
-BASE_PERIOD_S = 1e-3  #: bus base cycle and plant step [s]
-DEFAULT_COUNTER_MODULUS = 15  #: E2E profile 11 alive counter runs 0..14
+import can
 
+from hilbus.bus.codec import Decoded, Rejected
+from hilbus.contract.messages import LOCKSTEP_MESSAGES, MARKER_SIGNALS, STEP, STEP_ACK
+from hilbus.runtime.app import NodeApp, Outputs, RunResult
+from hilbus.runtime.endpoint import Endpoint
+from hilbus.runtime.peer import PeerWatch
+from hilbus.runtime.receive import Receiver
+from hilbus.runtime.schedule import BASE_PERIOD_S, Schedule
 
-def step_signal_name(codec: Any, message: str) -> str:
-    """The step-index signal of a lockstep message (its one application signal)."""
-    spec = {**codec.tx, **codec.rx}[message]
-    if len(spec.signals) != 1:
-        raise ValueError(f"{message} should carry exactly one step-index signal, has {spec.signals}")
-    return spec.signals[0]
+RETRANSMIT_S = 0.05        #: master: resend step k when the answer takes longer [s]
+POLL_S = 0.05              #: follower: receive poll, so a stop request is seen quickly [s]
+
+_DATA, _MARKER = 1, 2
 
 
 @dataclass(frozen=True)
-class Schedule:
-    """Which cyclic messages are due at base step k: message ``name`` every ``every[name]`` steps."""
+class LockstepOptions:
+    period_s: float = BASE_PERIOD_S
+    retransmit_s: float = RETRANSMIT_S
+    timeout_s: float | None = None      #: end when the peer sent no valid marker for this long
+    bus_spec: str = ""
 
-    base_period_s: float
-    every: Mapping[str, int]
 
-    @classmethod
-    def from_specs(cls, specs: Mapping[str, Any], base_period_s: float = BASE_PERIOD_S) -> Schedule:
-        """Schedule the cyclic messages of ``specs`` (name -> MessageSpec with ``cycle_time_s``).
+class _Framer:
+    """Sorts a node's received frames into the peer's data frames, its marker, and the rest, and keeps
+    the data frames since the last marker: one per message. A second copy with the same bytes is a
+    retransmission (ignored); one with other bytes means frames of two answers are mixed, and the group is
+    refused at the marker (the peer resends)."""
 
-        Lockstep-only messages and messages without a positive cycle time are left out.
-        """
-        every: dict[str, int] = {}
-        for name, spec in specs.items():
-            cycle = getattr(spec, "cycle_time_s", None)
-            if name in LOCKSTEP_MESSAGES or not cycle or cycle <= 0:
+    def __init__(self, endpoint: Endpoint, marker: str) -> None:
+        codec = endpoint.codec
+        self.codec = codec
+        self.kinds: dict[int, int] = {s.frame_id: _DATA for n, s in codec.rx.items() if n not in LOCKSTEP_MESSAGES}
+        self.kinds[codec.rx[marker].frame_id] = _MARKER
+        self.index_signal, self.frames_signal = MARKER_SIGNALS[marker]
+        self.frames: dict[int, can.Message] = {}
+        self.mixed = False
+
+    def kind(self, msg: can.Message) -> int:
+        return 0 if msg.is_extended_id else self.kinds.get(msg.arbitration_id, 0)
+
+    def add(self, msg: can.Message) -> Rejected | None:
+        """Keep a data frame for the group; a damaged one (length, CRC) is returned for the count instead."""
+        damaged = self.codec.damaged(msg)
+        if damaged is not None:
+            return damaged
+        held = self.frames.setdefault(msg.arbitration_id, msg)
+        if held is not msg and held.data != msg.data:
+            self.mixed = True
+        return None
+
+    def marker(self, msg: can.Message) -> tuple[int, int] | None:
+        """(step index, frame count) of a valid marker, or None (rejected: the caller counts it)."""
+        d = self.codec.decode(msg, sequence=False)
+        if not isinstance(d, Decoded):
+            return None
+        return int(d.signals[self.index_signal]), int(d.signals[self.frames_signal])
+
+    def take(self, n: int) -> list[can.Message] | None:
+        """The frames since the last marker if they are one each of exactly n messages; starts anew."""
+        frames, mixed = list(self.frames.values()), self.mixed
+        self.clear()
+        return None if mixed or len(frames) != n else frames
+
+    def clear(self) -> None:
+        self.frames = {}
+        self.mixed = False
+
+
+def _outputs_due(endpoint: Endpoint, outputs: Outputs | None, names: list[str]) -> list[tuple[can.Message, str]]:
+    sent = []
+    if outputs:
+        for name in names:
+            signals = outputs.get(name)
+            if signals is not None:
+                sent.append((endpoint.send(name, signals), name))
+    return sent
+
+
+def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: LockstepOptions,
+               stop: threading.Event | None = None, out: Callable[[str], None] = print,
+               peer: str = "ECU") -> RunResult:
+    """Run ``app`` as the time master until it is done, stopped, or the follower is silent too long."""
+    stop = stop or threading.Event()
+    dt = options.period_s
+    sup = receiver.supervisor
+    schedule = Schedule.from_specs(endpoint.codec.tx, dt)
+    framer = _Framer(endpoint, STEP_ACK)
+    index_name, frames_name = MARKER_SIGNALS[STEP]
+    watch = PeerWatch(app.name, peer, options.bus_spec, app.peer_hint("lockstep"), options.timeout_s, out)
+    stats: Counter[str] = Counter()
+    k = 0
+    endpoint.sim_clock = lambda: k * dt
+    sup.start = 0.0
+    start = last_progress = time.monotonic()
+    outputs = app.cycle(0, 0.0, sup, 0)
+    code, reason = 0, f"{app.name}: stopped"
+    while not app.done and not stop.is_set():
+        frames = _outputs_due(endpoint, outputs, schedule.due(k))
+        marker = endpoint.send(STEP, {index_name: k, frames_name: len(frames)})
+        frames.append((marker, STEP))
+        answer = None
+        sent_at = time.monotonic()
+        while answer is None and not stop.is_set():
+            msg = endpoint.recv(max(0.0, sent_at + options.retransmit_s - time.monotonic()))
+            now = time.monotonic()
+            if now - sent_at >= options.retransmit_s:  # checked whatever arrives: junk must not keep us waiting
+                silent = now - last_progress
+                if watch.expired(silent):
+                    break
+                what = "no HIL_StepAck" if k == 0 else f"no answer to step {k}"
+                watch.report(silent, f"{what} ({stats['resends']} resends)", sup)
+                for frame, name in frames:
+                    endpoint.send_message(frame, name, resend=True)
+                stats["resends"] += 1
+                sent_at = now
+            if msg is None:
                 continue
-            n = round(cycle / base_period_s)
-            if n < 1 or abs(n * base_period_s - cycle) > 1e-9:
-                raise ValueError(
-                    f"{name}: cycle time {cycle} s is not a multiple of the {base_period_s} s base cycle"
-                )
-            every[name] = n
-        by_id = sorted(every, key=lambda name: specs[name].frame_id)  # send in CAN priority order
-        return cls(base_period_s=base_period_s, every={name: every[name] for name in by_id})
+            kind = framer.kind(msg)
+            if kind == _DATA:
+                damaged = framer.add(msg)
+                if damaged is not None:
+                    receiver.supervisor.on_frame(damaged, k * dt)
+            elif kind == _MARKER:
+                got = framer.marker(msg)
+                if got is None:
+                    receiver.account(msg, k * dt)
+                elif got[0] == k:
+                    answer = framer.take(got[1])
+                    stats["incomplete" if answer is None else "answered"] += 1
+                else:
+                    framer.clear()
+                    stats["stale"] += 1
+            else:
+                receiver.account(msg, k * dt)
+        if answer is None:
+            if not stop.is_set():
+                code = 2
+                reason = watch.never_came() if stats["answered"] == 0 else watch.went_silent(f"at step {k}")
+            break
+        last_progress = time.monotonic()
+        receiver.take(k, k * dt, answer)
+        sup.update(k * dt)
+        k += 1
+        outputs = app.cycle(k, (k - 1) * dt, sup, 1)
+    if app.done:
+        reason = f"{app.name}: done"
+    return RunResult(code, reason, "lockstep", k, time.monotonic() - start, None, dict(stats))
 
-    def due(self, k: int) -> list[str]:
-        """Names of the messages due at step k, in a fixed order (by frame id, as CAN arbitration would)."""
-        return [name for name, n in self.every.items() if k % n == 0]
 
-    def due_since(self, prev: int, k: int) -> list[str]:
-        """Messages with a due step in (prev, k]: realtime nodes use it with the clock's deadline index,
-        so a skipped deadline (an overrun) delays a 10 ms message to the next cycle instead of dropping it
-        or shifting its whole grid."""
-        return [name for name, n in self.every.items() if k // n > prev // n]
-
-
-def counter_newer(counter: int, last: int | None, modulus: int = DEFAULT_COUNTER_MODULUS) -> bool:
-    """Is ``counter`` ahead of ``last`` (by 1 .. modulus/2 - 1, modulo ``modulus``)? A repeat is not newer."""
-    if last is None:
-        return True
-    delta = (counter - last) % modulus
-    return 0 < delta < modulus // 2
-
-
-@dataclass
-class StepInbox:
-    """Frames received for the step being assembled, with counter-based duplicate rejection.
-
-    ``offer`` keeps a decoded frame if its alive counter is newer than the one last committed for its
-    message; ``commit`` makes the pending frames the committed ones (call it once per step).
-    """
-
-    modulus: int = DEFAULT_COUNTER_MODULUS
-    pending: dict[str, Any] = field(default_factory=dict)
-    committed_counter: dict[str, int] = field(default_factory=dict)
-    duplicates: int = 0
-
-    def offer(self, decoded: Any) -> bool:
-        """Keep ``decoded`` (has .name and .counter) if it is newer than the last committed frame."""
-        counter = getattr(decoded, "counter", None)
-        if counter is not None and not counter_newer(
-            counter, self.committed_counter.get(decoded.name), self.modulus
-        ):
-            self.duplicates += 1
-            return False
-        self.pending[decoded.name] = decoded
-        return True
-
-    def has_all(self, names: Iterable[str]) -> bool:
-        """Did a new frame arrive for every message in ``names``?"""
-        return all(name in self.pending for name in names)
-
-    def missing(self, names: Iterable[str]) -> list[str]:
-        """Messages of ``names`` still without a new frame."""
-        return [name for name in names if name not in self.pending]
-
-    def commit(self) -> dict[str, Any]:
-        """Hand over the pending frames (name -> decoded) and remember their counters."""
-        out, self.pending = self.pending, {}
-        for name, decoded in out.items():
-            counter = getattr(decoded, "counter", None)
-            if counter is not None:
-                self.committed_counter[name] = counter
-        return out
+def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: LockstepOptions,
+                 stop: threading.Event | None = None, out: Callable[[str], None] = print,
+                 peer: str = "plant") -> RunResult:
+    """Serve the master's steps until stopped, or until it has sent no valid marker for ``timeout_s``."""
+    stop = stop or threading.Event()
+    dt = options.period_s
+    sup = receiver.supervisor
+    schedule = Schedule.from_specs(endpoint.codec.tx, dt)
+    framer = _Framer(endpoint, STEP)
+    index_name, frames_name = MARKER_SIGNALS[STEP_ACK]
+    watch = PeerWatch(app.name, peer, options.bus_spec, app.peer_hint("lockstep"), options.timeout_s, out)
+    stats: Counter[str] = Counter()
+    last: int | None = None
+    stored: list[tuple[can.Message, str]] = []
+    endpoint.sim_clock = lambda: (0 if last is None else last + 1) * dt
+    start = last_marker = time.monotonic()
+    code, reason = 0, f"{app.name}: stopped"
+    while not stop.is_set():
+        msg = endpoint.recv(POLL_S)
+        now = time.monotonic()
+        if last is None:
+            watch.report(now - start, "no valid HIL_Step", sup)
+        if watch.expired(now - last_marker):  # checked whatever arrives: junk keeps nobody alive
+            code, reason = (2, watch.never_came()) if last is None else (
+                0, watch.went_silent(f"after step {last}"))
+            break
+        if msg is None:
+            continue
+        kind = framer.kind(msg)
+        t_next = (0 if last is None else last + 1) * dt
+        if kind == _DATA:
+            damaged = framer.add(msg)
+            if damaged is not None:
+                receiver.supervisor.on_frame(damaged, t_next)
+            continue
+        got = framer.marker(msg) if kind == _MARKER else None
+        if got is None:
+            receiver.account(msg, t_next)
+            continue
+        j, n = got
+        last_marker = now
+        if last is not None and j <= last:
+            framer.clear()
+            if j == 0 and last > 0:
+                code, reason = 2, (f"{app.name}: the {peer} restarted (step 0 after step {last}); start the "
+                                   f"{app.name} again for a fresh run")
+                break
+            if j == last:  # the master did not get our answer: the same bytes again
+                for frame, name in stored:
+                    endpoint.send_message(frame, name, resend=True)
+                stats["resends"] += 1
+            else:
+                stats["stale"] += 1
+            continue
+        frames = framer.take(n)
+        if frames is None:  # a frame of this step was lost: wait for the master's resend
+            stats["incomplete"] += 1
+            continue
+        if last is None:
+            sup.start = j * dt
+        elif j != last + 1:
+            stats["gaps"] += 1
+        t = j * dt
+        receiver.take(j, t, frames)
+        sup.update(t)
+        if sup.all_received(app.start_messages):
+            outputs = app.cycle(j, t, sup, 0 if last is None else j - last)
+        else:  # a follower that joins mid-run waits for one frame of every message (10 ms ones included)
+            outputs = app.idle(t, sup)
+        stored = _outputs_due(endpoint, outputs, schedule.due(j))
+        ack = endpoint.send(STEP_ACK, {index_name: j, frames_name: len(stored)})
+        stored.append((ack, STEP_ACK))
+        last = j
+        stats["steps"] += 1
+    return RunResult(code, reason, "lockstep", stats["steps"], time.monotonic() - start, None, dict(stats))

@@ -96,7 +96,8 @@ def test_value_tables_match_the_python_enums():
     shift = sig("PLANT_Driver", "ShiftRequest")
     physical = {int(k * shift.scale + shift.offset): str(v) for k, v in shift.choices.items()}
     assert physical == {-1: "Down", 0: "None", 1: "Up"}
-    fault_bits = [s for s in DB.get_message_by_name("ECU_Status").signals if s.name.startswith("Fault")]
+    fault_bits = [s for s in DB.get_message_by_name("ECU_Status").signals
+                  if s.name.startswith("Fault") and s.name != "FaultEpisodes"]
     assert len(fault_bits) == len([f for f in Fault if f]) and all(s.length == 1 and s.choices for s in fault_bits)
 
 

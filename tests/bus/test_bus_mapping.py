@@ -21,8 +21,6 @@ from hilbus.contract.mapping import (
     signals_to_measurements,
     signals_to_status,
     status_to_signals,
-    step_ack_to_signals,
-    step_to_signals,
 )
 from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
 
@@ -44,8 +42,9 @@ def test_units_at_the_boundary():
     st = status_to_signals(EcuStatus(Phase.GO_TO_SLIPPING, 4, 10.0, 0.0161, Fault.E2E_ERROR))["ECU_Status"]
     assert st["Phase"] == 5 and st["KissPointEstimate"] == pytest.approx(16.1) and st["FaultE2E"] == 1
     assert st["FaultRxTimeout"] == 0
-    assert step_to_signals(2**32 + 5) == {"HIL_Step": {"StepIndex": 5}}
-    assert step_ack_to_signals(7) == {"HIL_StepAck": {"StepAckIndex": 7}}
+    assert st["FaultEpisodes"] == 0 and st["InputsHeld"] == 0
+    st = status_to_signals(EcuStatus(Phase.FAULT, 2, 0.0, 0.016, Fault.RX_TIMEOUT, 33, True))["ECU_Status"]
+    assert st["FaultEpisodes"] == 1 and st["InputsHeld"] == 1 and st["FaultRxTimeout"] == 1  # 5 bits: 33 mod 32
 
 
 def _random_measurements(rng: random.Random) -> Measurements:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase, Synchro
 
 
 @dataclass
@@ -51,10 +51,13 @@ class FakeEcu:
     def __init__(self) -> None:
         self.steps = 0
         self.inputs: list[Measurements] = []
+        self.ages: list[InputAges] = []
 
-    def step(self, m: Measurements, rx_faults: Fault = Fault.NONE) -> tuple[Commands, EcuStatus]:
+    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
         self.steps += 1
         self.inputs.append(m)
+        self.ages.append(ages)
+        faults = Fault.E2E_ERROR if e2e_error else Fault.NONE
         torque = 150.0 + 100.0 * m.pedal - 0.5 * (m.omega_e - 200.0)
         commands = Commands(
             solenoid_current=0.2 * m.gear,
@@ -62,5 +65,5 @@ class FakeEcu:
             synchro_torque=0.0,
             gear_request=m.gear,
         )
-        status = EcuStatus(Phase.ENGAGED, m.gear, m.engine_torque, 0.012, rx_faults)  # reports what it is told
+        status = EcuStatus(Phase.ENGAGED, m.gear, m.engine_torque, 0.012, faults)  # reports what it is told
         return commands, status

@@ -1,63 +1,106 @@
-"""Run an ECU node and a plant node in one process: the ECU in a thread, the plant in the caller."""
+"""Run an ECU node and a plant node in one process through the node runtime: the ECU in a thread, the
+plant in the caller, each with its own bus handle (python-can ``virtual`` or udp)."""
 
 from __future__ import annotations
 
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import can
 
-from ecu.node import EcuNode
+from ecu.node import EcuApp
 from hilbus.bus.codec import Codec
-from hilbus.runtime.endpoint import NodeIO
-from plant_emulator.node import PlantNode, TruthRecorder
+from hilbus.bus.supervision import RxSupervisor
+from hilbus.runtime.app import RunResult
+from hilbus.runtime.endpoint import Endpoint
+from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
+from hilbus.runtime.realtime import RealtimeOptions, run_realtime
+from hilbus.runtime.receive import Receiver
+from hilbus.runtime.transport_model import TransportModel, TransportSpec
+from plant_emulator.node import PlantApp, TruthRecorder
+
+COMMAND_LOSS_S = 0.05  #: the shipped plant.toml value, for stand-in plants that carry no parameters
 
 
-class LossyBus:
-    """A bus handle that silently drops every ``every``-th frame it is asked to send (deterministic)."""
+@dataclass
+class Node:
+    """A node as the tests drive it: its step hook and its side of the bus."""
 
-    def __init__(self, bus: can.BusABC, every: int) -> None:
-        self.bus, self.every, self.n, self.dropped = bus, every, 0, 0
+    app: Any
+    endpoint: Endpoint
+    supervisor: RxSupervisor
+    receiver: Receiver
 
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.n += 1
-        if self.n % self.every == 0:
-            self.dropped += 1
-            return
-        self.bus.send(msg, timeout)
-
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        return self.bus.recv(timeout)
-
-    def shutdown(self) -> None:
-        self.bus.shutdown()
+    @property
+    def recorder(self) -> TruthRecorder:
+        return self.app.recorder
 
 
-def run_lockstep_pair(
-    plant: Any,
-    ecu: Any,
-    plant_bus: Any,
-    ecu_bus: Any,
-    n_steps: int,
-    *,
-    csv_path: Path | None = None,
-    log: Any = None,
-    timeout_s: float = 20.0,
-    retransmit_s: float = 0.05,
-) -> tuple[Any, Any, PlantNode, EcuNode]:
+def _node(app: Any, bus: can.BusABC, codec: Codec, log: Any, spec: TransportSpec | None) -> Node:
+    sup = RxSupervisor(codec, start=0.0)
+    model = TransportModel.from_codec(spec, codec) if spec is not None else None
+    return Node(app, Endpoint(bus, codec, log), sup, Receiver(codec, sup, model))
+
+
+def plant_node(bus: can.BusABC, plant: Any, n_steps: int, *, csv_path: Path | None = None, log: Any = None,
+               spec: TransportSpec | None = None, realtime: bool = False) -> Node:
+    params = getattr(plant, "params", None)
+    loss = params.watchdog.command_loss_s if params is not None else COMMAND_LOSS_S
+    app = PlantApp(plant, TruthRecorder(csv_path, realtime=realtime), n_steps, command_loss_s=loss, realtime=realtime)
+    return _node(app, bus, Codec("PLANT"), log, spec)
+
+
+def ecu_node(bus: can.BusABC, ecu: Any, *, spec: TransportSpec | None = None, log: Any = None) -> Node:
+    return _node(EcuApp(ecu), bus, Codec("ECU"), log, spec)
+
+
+def _quiet(line: str) -> None:
+    pass
+
+
+def run_lockstep_pair(plant: Any, ecu: Any, plant_bus: Any, ecu_bus: Any, n_steps: int, *,
+                      csv_path: Path | None = None, log: Any = None, timeout_s: float = 20.0,
+                      retransmit_s: float = 0.05, spec: TransportSpec | None = None
+                      ) -> tuple[RunResult, RunResult, Node, Node]:
     """Lockstep run of ``n_steps``; returns (plant result, ecu result, plant node, ecu node)."""
-    recorder = TruthRecorder(csv_path, realtime=False)
-    pn = PlantNode(NodeIO(plant_bus, Codec("PLANT"), log), plant, recorder=recorder, out=lambda s: None)
-    en = EcuNode(NodeIO(ecu_bus, Codec("ECU")), ecu, out=lambda s: None)
+    pn = plant_node(plant_bus, plant, n_steps, csv_path=csv_path, log=log, spec=spec)
+    en = ecu_node(ecu_bus, ecu, spec=spec)
+    options = LockstepOptions(retransmit_s=retransmit_s, timeout_s=timeout_s)
     stop = threading.Event()
-    box: dict[str, Any] = {}
-    th = threading.Thread(target=lambda: box.setdefault("r", en.run_lockstep(stop, timeout_s=timeout_s)))
+    box: dict[str, RunResult] = {}
+    th = threading.Thread(target=lambda: box.setdefault(
+        "r", run_follower(en.app, en.endpoint, en.receiver, options, stop, out=_quiet)))
     th.start()
     try:
-        pr = pn.run_lockstep(n_steps, timeout_s=timeout_s, retransmit_s=retransmit_s)
+        pr = run_master(pn.app, pn.endpoint, pn.receiver, options, out=_quiet)
     finally:
         stop.set()
         th.join(timeout=10)
-        recorder.close()
+        pn.recorder.close()
+    return pr, box["r"], pn, en
+
+
+def run_realtime_pair(plant: Any, ecu: Any, plant_bus: Any, ecu_bus: Any, n_steps: int, *,
+                      ecu_duration_s: float | None = None, timeout_s: float = 10.0
+                      ) -> tuple[RunResult, RunResult, Node, Node]:
+    """Realtime run: the plant for ``n_steps`` cycles, the ECU until the plant is done (or for
+    ``ecu_duration_s`` of wall time, to let it die early)."""
+    pn = plant_node(plant_bus, plant, n_steps, realtime=True)
+    en = ecu_node(ecu_bus, ecu)
+    stop = threading.Event()
+    box: dict[str, RunResult] = {}
+    eo = RealtimeOptions(duration_s=ecu_duration_s, timeout_s=timeout_s)
+    th = threading.Thread(target=lambda: box.setdefault(
+        "r", run_realtime(en.app, en.endpoint, en.receiver, eo, stop, out=_quiet)))
+    th.start()
+    try:
+        pr = run_realtime(pn.app, pn.endpoint, pn.receiver, RealtimeOptions(timeout_s=timeout_s), out=_quiet)
+        if ecu_duration_s is not None:
+            th.join(timeout=ecu_duration_s + 10)  # the ECU runs out its own time
+    finally:
+        stop.set()
+        th.join(timeout=10)
+        pn.recorder.close()
     return pr, box["r"], pn, en

@@ -41,7 +41,7 @@ def bus_run(tmp_path_factory):
     finally:
         pb.shutdown(), eb.shutdown()
     assert pr.exit_code == 0 and pr.steps == n, pr.reason
-    return pn, shift_kpis(pn)
+    return pn, shift_kpis(pn.app)
 
 
 @pytest.fixture(scope="module")

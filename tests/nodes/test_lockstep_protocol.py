@@ -10,7 +10,7 @@ import time
 import can
 import pytest
 from fakes import FakeEcu, FakePlant
-from pairs import LossyBus, run_lockstep_pair
+from pairs import run_lockstep_pair
 from reference import closed_loop
 
 from hilbus.contract import mapping
@@ -18,6 +18,23 @@ from hilbus.bus.interface import open_bus
 from hilbus.bus.codec import Codec
 
 N = 600  # steps (0.6 s simulated): every message period occurs many times
+
+
+class LossyBus:
+    """A bus handle that silently drops every ``every``-th frame it is asked to send (deterministic)."""
+
+    def __init__(self, bus: can.BusABC, every: int) -> None:
+        self.bus, self.every, self.n, self.dropped = bus, every, 0, 0
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.n += 1
+        if self.n % self.every == 0:
+            self.dropped += 1
+            return
+        self.bus.send(msg, timeout)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.bus.recv(timeout)
 
 
 def _virtual(name: str) -> tuple[can.BusABC, can.BusABC]:
@@ -51,7 +68,7 @@ def test_frame_loss_is_repaired_by_resending():
     pb.shutdown(), eb.shutdown()
     assert lossy_p.dropped > 50 and lossy_e.dropped > 50
     assert pr.exit_code == 0 and ecu.steps == N
-    assert sum(pn.io.counts.resent.values()) > 0 and sum(en.io.counts.resent.values()) > 0
+    assert sum(pn.endpoint.counts.resent.values()) > 0 and sum(en.endpoint.counts.resent.values()) > 0
     assert [r["omega_e"] for r in pn.recorder.rows] == [t["omega_e"] for t in ref_truth]
 
 
@@ -102,34 +119,136 @@ def test_udp_echoes_are_ignored_and_results_match_virtual(udp_bus):
     finally:
         pb.shutdown(), eb.shutdown()
     assert pr.exit_code == 0
-    assert pn.io.counts.echoes > 0 and en.io.counts.echoes > 0
+    assert pn.endpoint.counts.echoes > 0 and en.endpoint.counts.echoes > 0
     assert [r["omega_e"] for r in pn.recorder.rows] == [t["omega_e"] for t in ref_truth]
+
+
+def _alone(who: str, bus, lines):
+    from pairs import ecu_node, plant_node
+
+    from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
+
+    options = LockstepOptions(timeout_s=0.3, retransmit_s=0.02, bus_spec="virtual")
+    if who == "ecu":
+        n = ecu_node(bus, FakeEcu())
+        return n, run_follower(n.app, n.endpoint, n.receiver, options, out=lines.append)
+    n = plant_node(bus, FakePlant(), 100)
+    return n, run_master(n.app, n.endpoint, n.receiver, options, out=lines.append)
 
 
 @pytest.mark.parametrize("who", ["ecu", "plant"])
 def test_node_alone_reports_missing_peer_and_gives_up(who):
-    from ecu.node import EcuNode
-    from hilbus.runtime.endpoint import NodeIO
-    from plant_emulator.node import PlantNode, TruthRecorder
-
     bus = open_bus(f"virtual:alone-{who}")
     lines: list[str] = []
     try:
-        if who == "ecu":
-            result = EcuNode(
-                NodeIO(bus, Codec("ECU")), FakeEcu(), bus_spec="virtual", out=lines.append
-            ).run_lockstep(timeout_s=0.3)
-        else:
-            node = PlantNode(
-                NodeIO(bus, Codec("PLANT")),
-                FakePlant(),
-                recorder=TruthRecorder(None, False),
-                bus_spec="virtual",
-                out=lines.append,
-            )
-            result = node.run_lockstep(100, timeout_s=0.3, retransmit_s=0.02)
-            assert sum(node.io.counts.resent.values()) > 0  # it kept offering step 0
+        node, result = _alone(who, bus, lines)
     finally:
         bus.shutdown()
+    if who == "plant":
+        assert sum(node.endpoint.counts.resent.values()) > 0  # it kept offering step 0
     assert result.exit_code == 2 and result.steps == 0
     assert ("plant" if who == "ecu" else "ECU") in result.reason and "\n" not in result.reason
+
+
+@pytest.mark.parametrize("who", ["ecu", "plant"])
+def test_a_peer_that_sends_only_invalid_or_foreign_frames_counts_as_silent(who):
+    """Frames keep arriving, but none is valid from the peer: bad CRCs on its marker, a foreign id, the
+    node's own ids from someone else. The timeout must fire as if the bus were quiet."""
+    channel = f"virtual:junk-{who}"
+    bus, junk = open_bus(channel), open_bus(channel)
+    peer = Codec("PLANT" if who == "ecu" else "ECU")
+    marker = peer.encode("HIL_Step" if who == "ecu" else "HIL_StepAck", {})
+    bad = bytearray(marker.data)
+    bad[0] ^= 0xFF
+    frames = [can.Message(arbitration_id=marker.arbitration_id, data=bytes(bad), is_extended_id=False),
+              can.Message(arbitration_id=0x5A5, data=b"\x00" * 8, is_extended_id=False)]
+    stop = threading.Event()
+
+    def spam():
+        while not stop.is_set():
+            for msg in frames:
+                junk.send(msg)
+            time.sleep(0.002)
+
+    th = threading.Thread(target=spam)
+    th.start()
+    lines: list[str] = []
+    try:
+        node, result = _alone(who, bus, lines)
+    finally:
+        stop.set()
+        th.join()
+        bus.shutdown(), junk.shutdown()
+    assert result.exit_code == 2 and result.steps == 0, result.reason
+    counts = node.supervisor.counts["HIL_Step" if who == "ecu" else "HIL_StepAck"]
+    assert counts.rejected["crc"] > 10 and node.supervisor.unknown.get(0x5A5, 0) > 10
+
+
+class DeadAfter:
+    """A bus handle that stops sending for good after ``n`` frames: a node killed in mid-step."""
+
+    def __init__(self, bus: can.BusABC, n: int) -> None:
+        self.bus, self.n = bus, n
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.n -= 1
+        if self.n >= 0:
+            self.bus.send(msg, timeout)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.bus.recv(timeout)
+
+
+#: the ECU's frames up to and including step 300: ECU_Actuation + HIL_StepAck each step, plus ECU_GearboxCmd and
+#: ECU_Status every 10th (steps 0, 10, ..., 300)
+SENT_TO_300 = 2 * 301 + 2 * 31
+
+
+@pytest.mark.parametrize("dies_after", [SENT_TO_300 + 1, SENT_TO_300 + 2])   # mid-answer of step 301, or after it
+def test_a_restarted_follower_is_taken_at_the_next_complete_step(dies_after):
+    """The ECU dies (mid-answer or between steps) and a fresh one (its alive counters from 0 again, its
+    state new) joins: the master resends the open step until the new follower answers, and the run ends
+    with every step done. Nothing waits on an alive counter the master has seen before."""
+    from pairs import ecu_node, plant_node
+
+    from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
+
+    channel = f"virtual:restart-{dies_after}"
+    pb, eb1 = open_bus(channel), open_bus(channel)
+    eb2 = None
+    options = LockstepOptions(timeout_s=5.0, retransmit_s=0.01)
+    pn = plant_node(pb, FakePlant(), N)
+    first, second = FakeEcu(), FakeEcu()
+    e1 = ecu_node(DeadAfter(eb1, dies_after), first)
+    stop1, stop2 = threading.Event(), threading.Event()
+    th1 = threading.Thread(target=lambda: run_follower(e1.app, e1.endpoint, e1.receiver, options, stop1))
+    th1.start()
+    results = {}
+    pt = threading.Thread(target=lambda: results.setdefault(
+        "plant", run_master(pn.app, pn.endpoint, pn.receiver, options)))
+    pt.start()
+    try:
+        while pt.is_alive() and not (first.steps >= 302 and pn.endpoint.counts.resent):
+            time.sleep(0.01)                    # the master is now resending the step the dead ECU left open
+        stop1.set()
+        th1.join()
+        eb2 = open_bus(channel)                 # the new ECU joins the bus now, as a restarted process does
+        e2 = ecu_node(eb2, second)
+        th2 = threading.Thread(target=lambda: results.setdefault(
+            "ecu", run_follower(e2.app, e2.endpoint, e2.receiver, options, stop2)))
+        th2.start()
+        pt.join(timeout=30)
+    finally:
+        stop2.set()
+        if eb2 is not None:
+            th2.join(timeout=5)
+        for b in (pb, eb1, eb2):
+            if b is not None:
+                b.shutdown()
+    pr = results["plant"]
+    assert pr.exit_code == 0 and pr.steps == N, pr.reason
+    # every step was computed once by one ECU or the other, except the few the new one spends waiting for
+    # one frame of every plant message (the 10 ms ones: at most 10 steps); the dead one's last answer may
+    # have been lost, so that step is computed twice
+    assert N - 10 <= first.steps + second.steps <= N + 1 and first.steps in (302, 303)
+    assert pr.protocol.get("resends", 0) >= 1

@@ -1,7 +1,10 @@
-"""Realtime mode, node-level receive policy (stand-in plant/ECU on the virtual bus, two threads):
-the ECU flags Fault.RX_TIMEOUT once the plant goes silent; the plant holds the last commands for the
-deadline and then de-energises, recorded as an event. Only the end state is judged, never the timing.
-Fault.E2E_ERROR: set from a burst of bad-CRC plant frames (debounced), never from a single one."""
+"""Node-level receive policy with stand-in plant/ECU on the virtual bus (two threads).
+
+Realtime (only end states judged, never the timing): the ECU node hands the controller the age of its
+inputs, which grows once the plant goes silent; the plant's drivers hold the last commands, then
+de-energise, both recorded as events. Lockstep with the transport model (deterministic): the plant's
+watchdog holds exactly the command-loss time. Fault.E2E_ERROR: set from a burst of bad-CRC plant frames
+(debounced), never from a single one."""
 
 from __future__ import annotations
 
@@ -11,94 +14,77 @@ import threading
 import can
 import pytest
 from fakes import FakeEcu, FakePlant
-from pairs import run_lockstep_pair
+from pairs import COMMAND_LOSS_S, ecu_node, run_lockstep_pair, run_realtime_pair
 
-from ecu.node import E2E_SET_REJECTS, E2E_WINDOW_CYCLES, EcuNode
-from hilbus.bus.interface import open_bus
+from ecu.node import E2E_SET_REJECTS, E2E_WINDOW_CYCLES
 from hilbus.bus.codec import Codec, Decoded
-from hilbus.runtime.endpoint import NodeIO
-from hilbus.contract.signals import Fault
-from plant_emulator.node import PlantNode, TruthRecorder
+from hilbus.bus.interface import open_bus
+from hilbus.runtime.transport_model import FaultRule, TransportSpec
 
 
 @pytest.fixture(autouse=True)
 def quick_thread_switches():
     old = sys.getswitchinterval()
-    sys.setswitchinterval(2e-4)  # two spinning realtime loops share one interpreter here
+    sys.setswitchinterval(2e-4)  # two realtime loops share one interpreter here
     yield
     sys.setswitchinterval(old)
 
 
-class FakeEcuWithFaultInput(FakeEcu):
-    """A controller that takes the receive faults (the node passes them when ``step`` accepts them)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.rx_faults: list[Fault] = []
-
-    def step(self, m, rx_faults: Fault = Fault.NONE):
-        self.rx_faults.append(rx_faults)
-        return super().step(m)
-
-
-def _pair(channel: str, ecu=None):
-    pn = PlantNode(
-        NodeIO(open_bus(channel), Codec("PLANT")),
-        FakePlant(),
-        recorder=TruthRecorder(None, True),
-        out=lambda s: None,
-    )
-    en = EcuNode(NodeIO(open_bus(channel), Codec("ECU")), ecu or FakeEcu(), out=lambda s: None)
-    return pn, en
-
-
-def test_ecu_sets_rx_timeout_when_the_plant_stops():
-    pn, en = _pair("virtual:rt-a")
-    monitor = open_bus("virtual:rt-a")
-    status_codec = Codec("PLANT")  # the plant is a receiver of ECU_Status
-    box = {}
-    th = threading.Thread(target=lambda: box.setdefault("r", en.run_realtime(duration_s=1.2)))
-    th.start()
-    pr = pn.run_realtime(400)
-    th.join()
-    faults = []
-    while (msg := monitor.recv(timeout=0)) is not None:
-        d = status_codec.decode(msg)
-        if isinstance(d, Decoded) and d.name == "ECU_Status":
-            faults.append(d.signals["FaultRxTimeout"])
-    for bus in (pn.io.bus, en.io.bus, monitor):
-        bus.shutdown()
-    assert pr.exit_code == 0 and pr.steps == 400
-    assert box["r"].exit_code == 0 and len(faults) > 50
-    assert 0 in faults[:10] and faults[-1] == 1  # healthy while the plant ran, then timed out
-    assert en.supervisor.counts["PLANT_Speeds"].timeouts >= 1
-
-
-def test_ecu_hands_the_receive_fault_to_a_controller_that_takes_it():
-    ecu = FakeEcuWithFaultInput()
-    pn, en = _pair("virtual:rt-c", ecu)
-    th = threading.Thread(target=lambda: en.run_realtime(duration_s=0.8))
-    th.start()
-    pn.run_realtime(300)
-    th.join()
-    for bus in (pn.io.bus, en.io.bus):
-        bus.shutdown()
-    assert ecu.rx_faults[0] == Fault.NONE and ecu.rx_faults[-1] == Fault.RX_TIMEOUT
+def test_ecu_hands_the_input_ages_to_the_controller():
+    channel = "virtual:rt-ages"
+    ecu = FakeEcu()
+    pb, eb = open_bus(channel), open_bus(channel)
+    try:
+        pr, er, pn, en = run_realtime_pair(FakePlant(), ecu, pb, eb, 300, ecu_duration_s=1.0)
+    finally:
+        pb.shutdown(), eb.shutdown()
+    assert pr.exit_code == 0 and pn.app.steps == 300 and er.exit_code == 0
+    assert ecu.steps > 300
+    # while the plant ran, the inputs were a few cycles old at most; after it stopped they only aged
+    assert min(a.fast for a in ecu.ages[:100]) < 0.01
+    assert ecu.ages[-1].fast > 0.3 and ecu.ages[-1].fast >= ecu.ages[-2].fast
 
 
 def test_plant_holds_then_deenergises_when_the_ecu_stops():
-    pn, en = _pair("virtual:rt-b")
-    th = threading.Thread(target=lambda: en.run_realtime(duration_s=0.3))
-    th.start()
-    pr = pn.run_realtime(900)
-    th.join()
-    for bus in (pn.io.bus, en.io.bus):
-        bus.shutdown()
+    channel = "virtual:rt-hold"
+    pb, eb = open_bus(channel), open_bus(channel)
+    try:
+        pr, er, pn, en = run_realtime_pair(FakePlant(), FakeEcu(), pb, eb, 900, ecu_duration_s=0.3)
+    finally:
+        pb.shutdown(), eb.shutdown()
     assert pr.exit_code == 0
-    assert pn.events and pn.events[-1].kind == "ECU_TIMEOUT"
-    last = pn.plant.last_commands
+    events = [e for e in pn.app.watchdog.events if e.detail.startswith("ECU_Actuation")]
+    assert [e.kind for e in events[-2:]] == ["COMMANDS_LATE", "COMMANDS_LOST"]
+    late, lost = events[-2:]
+    assert lost.t - late.t > 0.0 and lost.t < 0.9  # held first, de-energised well before the end of the run
+    last = pn.app.plant.last_commands
     assert last.solenoid_current == 0.0 and last.engine_torque_request == 0.0 and last.synchro_torque == 0.0
-    assert pn.events[-1].t < 0.9  # de-energised well before the end of the run
+
+
+def test_in_lockstep_the_plant_holds_for_exactly_the_command_loss_time():
+    """ECU_Actuation lost for 100 ms (transport model, deterministic): the drivers hold the last command
+    from the DBC deadline on, de-energise at the command-loss time, and take commands again after."""
+    start, length = 0.2, 0.1
+    spec = TransportSpec(seed=0, delay_cycles=0,
+                         rules=(FaultRule("ECU_Actuation", bursts=((start, length),)),))
+    channel = "virtual:ls-hold"
+    pb, eb = open_bus(channel), open_bus(channel)
+    plant = FakePlant()
+    try:
+        pr, er, pn, en = run_lockstep_pair(plant, FakeEcu(), pb, eb, 500, spec=spec)
+    finally:
+        pb.shutdown(), eb.shutdown()
+    assert pr.exit_code == 0 and pr.steps == 500
+    ev = {e.kind: e.t for e in pn.app.watchdog.events}
+    assert all(e.detail.startswith("ECU_Actuation") for e in pn.app.watchdog.events)
+    assert list(ev) == ["COMMANDS_LATE", "COMMANDS_LOST", "COMMANDS_BACK"]
+    deadline = Codec("PLANT").specs["ECU_Actuation"].timeout_s
+    dt = 1e-3
+    # the last frame before the burst arrived at step 199 (t = 0.199 s); the commands it carried are applied
+    # over [t_k, t_k+1) from receive time t_k, so an age beyond d is first seen integrating from 0.199 + d + 1 ms
+    assert ev["COMMANDS_LATE"] == pytest.approx(start - dt + deadline + dt, abs=1e-9)
+    assert ev["COMMANDS_LOST"] == pytest.approx(start - dt + COMMAND_LOSS_S + dt, abs=1e-9)
+    assert ev["COMMANDS_BACK"] == pytest.approx(start + length, abs=1e-9)
 
 
 # -- Fault.E2E_ERROR: debounced from the rejects of the plant's measurement frames -------------------
@@ -109,26 +95,26 @@ def _bad_crc_speeds(plant_codec: Codec) -> can.Message:
     return can.Message(arbitration_id=good.arbitration_id, data=bytes(data), is_extended_id=False)
 
 
-def _e2e_bits(en: EcuNode, bad_per_cycle: dict[int, int], n: int) -> list[int]:
+def _e2e_bits(en, bad_per_cycle: dict[int, int], n: int) -> list[int]:
     """FaultE2E in the ECU_Status the node would send at each of ``n`` computed cycles, after feeding
     ``bad_per_cycle[k]`` bad-CRC PLANT_Speeds frames before cycle k."""
     plant_codec = Codec("PLANT")
     bits = []
     for k in range(n):
         for _ in range(bad_per_cycle.get(k, 0)):
-            en.supervisor.on_frame(en.io.codec.decode(_bad_crc_speeds(plant_codec)), k * 1e-3)
-        bits.append(int(en.compute(k * 1e-3)["ECU_Status"]["FaultE2E"]))
+            en.supervisor.on_frame(en.endpoint.codec.decode(_bad_crc_speeds(plant_codec)), k * 1e-3)
+        bits.append(int(en.app.cycle(k, k * 1e-3, en.supervisor, 1)["ECU_Status"]["FaultE2E"]))
     return bits
 
 
-def _ecu_node(channel: str) -> EcuNode:
-    return EcuNode(NodeIO(open_bus(channel), Codec("ECU")), FakeEcu(), out=lambda s: None)
+def _ecu_node(channel: str):
+    return ecu_node(open_bus(channel), FakeEcu())
 
 
 def test_e2e_fault_is_debounced_set_by_a_burst_and_cleared_after_ten_clean_cycles():
     en = _ecu_node("virtual:e2e-a")
     bits = _e2e_bits(en, {5: 3}, 30)
-    en.io.bus.shutdown()
+    en.endpoint.bus.shutdown()
     assert en.supervisor.counts["PLANT_Speeds"].rejected["crc"] == 3
     w = E2E_WINDOW_CYCLES
     assert bits[:5] == [0] * 5  # three rejects in one cycle set it at once, ...
@@ -139,11 +125,11 @@ def test_e2e_fault_is_debounced_set_by_a_burst_and_cleared_after_ten_clean_cycle
 def test_e2e_fault_counts_rejects_within_the_window_only():
     en = _ecu_node("virtual:e2e-b")
     spread = _e2e_bits(en, {0: 1, 6: 1, 12: 1, 18: 1}, 30)  # never 3 within 10 cycles
-    en.io.bus.shutdown()
+    en.endpoint.bus.shutdown()
     assert not any(spread)
     en = _ecu_node("virtual:e2e-c")
     close = _e2e_bits(en, {0: 1, 4: 1, 8: 1}, 30)
-    en.io.bus.shutdown()
+    en.endpoint.bus.shutdown()
     assert close.index(1) == 8
 
 
@@ -154,9 +140,9 @@ def test_repeated_counters_do_not_count_as_e2e_errors():
     bits = []
     for k in range(20):
         for _ in range(4):
-            en.supervisor.on_frame(en.io.codec.decode(frame), k * 1e-3)
-        bits.append(int(en.compute(k * 1e-3)["ECU_Status"]["FaultE2E"]))
-    en.io.bus.shutdown()
+            en.supervisor.on_frame(en.endpoint.codec.decode(frame), k * 1e-3)
+        bits.append(int(en.app.cycle(k, k * 1e-3, en.supervisor, 1)["ECU_Status"]["FaultE2E"]))
+    en.endpoint.bus.shutdown()
     assert en.supervisor.counts["PLANT_Speeds"].rejected["counter_repeat"] >= 20 and not any(bits)
 
 

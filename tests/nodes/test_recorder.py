@@ -1,6 +1,6 @@
 """The plant node's truth recorder streams: with a file it keeps no rows (memory does not grow with the run
 beyond the KPI signals), flushes at a bounded interval, writes the same bytes as a recorder that keeps its
-rows, reads them back exactly, and feeds the KPI recorder with the state after each step."""
+rows, and reads them back exactly."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ import csv
 import tracemalloc
 from pathlib import Path
 
-from plant_emulator.kpi import KpiRecorder
 from plant_emulator.node import FLUSH_EVERY, TruthRecorder
 
 
@@ -33,13 +32,12 @@ def _peak_bytes(path: Path, n: int) -> int:
         rec.close()
 
 
-def test_memory_does_not_grow_with_the_run_beyond_the_kpi_signals(tmp_path):
+def test_memory_does_not_grow_with_the_run(tmp_path):
     short, long = _peak_bytes(tmp_path / "a.csv", 2000), _peak_bytes(tmp_path / "b.csv", 6000)
     per_row = (long - short) / 4000
     row_size = len((tmp_path / "b.csv").read_bytes()) / 6000
-    # a kept row costs ~ its CSV size and more (a dict of Python objects); the KPI signals 60 B a step
-    assert per_row < 0.1 * row_size, f"{per_row:.0f} B per row (a CSV row is {row_size:.0f} B)"
-    assert per_row < 200
+    # a kept row would cost its CSV size and more (a dict of Python objects); a streamed one nothing
+    assert per_row < 0.01 * row_size, f"{per_row:.0f} B per row (a CSV row is {row_size:.0f} B)"
 
 
 def test_streamed_file_equals_the_kept_rows_file_and_reads_back_exactly(tmp_path):
@@ -64,15 +62,3 @@ def test_csv_is_flushed_at_a_bounded_interval(tmp_path):
         on_disk = list(csv.reader(f))
     rec.close()
     assert FLUSH_EVERY <= len(on_disk) - 1 <= FLUSH_EVERY + FLUSH_EVERY // 2  # a hard kill now loses < 100
-
-
-def test_kpi_recorder_gets_the_state_after_each_step(tmp_path):
-    rec = TruthRecorder(tmp_path / "t.csv", realtime=False)
-    for k in range(50):
-        rec.record(k, k * 1e-3, _truth(k))
-    rec.close()
-    assert isinstance(rec.kpi, KpiRecorder)
-    assert list(rec.kpi.t) == [_truth(k)["t"] for k in range(1, 50)]  # row 0 (initial state) left out
-    stand_in = TruthRecorder(None, realtime=False)
-    stand_in.record(0, 0.0, {"omega_e": 1.0}), stand_in.record(1, 1e-3, {"omega_e": 1.0})
-    assert stand_in.kpi is None  # a truth without the KPI signals: no KPIs, no error

@@ -6,7 +6,7 @@ import pytest
 from plant_helpers import make_scenario
 
 from plant_emulator import Plant
-from plant_emulator.scenario import Driver, ShiftRule, available_scenarios, load_scenario
+from plant_emulator.scenario import Driver, ShiftRule, available_scenarios, load_scenario, scenarios_dir
 
 
 def test_shipped_scenarios():
@@ -57,3 +57,62 @@ def test_plant_reports_driver_in_measurements():
     assert pl.measurements().gear == 1 and pl.truth()["omega_w"] == 0.0
     assert pl.truth()["omega_e"] == pytest.approx(pl.params.engine.idle_speed_rad_s)
     assert pl.truth()["T_c_char"] == 0.0  # clutch open at the start
+
+
+def test_existing_scenarios_have_no_transport():
+    for n in available_scenarios():
+        if n != "launch_1_2_speed_burst":
+            assert load_scenario(n).transport is None, n
+
+
+def test_speed_burst_scenario_is_launch_1_2_plus_a_transport_burst():
+    from dataclasses import replace
+
+    from hilbus.bus.codec import Codec
+    from hilbus.runtime.transport_model import FaultRule, TransportModel, TransportSpec
+
+    sc, base = load_scenario("launch_1_2_speed_burst"), load_scenario("launch_1_2")
+    assert sc.name == "launch_1_2_speed_burst"
+    assert replace(sc, name=base.name, description=base.description, transport=None) == base
+    assert sc.transport == TransportSpec(seed=1, delay_cycles=1, rules=(
+        FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)),))
+    assert sc.transport.source.endswith("launch_1_2_speed_burst.toml")
+    # valid for both nodes: the ECU receives PLANT_Speeds, the plant skips the rule
+    ecu_model = TransportModel.from_codec(sc.transport, Codec("ECU"))
+    assert ecu_model.counts["PLANT_Speeds"]["received"] == 0
+    TransportModel.from_codec(sc.transport, Codec("PLANT"))
+
+
+@pytest.mark.slow
+def test_speed_burst_lies_mid_slip_of_the_1_2_engagement():
+    """The burst window is inside GEAR_IN .. LOCKUP of the 1-2 upshift, the ECU closing the slipping clutch
+    (in-process closed loop, no bus: the timing the scenario comment was derived from)."""
+    from hilbus.contract.signals import Phase
+    from tools.closed_loop import run_closed_loop
+
+    (start, duration), = load_scenario("launch_1_2_speed_burst").transport.rules[0].bursts
+    res = run_closed_loop("launch_1_2", "new")
+    gear_in = next(e.t for e in res.events if e.kind == "GEAR_IN" and e.detail["gear"] == 2)
+    lockup = next(e.t for e in res.events if e.kind == "LOCKUP" and e.t > gear_in)
+    assert gear_in < start and start + duration < lockup
+    phase_at_start = [p for t, p in res.phases if t <= start][-1]
+    assert Phase(phase_at_start) == Phase.SLIPPING_CLOSING
+
+
+def test_bad_transport_table_in_scenario_is_one_line_error(tmp_path):
+    src = scenarios_dir() / "launch_1_2.toml"
+    bad = tmp_path / "bad_transport.toml"
+    bad.write_text(src.read_text() + '\n[transport]\n[[transport.rule]]\nmessage = "PLANT_Speeds"\n'
+                   "drop_probability = 1.5\n")
+    with pytest.raises(ValueError) as exc:
+        load_scenario(bad)
+    msg = str(exc.value)
+    assert "\n" not in msg and str(bad) in msg and "rule[0].drop_probability = 1.5 must be in [0, 1]" in msg
+    typo = tmp_path / "typo_transport.toml"
+    typo.write_text(src.read_text() + "\n[transport]\nsed = 1\n")
+    with pytest.raises(ValueError, match="unknown key 'sed'"):
+        load_scenario(typo)
+    # unknown top-level keys are ignored, as before (only [transport] itself is checked)
+    other = tmp_path / "other.toml"
+    other.write_text(src.read_text().replace('duration_s = 8.0', 'duration_s = 8.0\nnot_a_key = 1'))
+    assert load_scenario(other).transport is None
