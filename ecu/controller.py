@@ -49,6 +49,11 @@ from ecu.speed_loops import C3State, clutch_speed_loop, engine_speed_loop, synch
 from ecu.torque_loop import torque_loop
 from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase
 
+_RX_TIMEOUT, _E2E_ERROR, _STALL_RISK, _ACTUATOR_SATURATED, _SENSOR_RANGE = (
+    int(Fault.RX_TIMEOUT), int(Fault.E2E_ERROR), int(Fault.STALL_RISK), int(Fault.ACTUATOR_SATURATED),
+    int(Fault.SENSOR_RANGE))
+_FAULTS = tuple(Fault(b) for b in range(2 * max(Fault)))  #: every combination, built once
+
 _ENGINE_LOOP_PHASES = (Phase.STANDBY, Phase.SLIPPING_CLOSING, Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION,
                        Phase.GO_TO_SLIPPING, Phase.FAULT)
 
@@ -156,12 +161,17 @@ def _plan(d: Derived, s: EcuState, m: Measurements, ph: PhaseState, tc_start: fl
                            **common)
 
 
-def _held(s: EcuState, mon: MonitorState, dt: float) -> tuple[EcuState, Commands, EcuStatus]:
-    """Inputs late but within the fault-tolerant time: the last outputs again, every loop and phase clock
-    paused (the phase entry time moves with the clock, so references and timeouts do not advance)."""
+def _held(d: Derived, s: EcuState, mon: MonitorState, dt: float) -> tuple[EcuState, Commands, EcuStatus]:
+    """Inputs late but within the fault-tolerant time: every loop and phase clock paused (the phase entry
+    time moves with the clock, so references and timeouts do not advance) and the outputs held, except the
+    valve current: the position loop's proportional part acts on a stale error, so only its integral part
+    (what holds the bearing where it is against the release load) stays. The bearing stops instead of
+    running on at its last speed; engine and synchronizer torque requests are held."""
+    p = d.cal.position_loop
     ph = s.ph._replace(t_entry=s.ph.t_entry + dt)
     status = dataclasses.replace(s.status, inputs_held=True) if s.status is not None else None
-    return s._replace(k=s.k + 1, ph=ph, mon=mon, status=status), s.cmd, status
+    cmd = dataclasses.replace(s.cmd, solenoid_current=clamp(p.i_null + s.i_pos, p.i_min, p.i_max))
+    return s._replace(k=s.k + 1, ph=ph, mon=mon, status=status), cmd, status
 
 
 def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
@@ -175,9 +185,8 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
     md, en, cl, pr = cal.model, cal.engine, cal.clutch, cal.phases
     mon, verdict = monitor_step(s.mon, ages, cal.rx, dt)
     if verdict is Verdict.HELD and s.cmd is not None:
-        return _held(s, mon, dt)
-    rx_faults = (Fault.RX_TIMEOUT if verdict is Verdict.LOST else Fault.NONE) | (
-        Fault.E2E_ERROR if e2e_error else Fault.NONE)
+        return _held(d, s, mon, dt)
+    lost = verdict is Verdict.LOST
     # slow task (10 ms): the 10 ms signals are sampled here and held in between, as the bus delivers them
     slow_tick = s.k % cal.cycle.slow_every == 0
     slow_in = (m.gear, m.synchro, m.pedal, m.shift_request)
@@ -205,8 +214,7 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
     started = observed or (tc_hat - kiss.bias > 2.0 * cal.kiss_point.threshold)
 
     # --- phase
-    ph = next_phase(ph0, m, PhaseInputs(t, tc_hat, kiss.estimate, started, rx_faults,
-                                        verdict is Verdict.RECOVERED), cal)
+    ph = next_phase(ph0, m, PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED), cal)
     entered = ph.phase != ph0.phase
     phase = ph.phase
     g_new = ph.target_gear
@@ -369,13 +377,15 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
         if ages.speeds > cal.rx.hold_after:
             te_ref = 0.0
 
-    faults = ph.timeout | rx_faults
+    # the fault bits as a plain int (an IntFlag operation costs ~1 µs; this runs every cycle), one Fault at the end
+    bits = int(ph.timeout) | (_RX_TIMEOUT if lost else 0) | (_E2E_ERROR if e2e_error else 0)
     if m.omega_e < en.omega_min:
-        faults |= Fault.STALL_RISK
+        bits |= _STALL_RISK
     if sat_time >= cal.position_loop.saturation_time:
-        faults |= Fault.ACTUATOR_SATURATED
+        bits |= _ACTUATOR_SATURATED
     if not (math.isfinite(m.omega_e) and math.isfinite(m.omega_c) and math.isfinite(m.x_c)) or m.x_c < -0.01:
-        faults |= Fault.SENSOR_RANGE
+        bits |= _SENSOR_RANGE
+    faults = _FAULTS[bits] if bits < len(_FAULTS) else Fault(bits)
 
     slow_out = (ts, gear_request) if slow_tick else s.slow_out
     cmd = Commands(cur, te_ref, slow_out[0], slow_out[1])

@@ -7,13 +7,14 @@ it only once every plant message has arrived (``start_messages``); until then th
 an ECU that starts (or restarts) mid-drive begins from a complete set of inputs while the plant's
 actuator drivers hold their last commands.
 
-Fault.E2E_ERROR is the node's own: CRC or length rejects of the plant's measurement frames, debounced
+Fault.E2E_ERROR is the node's own: CRC or length rejects of the plant's frames, debounced
 (``E2E_SET_REJECTS`` within ``E2E_WINDOW_CYCLES`` computed cycles; cleared after as many clean cycles).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterator, Mapping
 from typing import Protocol
 
 from hilbus.bus.supervision import RxSupervisor
@@ -55,9 +56,9 @@ class EcuApp:
         return f"start `plant-emulator run --bus {self.bus_spec or '...'} --mode {mode}`"
 
     def e2e_error(self, rx: RxSupervisor) -> bool:
-        """Debounced CRC/length rejects of the plant's measurement frames (once per computed cycle)."""
-        counts = rx.counts
-        total = sum(counts[n].rejected[r] for n in mapping.MEASUREMENT_MESSAGES if n in counts for r in E2E_REASONS)
+        """Debounced CRC/length rejects of the plant's frames (once per computed cycle)."""
+        totals = rx.rejected_total
+        total = sum(totals[r] for r in E2E_REASONS)
         recent = total - self._e2e_totals[0]  # rejects within the last E2E_WINDOW_CYCLES cycles
         self._e2e_totals.append(total)
         if recent >= E2E_SET_REJECTS:
@@ -76,4 +77,32 @@ class EcuApp:
         commands, status = self.ecu.step(m, mapping.input_ages(rx, t_s), self.e2e_error(rx))
         self.computed += 1
         self.last_status = status
-        return {**mapping.commands_to_signals(commands), **mapping.status_to_signals(status)}
+        return _Outputs(commands, status)
+
+
+class _Outputs(Mapping[str, Mapping[str, float]]):
+    """The cycle's commands and status as DBC signals, converted only for the messages actually sent (the
+    10 ms ones go out on every 10th cycle)."""
+
+    __slots__ = ("_commands", "_status", "_done")
+
+    def __init__(self, commands: Commands, status: EcuStatus) -> None:
+        self._commands, self._status = commands, status
+        self._done: dict[str, Mapping[str, float]] = {}
+
+    def __getitem__(self, name: str) -> Mapping[str, float]:
+        done = self._done
+        if name not in done:
+            if name == mapping.STATUS:
+                done.update(mapping.status_to_signals(self._status))
+            elif name in mapping.COMMAND_MESSAGES:
+                done.update(mapping.commands_to_signals(self._commands))
+            else:
+                raise KeyError(name)
+        return done[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter((*mapping.COMMAND_MESSAGES, mapping.STATUS))
+
+    def __len__(self) -> int:
+        return len(mapping.COMMAND_MESSAGES) + 1

@@ -37,7 +37,7 @@ class PhaseInputs(NamedTuple):
     t_c_hat: float       #: N*m, estimated clutch torque (eq. 24)
     kiss: float          #: m, kiss-point estimate
     torque_started: bool  #: the clutch started to transmit torque (estimator / kiss learning)
-    rx_faults: Fault = Fault.NONE  #: RX_TIMEOUT (inputs lost past the fault-tolerant time) -> FAULT; E2E_ERROR reported only
+    inputs_lost: bool = False  #: the input monitor's RX_TIMEOUT (inputs lost past the fault-tolerant time) -> FAULT
     recovered: bool = False  #: the input monitor cleared RX_TIMEOUT this cycle: resume from the measurements
 
 
@@ -94,7 +94,7 @@ def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration)
         s = s._replace(shift_armed=True)
     ph = s.phase
     slip = m.omega_e - m.omega_c
-    if u.rx_faults & Fault.RX_TIMEOUT and ph != Phase.FAULT:
+    if u.inputs_lost and ph != Phase.FAULT:
         return _enter(s, Phase.FAULT, t)   # inputs stale: safe state until they are valid again
     limit = _timeout(cal, ph)
     if limit > 0.0 and t - s.t_entry > limit:
@@ -142,6 +142,6 @@ def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration)
     # timeout, once the clutch is open and the driver has lifted off
     if u.recovered:
         return recovery_phase(s, m, u, cal)
-    if not u.rx_faults & Fault.RX_TIMEOUT and m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
+    if not u.inputs_lost and m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
         return _enter(s, Phase.STANDBY, t, target_gear=1, launch=True)
     return s

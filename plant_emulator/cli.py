@@ -42,6 +42,12 @@ def _parser():
         help="simulated seconds to run (default: the scenario's own length)",
     )
     run.add_argument(
+        "--catch-up",
+        action="store_true",
+        help="realtime: after an overrun of the plant's own, step the missed cycles with the same commands "
+        "(simulated time stays with the wall clock; default: advance one cycle, simulated time falls behind)",
+    )
+    run.add_argument(
         "--report",
         default=None,
         metavar="DIR",
@@ -124,7 +130,7 @@ def run(args) -> int:
             report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime", keep_rows=False
         )
         app = PlantApp(plant, recorder, n_steps, command_loss_s=plant.params.watchdog.command_loss_s,
-                       bus_spec=args.bus, realtime=args.mode == "realtime")
+                       bus_spec=args.bus, realtime=args.mode == "realtime", catch_up=args.catch_up)
         node = run_node(app, args, codec, bus, log, master=True, peer="ECU", spec=spec)
     finally:
         if recorder is not None:
@@ -134,6 +140,9 @@ def run(args) -> int:
         bus.shutdown()
     for line in summary_lines(node, "plant"):
         print(line)
+    if app.skipped:
+        print(f"plant: {app.skipped} base cycles left out after its own overruns: simulated time "
+              f"{app.steps * 1e-3:.3f} s is {app.skipped * 1e-3:.3f} s behind the wall clock (--catch-up keeps up)")
     seen = ecu_seen(node.supervisor)
     if seen["status_received"]:
         print(f"ECU as it reported itself at the end: phase {seen['phase']}, receive fault episodes "
@@ -146,6 +155,7 @@ def run(args) -> int:
         write_summary(app, report_dir, {
             "exit_code": r.exit_code, "reason": r.reason, "mode": r.mode, "cycles": r.steps, "wall_s": r.wall_s,
             "clock": dict(r.clock) if r.clock is not None else None, "protocol": r.protocol, "ecu": seen,
+            "plant_cycles_skipped": app.skipped,
             "watchdog_events": [e.kind + " " + e.detail for e in app.watchdog.events], "host": node.host_lines,
             "rx": {n: {"received": c.received, "timeouts": c.timeouts, "longest_gap_s": c.longest_gap_s}
                    for n, c in node.supervisor.counts.items()},

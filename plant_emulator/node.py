@@ -41,6 +41,17 @@ def _cell(value: Any) -> Any:
 FLUSH_EVERY = 100  #: truth.csv is flushed every this many rows (0.1 s simulated), so a hard kill loses little
 
 
+def _plain(s: str) -> str:
+    """A string cell that needs no CSV quoting (else KeyError: the row goes through csv.writer)."""
+    if "," in s or '"' in s or "\n" in s or "\r" in s:
+        raise KeyError(s)
+    return s
+
+
+#: cell text by exact type, the same as ``_cell`` gives through csv.writer (floats by repr: exact)
+_FAST: dict[type, Any] = {float: float.__repr__, int: int.__repr__, bool: lambda b: "1" if b else "0", str: _plain}
+
+
 def _parse(cell: str) -> Any:
     """A truth.csv cell back to its value: int, float (written by repr: exact) or string."""
     for kind in (int, float):
@@ -78,17 +89,24 @@ class TruthRecorder:
 
     def record(self, step: int, t_s: float, truth: dict[str, Any], bus_time_s: float | None = None) -> None:
         """Add one row: write it, keep it only if asked to."""
-        row = {"step": step, "t_s": t_s, **({"bus_time_s": bus_time_s} if self.realtime else {}), **truth}
+        head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
         if self._kept is not None:
-            self._kept.append(row)
+            self._kept.append(dict(zip(self._head_names, head)) | truth)
         if self._file is not None:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
-                self._writer.writerow(list(row))
-            self._writer.writerow([_cell(v) for v in row.values()])
+                self._writer.writerow([*self._head_names, *truth])
+            try:  # the common case without csv quoting: ~2x faster than csv.writer over _cell
+                self._file.write(",".join([_FAST[type(v)](v) for v in (*head, *truth.values())]) + "\n")
+            except KeyError:
+                self._writer.writerow([_cell(v) for v in (*head, *truth.values())])
             if (self.n_rows + 1) % self.flush_every == 0:
                 self._file.flush()
         self.n_rows += 1
+
+    @property
+    def _head_names(self) -> tuple[str, ...]:
+        return ("step", "t_s", "bus_time_s") if self.realtime else ("step", "t_s")
 
     @property
     def rows(self) -> list[dict[str, Any]]:
@@ -139,21 +157,26 @@ class PlantApp:
     start_messages = mapping.COMMAND_MESSAGES
 
     def __init__(self, plant: PlantModel, recorder: TruthRecorder, n_steps: int, *, command_loss_s: float,
-                 bus_spec: str = "", realtime: bool = False) -> None:
+                 bus_spec: str = "", realtime: bool = False, catch_up: bool = False) -> None:
         self.plant = plant
         self.recorder = recorder
         self.n_steps = n_steps
         self.watchdog = CommandWatchdog(command_loss_s)
         self.bus_spec = bus_spec
         self.realtime = realtime
+        self.catch_up = catch_up
+        self.skipped = 0  #: realtime without catch-up: base cycles the plant's own overruns left out
         self.steps = 0
         self._done = False
         self.last_commands: Commands | None = None
         #: Table I KPIs online from the true state after each step (None for a stand-in without those signals)
         self.kpi: ShiftKpiTracker | None = None
         self._events_seen = 0
+        self._rows: list[tuple[int, dict[str, Any], float | None]] = []     #: truth rows not yet written
+        self._kpi_feed: list[tuple[list[Any], dict[str, Any]]] = []        #: (events, state after) not yet fed
         warm_up(plant)
-        self._truth = plant.truth()  # the state the next step starts from (row `steps` of truth.csv)
+        #: the state the next step starts from (row `steps` of truth.csv); None until taken after a step
+        self._truth: dict[str, Any] | None = plant.truth()
         if all(f in self._truth for f in ShiftKpiTracker.FIELDS):
             self.kpi = ShiftKpiTracker()
 
@@ -174,29 +197,58 @@ class PlantApp:
         return self._publish()
 
     def cycle(self, k: int, t_s: float, rx: RxSupervisor, elapsed: int) -> Outputs:
-        """Apply the commands (as the drivers see them at ``t_s``) over ``elapsed`` base cycles: physical time
-        does not stop, so after an overrun the missed cycles are caught up with the same commands."""
+        """Apply the commands (as the drivers see them at ``t_s``) and advance the physics.
+
+        After an overrun of its own (``elapsed`` > 1) the plant either catches the missed cycles up with the
+        same commands (``catch_up``: simulated time stays with the wall clock, but the actuators run open
+        loop for the whole stall, which no ECU could have answered), or it advances one cycle and lets
+        simulated time fall behind (the default: the stall is a pause of the car, which the ECU sees as
+        late inputs and holds through). The skipped cycles are counted."""
         if elapsed == 0:  # the first cycle only publishes the initial state
             return self._publish()
         commands = self.watchdog.commands(t_s, rx, float(self.plant.t))
         self.last_commands = commands
-        bus_time = time.time if self.realtime else None
-        for _ in range(elapsed):
+        if elapsed > 1 and not self.catch_up:
+            self.skipped += elapsed - 1
+            elapsed = 1
+        bus_time = time.time() if self.realtime else None
+        for i in range(elapsed):
             if self.steps >= self.n_steps:
                 break
-            self.recorder.record(self.steps, self.steps * BASE_PERIOD_S, self._truth, bus_time() if bus_time else None)
+            if i:  # catching up: the state between two steps of this cycle is needed now
+                self._after_step()
+            self._rows.append((self.steps, self._truth, bus_time))
             self.plant.step(commands, dt=BASE_PERIOD_S)
             self.steps += 1
+            self._truth = None
+        if self.steps >= self.n_steps and not self._done:
+            self._after_step()
+            self._rows.append((self.steps, self._truth, bus_time))
+            self._done = True
+        return self._publish()
+
+    def _after_step(self) -> None:
+        """The true state after the last step (once), and its KPI sample with that step's events."""
+        if self._truth is None:
             self._truth = self.plant.truth()
             if self.kpi is not None:
                 events = self.plant.events
-                self.kpi.on_events(events[self._events_seen:])
+                self._kpi_feed.append((events[self._events_seen:], self._truth))
                 self._events_seen = len(events)
-                self.kpi.on_sample(self._truth)
-        if self.steps >= self.n_steps and not self._done:
-            self.recorder.record(self.steps, self.steps * BASE_PERIOD_S, self._truth, bus_time() if bus_time else None)
-            self._done = True
-        return self._publish()
+
+    def after_send(self) -> None:
+        """The bookkeeping of the cycles just run (the true state, truth.csv rows, KPI tracker), done once
+        their frames are sent: in lockstep this runs while the ECU computes, off the critical path."""
+        self._after_step()
+        record = self.recorder.record
+        for step, truth, bus_time in self._rows:
+            record(step, step * BASE_PERIOD_S, truth, bus_time)
+        self._rows.clear()
+        if self.kpi is not None:
+            for events, truth in self._kpi_feed:
+                self.kpi.on_events(events)
+                self.kpi.on_sample(truth)
+        self._kpi_feed.clear()
 
 
 # -- report ------------------------------------------------------------------------------------------
@@ -219,6 +271,7 @@ def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
 def shift_kpis(node: PlantApp) -> list[ShiftKpi]:
     """Per-shift KPIs (paper Table I) from the true states after each step and the plant's events, fed to
     the node's tracker as they came (the same rows as the in-process runner's)."""
+    node.after_send()
     return [] if node.kpi is None else node.kpi.finish()
 
 

@@ -7,8 +7,9 @@ realtime node does it: decode inputs (codec E2E check + decode + RxSupervisor), 
 ``Ecu.step``), encode outputs (mapping + codec encode with counter/CRC of the messages due).
 Target: median <= 100 us (a 1 ms cycle keeps 90 % headroom).
 
-Part 2 (lateness): the same ECU work on a ``CycleClock`` at 1 ms for ``--lateness-cycles`` cycles,
-with ``cyclictest`` (rt-tests) running alongside for reference when it is installed.
+Part 2 (lateness): the same ECU work on a ``CycleClock`` at 1 ms for ``--lateness-cycles`` cycles
+(sleeping to each deadline, or with ``--spin-us`` busy-waiting the last microseconds as a node with a core
+of its own may), with ``cyclictest`` (rt-tests) running alongside for reference when it is installed.
 
     python tools/bench_ecu_cycle.py [--cycles 20000] [--lateness-cycles 5000]
 """
@@ -34,7 +35,7 @@ from ecu import Ecu
 from hilbus.contract import mapping
 from hilbus.runtime.clock import CycleClock
 from hilbus.bus.codec import Codec
-from hilbus.runtime.lockstep import BASE_PERIOD_S, Schedule
+from hilbus.runtime.schedule import BASE_PERIOD_S, Schedule
 from hilbus.cli.summary import lateness_line
 from hilbus.bus.supervision import RxSupervisor
 from plant_emulator import Plant
@@ -75,9 +76,9 @@ class Loop:
         for msg in frames:  # ECU: decode inputs
             self.sup.on_frame(self.ec.decode(msg), now)
         t1 = time.perf_counter()
-        m = mapping.signals_to_measurements(self.sup.latest)  # ECU: control
-        self.sup.timed_out(now)
-        cmd, status = self.ecu.step(m)
+        self.sup.update(now)  # ECU: control
+        m = mapping.signals_to_measurements(self.sup.view(now))
+        cmd, status = self.ecu.step(m, mapping.input_ages(self.sup, now))
         t2 = time.perf_counter()
         out = {**mapping.commands_to_signals(cmd), **mapping.status_to_signals(status)}
         sent = [self.ec.encode(n, out[n]) for n in self.ecu_tx.due(k)]  # ECU: encode outputs
@@ -127,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cycles", type=int, default=20000, help="cycles for the cost measurement (>= 10000)")
     ap.add_argument("--lateness-cycles", type=int, default=5000, help="1 ms cycles for the lateness run")
     ap.add_argument("--scenario", default="default")
+    ap.add_argument("--spin-us", type=float, default=0.0, help="busy-wait before each deadline (as the nodes' --spin-us)")
     args = ap.parse_args(argv)
     print(
         f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, "
@@ -151,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     ct = _cyclictest(args.lateness_cycles)
-    clock = CycleClock(BASE_PERIOD_S)
+    clock = CycleClock(BASE_PERIOD_S, spin_s=args.spin_us * 1e-6)
     clock.start()
     costs = []
     for _ in range(args.lateness_cycles):
@@ -159,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
         costs.append(sum(loop.cycle()))
     print(
         f"realtime 1 ms loop with the ECU work, {args.lateness_cycles} cycles "
-        f"(CycleClock: sleep to 200 us before the deadline, then spin):"
+        f"(CycleClock: {'sleep to %g us before the deadline, then spin' % args.spin_us if args.spin_us else 'sleep to the deadline'}):"
     )
     print("  " + lateness_line(clock.stats()))
     print(_line("cycle cost", costs))
@@ -178,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"p99 {ref['p99']} us, avg {ref['avg']} us, max {ref['max']} us")
             p99 = ours["lateness_p99_s"] * 1e6
             print(f"  our 1 ms lateness p99 / cyclictest p99 = {p99:.0f} / {ref['p99']} us "
-                  f"= {p99 / max(ref['p99'], 1):.2f} (below 1: the spin before each deadline hides the timer latency)")
+                  f"= {p99 / max(ref['p99'], 1):.2f}")
     return 0
 
 

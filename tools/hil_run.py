@@ -180,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     transport = args.transport or _scenario_transport_file(args.scenario)
     if transport:
         common += ["--transport", str(Path(transport).resolve())]
-    cpus = _cpus(args.cpus) if args.mode == "realtime" else None
+    cpus = _cpus(args.cpus)
     # The ECU gets no --timeout: this script stops it when the plant is done, and a plant that is slow
     # to start (a JIT compilation on a loaded machine) must not make it give up.
     ecu_cmd = [py, "-m", "ecu.cli", "run", *common] + (["--cpu", str(cpus[1])] if cpus else [])

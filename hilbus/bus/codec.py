@@ -320,21 +320,13 @@ class Codec:
         if not e2e_p11_check(data, spec.data_id):
             return Rejected("crc", frame_id, spec.name)
         counter = data[1] & 0x0F
-        last = layout.last_rx_counter
         lost = 0
         jump = False
-        if sequence and last is not None:
-            delta = (counter - last) % P11_COUNTER_MODULO
-            if delta == 0:
-                return Rejected("counter_repeat", frame_id, spec.name)
-            if delta > spec.max_delta_counter:
-                if self.reject_counter_jumps:
-                    layout.last_rx_counter = counter
-                    return Rejected("counter_jump", frame_id, spec.name)
-                jump = True
-            lost = delta - 1
         if sequence:
-            layout.last_rx_counter = counter
+            seq = self._advance(layout, counter)
+            if isinstance(seq, Rejected):
+                return seq
+            lost, jump = seq
         values = layout.message.decode(data, decode_choices=False, scaling=True)
         del values[layout.counter_name]
         del values[layout.crc_name]
@@ -343,6 +335,36 @@ class Codec:
             if v < lo - RANGE_EPS * (1.0 + abs(lo)) or v > hi + RANGE_EPS * (1.0 + abs(hi)):
                 return Rejected("range", frame_id, spec.name)
         return Decoded(spec.name, values, counter, msg.timestamp, lost, jump)
+
+    def _advance(self, layout: _Layout, counter: int) -> Rejected | tuple[int, bool]:
+        """The receive rule's counter part, the one place it lives: (frames lost, jump) and the counter taken,
+        or the rejection (a repeat; a jump when those are rejected)."""
+        spec = layout.spec
+        last = layout.last_rx_counter
+        lost, jump = 0, False
+        if last is not None:
+            delta = (counter - last) % P11_COUNTER_MODULO
+            if delta == 0:
+                return Rejected("counter_repeat", spec.frame_id, spec.name)
+            if delta > spec.max_delta_counter:
+                if self.reject_counter_jumps:
+                    layout.last_rx_counter = counter
+                    return Rejected("counter_jump", spec.frame_id, spec.name)
+                jump = True
+            lost = delta - 1
+        layout.last_rx_counter = counter
+        return lost, jump
+
+    def sequence(self, decoded: Decoded) -> Decoded | Rejected:
+        """The counter check of a frame decoded with ``sequence=False``: what ``decode`` would have returned.
+        Lets a transport layer decode frames as they arrive and check their order once a step is complete."""
+        seq = self._advance(self._by_name[decoded.name], decoded.counter)
+        if isinstance(seq, Rejected):
+            return seq
+        lost, jump = seq
+        if lost or jump:
+            return Decoded(decoded.name, decoded.signals, decoded.counter, decoded.timestamp, lost, jump)
+        return decoded
 
     def resync(self, name: str | None = None) -> None:
         """Forget the last received counter (of ``name``, or of all messages): the next frame is accepted

@@ -70,6 +70,7 @@ class RxSupervisor:
         self.replace = frozenset(n for n, s in codec.rx.items() if s.timeout_action == "replace")
         self.last_rx: dict[str, float | None] = dict.fromkeys(codec.rx)
         self.counts: dict[str, RxCounts] = {n: RxCounts() for n in codec.rx}
+        self.rejected_total: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)  #: over every RX message, by reason
         self.unknown: dict[int, int] = {}   #: frame id -> count of frames whose id is not in the DBC
         self.other: dict[str, dict[str, int]] = {}  #: DBC messages this node does not receive -> reason counts
         self._late: set[str] = set()
@@ -96,6 +97,7 @@ class RxSupervisor:
             self.unknown[result.frame_id] = self.unknown.get(result.frame_id, 0) + 1
         elif name in self.counts:
             self.counts[name].rejected[result.reason] += 1
+            self.rejected_total[result.reason] += 1
         else:
             per = self.other.setdefault(name, {})
             per[result.reason] = per.get(result.reason, 0) + 1

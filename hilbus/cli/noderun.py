@@ -20,7 +20,7 @@ from hilbus.cli.summary import lateness_line, traffic_table
 from hilbus.runtime import host
 from hilbus.runtime.app import NodeApp, RunResult
 from hilbus.runtime.endpoint import Endpoint, FrameLog
-from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
+from hilbus.runtime.lockstep import SPIN_S, LockstepOptions, run_follower, run_master
 from hilbus.runtime.realtime import RealtimeOptions, run_realtime
 from hilbus.runtime.receive import Receiver
 from hilbus.runtime.transport_model import TransportModel, TransportSpec, TransportSpecError, load_transport_spec
@@ -76,7 +76,7 @@ def run_node(app: NodeApp, args: argparse.Namespace, codec: Codec, bus: can.BusA
         raise UserError(str(exc)) from None
     with stop_on_signals() as stop:
         if args.mode == "lockstep":
-            lo = LockstepOptions(timeout_s=args.timeout, bus_spec=args.bus)
+            lo = LockstepOptions(timeout_s=args.timeout, bus_spec=args.bus, spin_s=SPIN_S)
             runner = run_master if master else run_follower
             result = runner(app, endpoint, receiver, lo, stop, out=out, peer=peer)
         else:

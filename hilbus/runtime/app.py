@@ -46,6 +46,13 @@ class NodeApp(Protocol):
         ...
 
 
+def after_send(app: object) -> None:
+    """Run a node's deferred bookkeeping (``after_send()``, optional) once a cycle's frames are out."""
+    hook = getattr(app, "after_send", None)
+    if hook is not None:
+        hook()
+
+
 @dataclass
 class RunResult:
     """How a node run ended: exit code (0 done or stopped, 2 peer missing or lost), one-line reason, and

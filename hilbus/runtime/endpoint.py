@@ -5,17 +5,26 @@
 them (E2E, counters, ranges) is the receive path's job (``hilbus.runtime.receive``), after the transport
 model if one is configured. Own frames echoed back (udp_multicast on Linux) and packets python-can cannot
 unpack are skipped and counted.
+
+Lockstep polls (``spin_s``). On python-can's ``udp_multicast`` a poll reads its socket directly (the bus's
+``_multicast._socket``, python-can 4.x) and unpacks python-can's own wire format: one syscall instead of
+select + recvmsg, and own echoes dropped before a ``Message`` is built. That is about a fifth of a
+lockstep step; where those attributes are missing the poll falls back to ``bus.recv(0)``
+(``tests/bus/test_bus_open.py`` checks the fast path is taken).
 """
 
 from __future__ import annotations
 
+import socket
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import can
+import msgpack
+from can.interfaces.udp_multicast import UdpMulticastBus
 
 from hilbus.bus.codec import Codec
 
@@ -52,6 +61,17 @@ class Endpoint:
         self.sim_clock: Callable[[], float] | None = None
         self.counts = TxCounts()
         self._own = codec.own
+        #: lockstep: frames to log are queued and written by :meth:`flush_log` while the peer computes, off the
+        #: critical path (their timestamps are the step time, which does not change within a step)
+        self.defer_log = False
+        self._to_log: list[can.Message] = []
+        #: lockstep: poll the bus this long before blocking in :meth:`recv` (no wake-up latency when the peer
+        #: answers within it; a core is busy meanwhile, which is what lockstep is for)
+        self.spin_s = 0.0
+        multicast = getattr(bus, "_multicast", None) if isinstance(bus, UdpMulticastBus) else None
+        self._udp_socket = getattr(multicast, "_socket", None)
+        self._udp_max = getattr(multicast, "max_buffer", 4096)
+        self._own_ids = frozenset(s.frame_id for s in codec.tx.values())
 
     def _now(self) -> float:
         return self.sim_clock() if self.sim_clock is not None else time.time()
@@ -61,8 +81,19 @@ class Endpoint:
         msg.timestamp = self._now()
         self.bus.send(msg)
         if self.log is not None:
-            self.log.log(msg)
+            if self.defer_log:
+                self._to_log.append(msg)
+            else:
+                self.log.log(msg)
         (self.counts.resent if resend else self.counts.sent)[name] += 1
+
+    def flush_log(self) -> None:
+        """Write the queued frames to the log (lockstep: called while waiting for the peer)."""
+        if self._to_log:
+            log = self.log
+            for msg in self._to_log:
+                log.log(msg)  # type: ignore[union-attr]
+            self._to_log.clear()
 
     def send(self, name: str, signals: Mapping[str, float]) -> can.Message:
         """Encode and send ``name``; returns the frame (lockstep nodes keep it for resending)."""
@@ -72,7 +103,18 @@ class Endpoint:
 
     def recv(self, timeout: float) -> can.Message | None:
         """The next frame from another sender within ``timeout`` s, or None."""
-        deadline = time.monotonic() + timeout
+        now = time.monotonic()
+        deadline = now + timeout
+        if self.spin_s > 0.0:
+            spin_end = min(deadline, now + self.spin_s)
+            poll = self._poll
+            while True:
+                msg = poll()
+                if msg is not None:
+                    if self._accept(msg):
+                        return msg
+                elif time.monotonic() >= spin_end:
+                    break
         while True:
             try:
                 msg = self.bus.recv(timeout=max(0.0, deadline - time.monotonic()))
@@ -85,6 +127,31 @@ class Endpoint:
                 continue
             if self._accept(msg):
                 return msg
+
+    def _poll(self) -> can.Message | None:
+        """One non-blocking read. On python-can's udp_multicast the datagram is read from its socket and
+        unpacked here (python-can's own wire format, ``utils.unpack_message``): no select per poll, no
+        message validation, and the node's own echoes dropped before a Message is built."""
+        sock = self._udp_socket
+        if sock is None:
+            try:
+                return self.bus.recv(timeout=0.0)
+            except can.CanOperationError:
+                self.counts.undecodable += 1
+                return None
+        try:
+            data = sock.recv(self._udp_max, socket.MSG_DONTWAIT)
+        except (BlockingIOError, InterruptedError):
+            return None
+        try:
+            fields = msgpack.unpackb(data, raw=False)
+            if fields["arbitration_id"] in self._own_ids and not fields["is_extended_id"]:
+                self.counts.echoes += 1
+                return None
+            return can.Message(check=False, **fields)
+        except Exception:  # a foreign packet on the group:port
+            self.counts.undecodable += 1
+            return None
 
     def drain(self) -> list[can.Message]:
         """Every frame from other senders already waiting (non-blocking)."""
@@ -108,7 +175,10 @@ class Endpoint:
         if self.sim_clock is not None:
             msg.timestamp = self.sim_clock()
         if self.log is not None:
-            self.log.log(msg)
+            if self.defer_log:
+                self._to_log.append(msg)
+            else:
+                self.log.log(msg)
         return True
 
     def tx_lines(self) -> list[str]:

@@ -34,7 +34,7 @@ import can
 
 from hilbus.bus.codec import Decoded, Rejected
 from hilbus.contract.messages import LOCKSTEP_MESSAGES, MARKER_SIGNALS, STEP, STEP_ACK
-from hilbus.runtime.app import NodeApp, Outputs, RunResult
+from hilbus.runtime.app import NodeApp, Outputs, RunResult, after_send
 from hilbus.runtime.endpoint import Endpoint
 from hilbus.runtime.peer import PeerWatch
 from hilbus.runtime.receive import Receiver
@@ -42,6 +42,7 @@ from hilbus.runtime.schedule import BASE_PERIOD_S, Schedule
 
 RETRANSMIT_S = 0.05        #: master: resend step k when the answer takes longer [s]
 POLL_S = 0.05              #: follower: receive poll, so a stop request is seen quickly [s]
+SPIN_S = 0.002             #: a node process polls this long before blocking: the peer's answer comes within it [s]
 
 _DATA, _MARKER = 1, 2
 
@@ -52,21 +53,28 @@ class LockstepOptions:
     retransmit_s: float = RETRANSMIT_S
     timeout_s: float | None = None      #: end when the peer sent no valid marker for this long
     bus_spec: str = ""
+    #: poll the bus this long before blocking: no wake-up latency while the peer computes. Worth it for a node
+    #: process with a core to itself (the command lines use SPIN_S); harmful for two nodes that are threads
+    #: of one process (each spin holds the GIL), so 0 by default
+    spin_s: float = 0.0
 
 
 class _Framer:
     """Sorts a node's received frames into the peer's data frames, its marker, and the rest, and keeps
     the data frames since the last marker: one per message. A second copy with the same bytes is a
     retransmission (ignored); one with other bytes means frames of two answers are mixed, and the group is
-    refused at the marker (the peer resends)."""
+    refused at the marker (the peer resends). Without a transport model each frame is decoded as it arrives
+    (``sequence=False``: the counters are checked only once the step is complete), so little is left to do
+    when the marker comes."""
 
-    def __init__(self, endpoint: Endpoint, marker: str) -> None:
+    def __init__(self, endpoint: Endpoint, marker: str, predecode: bool) -> None:
         codec = endpoint.codec
         self.codec = codec
+        self.predecode = predecode
         self.kinds: dict[int, int] = {s.frame_id: _DATA for n, s in codec.rx.items() if n not in LOCKSTEP_MESSAGES}
         self.kinds[codec.rx[marker].frame_id] = _MARKER
         self.index_signal, self.frames_signal = MARKER_SIGNALS[marker]
-        self.frames: dict[int, can.Message] = {}
+        self.frames: dict[int, tuple[can.Message, Decoded | Rejected | None]] = {}
         self.mixed = False
 
     def kind(self, msg: can.Message) -> int:
@@ -74,11 +82,17 @@ class _Framer:
 
     def add(self, msg: can.Message) -> Rejected | None:
         """Keep a data frame for the group; a damaged one (length, CRC) is returned for the count instead."""
-        damaged = self.codec.damaged(msg)
-        if damaged is not None:
-            return damaged
-        held = self.frames.setdefault(msg.arbitration_id, msg)
-        if held is not msg and held.data != msg.data:
+        if self.predecode:
+            pre: Decoded | Rejected | None = self.codec.decode(msg, sequence=False)
+            if isinstance(pre, Rejected) and pre.reason != "range":
+                return pre
+        else:
+            pre = None
+            damaged = self.codec.damaged(msg)
+            if damaged is not None:
+                return damaged
+        held = self.frames.setdefault(msg.arbitration_id, (msg, pre))
+        if held[0] is not msg and held[0].data != msg.data:
             self.mixed = True
         return None
 
@@ -89,7 +103,7 @@ class _Framer:
             return None
         return int(d.signals[self.index_signal]), int(d.signals[self.frames_signal])
 
-    def take(self, n: int) -> list[can.Message] | None:
+    def take(self, n: int) -> list[tuple[can.Message, Decoded | Rejected | None]] | None:
         """The frames since the last marker if they are one each of exactly n messages; starts anew."""
         frames, mixed = list(self.frames.values()), self.mixed
         self.clear()
@@ -98,6 +112,15 @@ class _Framer:
     def clear(self) -> None:
         self.frames = {}
         self.mixed = False
+
+
+def _deliver(receiver: Receiver, k: int, now: float, frames: list[tuple[can.Message, Decoded | Rejected | None]]
+             ) -> None:
+    """A complete step's frames to the receive path (decoded already, or through the transport model)."""
+    if receiver.model is None:
+        receiver.take_decoded(k, now, frames)  # type: ignore[arg-type]
+    else:
+        receiver.take(k, now, [msg for msg, _ in frames])
 
 
 def _outputs_due(endpoint: Endpoint, outputs: Outputs | None, names: list[str]) -> list[tuple[can.Message, str]]:
@@ -118,12 +141,13 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
     dt = options.period_s
     sup = receiver.supervisor
     schedule = Schedule.from_specs(endpoint.codec.tx, dt)
-    framer = _Framer(endpoint, STEP_ACK)
+    framer = _Framer(endpoint, STEP_ACK, predecode=receiver.model is None)
     index_name, frames_name = MARKER_SIGNALS[STEP]
     watch = PeerWatch(app.name, peer, options.bus_spec, app.peer_hint("lockstep"), options.timeout_s, out)
     stats: Counter[str] = Counter()
     k = 0
     endpoint.sim_clock = lambda: k * dt
+    endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.start = 0.0
     start = last_progress = time.monotonic()
     outputs = app.cycle(0, 0.0, sup, 0)
@@ -132,6 +156,8 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
         frames = _outputs_due(endpoint, outputs, schedule.due(k))
         marker = endpoint.send(STEP, {index_name: k, frames_name: len(frames)})
         frames.append((marker, STEP))
+        after_send(app)            # the master's bookkeeping and the log while the follower computes
+        endpoint.flush_log()
         answer = None
         sent_at = time.monotonic()
         while answer is None and not stop.is_set():
@@ -172,10 +198,12 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
                 reason = watch.never_came() if stats["answered"] == 0 else watch.went_silent(f"at step {k}")
             break
         last_progress = time.monotonic()
-        receiver.take(k, k * dt, answer)
+        _deliver(receiver, k, k * dt, answer)
         sup.update(k * dt)
         k += 1
         outputs = app.cycle(k, (k - 1) * dt, sup, 1)
+    after_send(app)
+    endpoint.flush_log()
     if app.done:
         reason = f"{app.name}: done"
     return RunResult(code, reason, "lockstep", k, time.monotonic() - start, None, dict(stats))
@@ -189,13 +217,14 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
     dt = options.period_s
     sup = receiver.supervisor
     schedule = Schedule.from_specs(endpoint.codec.tx, dt)
-    framer = _Framer(endpoint, STEP)
+    framer = _Framer(endpoint, STEP, predecode=receiver.model is None)
     index_name, frames_name = MARKER_SIGNALS[STEP_ACK]
     watch = PeerWatch(app.name, peer, options.bus_spec, app.peer_hint("lockstep"), options.timeout_s, out)
     stats: Counter[str] = Counter()
     last: int | None = None
     stored: list[tuple[can.Message, str]] = []
     endpoint.sim_clock = lambda: (0 if last is None else last + 1) * dt
+    endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     start = last_marker = time.monotonic()
     code, reason = 0, f"{app.name}: stopped"
     while not stop.is_set():
@@ -244,7 +273,7 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         elif j != last + 1:
             stats["gaps"] += 1
         t = j * dt
-        receiver.take(j, t, frames)
+        _deliver(receiver, j, t, frames)
         sup.update(t)
         if sup.all_received(app.start_messages):
             outputs = app.cycle(j, t, sup, 0 if last is None else j - last)
@@ -253,6 +282,9 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         stored = _outputs_due(endpoint, outputs, schedule.due(j))
         ack = endpoint.send(STEP_ACK, {index_name: j, frames_name: len(stored)})
         stored.append((ack, STEP_ACK))
+        after_send(app)
+        endpoint.flush_log()
         last = j
         stats["steps"] += 1
+    endpoint.flush_log()
     return RunResult(code, reason, "lockstep", stats["steps"], time.monotonic() - start, None, dict(stats))

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hilbus.bus.supervision import RxSupervisor
-from hilbus.runtime.app import NodeApp, Outputs, RunResult
+from hilbus.runtime.app import NodeApp, Outputs, RunResult, after_send
 from hilbus.runtime.clock import CycleClock
 from hilbus.runtime.endpoint import Endpoint
 from hilbus.runtime.peer import PeerWatch
@@ -86,6 +86,7 @@ def run_realtime(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         outputs = app.cycle(k, now, sup, k - k_done if k else 0)
         k_done = k
         _send_due(endpoint, outputs, schedule.due_since(prev, k))
+        after_send(app)
         prev = k
         if app.done:
             reason = f"{app.name}: done"

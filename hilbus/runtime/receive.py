@@ -6,7 +6,7 @@ from collections.abc import Iterable
 
 import can
 
-from hilbus.bus.codec import Codec
+from hilbus.bus.codec import Codec, Decoded, Rejected
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.runtime.transport_model import TransportModel
 
@@ -27,6 +27,14 @@ class Receiver:
         decode, on_frame = self.codec.decode, self.supervisor.on_frame
         for msg in frames:
             on_frame(decode(msg), now)
+
+    def take_decoded(self, k: int, now: float, frames: Iterable[tuple[can.Message, Decoded | Rejected]]) -> None:
+        """Frames received in cycle k that were decoded as they arrived (``Codec.decode(sequence=False)``):
+        only their counter check is left (or the whole decode, for one that failed its range check, whose
+        counter the receive rule still takes). Without a transport model only; with one, use :meth:`take`."""
+        sequence, decode, on_frame = self.codec.sequence, self.codec.decode, self.supervisor.on_frame
+        for msg, pre in frames:
+            on_frame(sequence(pre) if isinstance(pre, Decoded) else decode(msg), now)
 
     def account(self, msg: can.Message, now: float) -> None:
         """A frame outside the data path (unknown id, a message this node does not receive): counted only."""

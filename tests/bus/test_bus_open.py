@@ -186,3 +186,26 @@ def test_two_nodes_on_udp_ignore_their_own_echo(udp_port):
     # Linux loops multicast back to the sending socket: each node received its own frames and skipped them
     # (the exchange asserts no rejection and exact counts, so none was mistaken for the peer's).
     assert plant_echoes >= 5 and ecu_echoes >= 3
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="multicast loopback to the sender is Linux behaviour")
+def test_lockstep_polling_reads_the_udp_socket_directly_and_gives_the_same_frames(udp_port):
+    """The endpoint's polling fast path (python-can's udp socket read directly) is taken on udp_multicast,
+    returns the same frames as python-can's own recv would, and drops own echoes before building them."""
+    from hilbus.runtime.endpoint import Endpoint
+
+    spec = f"udp:{udp_port}"
+    plant_bus, ecu_bus = open_bus(spec), open_bus(spec)
+    plant, ecu = Endpoint(plant_bus, Codec("PLANT")), Endpoint(ecu_bus, Codec("ECU"))
+    try:
+        assert ecu._udp_socket is not None, "python-can's udp_multicast internals moved: the fast path is off"
+        ecu.spin_s = 0.05
+        sent = [plant.send(name, values) for name, values in measurements_to_signals(M).items()]
+        ecu.send("ECU_Actuation", commands_to_signals(C)["ECU_Actuation"])   # its own echo comes back last
+        got = [ecu.recv(1.0) for _ in sent]
+        assert [(m.arbitration_id, bytes(m.data), m.dlc) for m in got] == [
+            (m.arbitration_id, bytes(m.data), m.dlc) for m in sent]
+        assert ecu.recv(0.05) is None and ecu.counts.echoes == 1
+    finally:
+        plant_bus.shutdown()
+        ecu_bus.shutdown()

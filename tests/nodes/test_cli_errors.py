@@ -172,3 +172,14 @@ def test_ctrl_c_on_a_node_waiting_alone_is_a_clean_exit(udp_bus, tmp_path):
     out, err = plant.communicate(timeout=30)
     assert plant.returncode == 0 and "Traceback" not in err, err
     assert read_candump(log) and log.read_text().endswith("\n")
+
+
+@pytest.mark.parametrize("module", ["ecu.cli", "plant_emulator.cli"])
+def test_impossible_realtime_settings_are_one_line(module, tmp_path):
+    _one_line_error(cli(module, "run", "--bus", "virtual", "--rt-priority", "0"), "--rt-priority 0", "1..99")
+    _one_line_error(cli(module, "run", "--bus", "virtual", "--cpu", "999"), "--cpu 999")
+    _one_line_error(cli(module, "run", "--bus", "virtual", "--spin-us", "100", "--rt-priority", "10"),
+                    "--spin-us", "--rt-priority")
+    bad = tmp_path / "t.toml"
+    bad.write_text("[transport]\nseed = 1\n[[transport.rule]]\nmessage = 'PLANT_Speeds'\ndrop_probability = 2.0\n")
+    _one_line_error(cli(module, "run", "--bus", "virtual", "--transport", str(bad)), "drop_probability")
