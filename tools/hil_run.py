@@ -67,20 +67,23 @@ def _parser() -> argparse.ArgumentParser:
                    "scenario's own [transport] table, if it has one)")
     rt = p.add_argument_group("realtime host settings (passed to both nodes)")
     rt.add_argument("--cpus", default="auto", metavar="P,E|auto|none",
-                    help="CPUs for the plant and the ECU (default auto: 0 and 1 where the machine has two; none: "
-                    "let the scheduler place them)")
+                    help="CPUs for the plant and the ECU (default auto: two different ones where at least four are "
+                    "available, else left to the scheduler; none: never pin)")
     rt.add_argument("--rt-priority", type=int, default=None, metavar="N", help="SCHED_FIFO priority for both nodes")
     rt.add_argument("--mlock", action="store_true", help="lock both nodes' memory")
     return p
 
 
 def _cpus(spec: str) -> tuple[int, int] | None:
-    """(plant CPU, ECU CPU) or None; 'auto' pins only where two CPUs are available to us."""
+    """(plant CPU, ECU CPU) or None. 'auto' pins the two nodes to different CPUs only where at least four are
+    available: on two, a pinned node shares its CPU with whatever else runs and cannot move away from it
+    (measured beside one CPU-bound process: ECU lateness p99 3-3.8 ms pinned, 0.1-0.4 ms left to the
+    scheduler; docs/bus-usage.md)."""
     if spec == "none":
         return None
     if spec == "auto":
         allowed = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
-        return (allowed[0], allowed[1]) if len(allowed) >= 2 else None
+        return (allowed[0], allowed[1]) if len(allowed) >= 4 else None
     try:
         plant, ecu = (int(x) for x in spec.split(","))
     except ValueError:
