@@ -1,0 +1,48 @@
+"""What a plant model and a controller offer to whoever drives them: the bench, the node runtime, tests.
+
+These are the seams between the rooms. ``plant_emulator.Plant`` is a :class:`PlantModel` and ``ecu.Ecu`` a
+:class:`Controller`; neither package imports the other, and both are checked against these Protocols
+by mypy where they are used (``hilbus.bench``, the nodes). A stand-in for either (a scripted open-loop
+controller, a test double) needs only what is written here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Protocol
+
+from hilbus.contract.signals import Commands, EcuStatus, InputAges, Measurements
+
+
+class PlantModel(Protocol):
+    """The car as a controller sees it: sensors at time :attr:`t`, commands applied over one cycle."""
+
+    @property
+    def t(self) -> float:
+        """Plant time [s]."""
+        ...
+
+    def measurements(self) -> Measurements:
+        """What the sensors and the driver report at :attr:`t` (SI units)."""
+        ...
+
+    def step(self, cmd: Commands, dt: float = 1e-3) -> None:
+        """Apply ``cmd`` over [t, t + dt) [s]."""
+        ...
+
+    def truth(self) -> Mapping[str, Any]:
+        """The true states at :attr:`t` (SI units), for KPIs and traces; never seen by a controller."""
+        ...
+
+
+class Controller(Protocol):
+    """An ECU as its base cycle is called: one call per cycle, measured inputs in, commands out."""
+
+    def step(self, m: Measurements, ages: InputAges = ..., e2e_error: bool = ...) -> tuple[Commands, EcuStatus]:
+        """One base cycle on ``m``; ``ages`` says how old each input group is, ``e2e_error`` that a frame
+        was rejected by the end-to-end checks this cycle."""
+        ...
+
+    def signals(self) -> Mapping[str, Any]:
+        """The controller's internal signals after the last step (references, estimates, phase)."""
+        ...
