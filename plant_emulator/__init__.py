@@ -1,7 +1,7 @@
 """Plant emulator: the AMT car of Glielmo et al. (CDC 2004) as a fast hybrid model (see docs/plant.md).
 
-The names below are imported on first use, so that reading a scenario or the parameters
-(``plant_emulator.scenario``, ``plant_emulator.params``) does not pay for Numba's start-up.
+The names below are imported on first use (deliberately lazy), so that reading a scenario or the parameters
+(``plant_emulator.scenario``, ``plant_emulator.param_file``) does not pay for Numba's start-up.
 """
 
 from __future__ import annotations
@@ -11,11 +11,12 @@ from typing import TYPE_CHECKING, Any
 
 __all__ = ["Plant", "PlantEvent", "PlantParams", "load_params", "Scenario", "load_scenario"]
 
-_WHERE = {"Plant": ".plant", "PlantEvent": ".plant", "PlantParams": ".params", "load_params": ".params",
+_WHERE = {"Plant": ".plant", "PlantEvent": ".plant", "PlantParams": ".params", "load_params": ".param_file",
           "Scenario": ".scenario", "load_scenario": ".scenario"}
 
 if TYPE_CHECKING:
-    from .params import PlantParams, load_params
+    from .param_file import load_params
+    from .params import PlantParams
     from .plant import Plant, PlantEvent
     from .scenario import Scenario, load_scenario
 

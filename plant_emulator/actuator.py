@@ -3,7 +3,8 @@ spring preload and Bernoulli force), chamber pressure with an air-laden bulk mod
 loaded by the diaphragm release spring, with end stops as a one-sided penalty spring-damper.
 
 Current above the null (~0.8 A) moves the spool to y_v > 0 and opens L->A (clutch opens); below it the
-spool opens A->T (clutch closes). With I = 0 the clutch closes (normally-engaged clutch).
+spool opens A->T (clutch closes). With I = 0 the clutch closes (normally-engaged clutch). The end stops'
+contacts are events.
 """
 
 from __future__ import annotations
@@ -11,11 +12,10 @@ from __future__ import annotations
 import math
 
 from .clutch import release_load
-from .jit import jit
-from .layout import (
-    A_FSPR,
-    A_FSTOP,
-    A_Q,
+from .events import push_event
+from .jit import jit, jit_inline
+from .layout import A_FSPR, A_FSTOP, A_Q, EV_END_STOP, X_VC, X_XC, Z_STOP_HI, Z_STOP_LO
+from .param_array import (
     P_ALPHA,
     P_AP,
     P_BP,
@@ -86,10 +86,7 @@ def valve_flow(y_v, p_a, p):
 def flow_force(y_v, p_a, p):
     """Bernoulli (flow) force on the spool [N], eq. (17), centring: phi Cv w y dp cos(theta(y))."""
     y = min(max(y_v, -p[P_YMAX]), p[P_YMAX])
-    if y >= 0.0:
-        dp = p[P_PL] - p_a
-    else:
-        dp = p_a - p[P_PT]
+    dp = p[P_PL] - p_a if y >= 0.0 else p_a - p[P_PT]
     theta = 0.3663 + 0.8373 * (1.0 - math.exp(-abs(y) / (1.848 * p[P_CLEAR])))
     return p[P_PHI] * p[P_CVEL] * p[P_WPORT] * y * dp * math.cos(theta)
 
@@ -133,3 +130,28 @@ def actuator_rhs(x_c, v_c, p_a, y_v, v_v, current, p, dx, aux, i0):
     aux[A_FSPR] = f_spr
     aux[A_Q] = q
     aux[A_FSTOP] = f_stop
+
+
+@jit_inline
+def stop_check(xc, vc, z, p, t, ev, nev):
+    """End-stop contact events (entering the penalty zone at x_c = 0 or x_c = x_max) for bearing
+    position xc [m] and velocity vc [m/s]."""
+    if xc < 0.0:
+        if z[Z_STOP_LO] == 0:
+            z[Z_STOP_LO] = 1
+            nev = push_event(ev, nev, t, EV_END_STOP, 0.0, xc, vc)
+    else:
+        z[Z_STOP_LO] = 0
+    if xc > p[P_XMAX]:
+        if z[Z_STOP_HI] == 0:
+            z[Z_STOP_HI] = 1
+            nev = push_event(ev, nev, t, EV_END_STOP, 1.0, xc, vc)
+    else:
+        z[Z_STOP_HI] = 0
+    return nev
+
+
+@jit
+def stop_update(x, z, p, t, ev, nev):
+    """:func:`stop_check` at the state x."""
+    return stop_check(x[X_XC], x[X_VC], z, p, t, ev, nev)

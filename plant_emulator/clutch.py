@@ -9,13 +9,15 @@ The characteristic is T_max * S((x_kiss - x_c)/(x_kiss - x_full)) with the smoot
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .engine import interp_table
 from .jit import jit
-from .layout import P_DEG_DX, P_DEG_N, P_DEG_R, P_F_RES, P_KPRE, P_REL_GAIN, P_TMAX, P_XFULL, P_XKISS, P_XREST
+from .param_array import P_DEG_DX, P_DEG_N, P_DEG_R, P_F_RES, P_KPRE, P_REL_GAIN, P_TMAX, P_XFULL, P_XKISS, P_XREST
+from .param_file import load_params
+from .params import PlantParams, WearCurve
+from .table import interp_table_extended
 
 
 @jit
@@ -60,13 +62,7 @@ def release_load(x_c, p):
     x_full = p[P_XFULL]
     f_kiss = p[P_F_RES] + p[P_TMAX] * p[P_REL_GAIN]
     if x_c >= x_kiss:
-        n = int(p[P_DEG_N])
-        dx = x_c - x_kiss
-        last = P_DEG_DX + n - 1
-        if dx > p[last]:
-            slope = (p[P_DEG_R + n - 1] - p[P_DEG_R + n - 2]) / (p[last] - p[last - 1])
-            return f_kiss * (p[P_DEG_R + n - 1] + slope * (dx - p[last]))
-        return f_kiss * interp_table(dx, p, P_DEG_DX, P_DEG_R, n)
+        return f_kiss * interp_table_extended(x_c - x_kiss, p, P_DEG_DX, P_DEG_R, int(p[P_DEG_N]))
     if x_c >= x_full:
         return p[P_F_RES] + (p[P_TMAX] - clutch_torque_p(x_c, p)) * p[P_REL_GAIN]
     x_rest = p[P_XREST]
@@ -76,13 +72,8 @@ def release_load(x_c, p):
 
 
 @dataclass(frozen=True, slots=True)
-class ClutchCurve:
-    """One Fig. 2 characteristic: kiss point and full-torque position [m], full torque [N*m]."""
-
-    name: str
-    x_kiss_m: float
-    x_full_m: float
-    t_max_nm: float
+class ClutchCurve(WearCurve):
+    """One Fig. 2 characteristic: kiss point and full-torque position [m], full torque [N*m], and T_c(x_c)."""
 
     def torque(self, x_c: float | np.ndarray) -> float | np.ndarray:
         """T_c(x_c) [N*m] for a position [m] (scalar or array)."""
@@ -92,37 +83,28 @@ class ClutchCurve:
         """Inverse characteristic x_c(T_c) [m], clamped to [x_full, x_kiss]."""
         return _vec_position(t_c, self.x_kiss_m, self.x_full_m, self.t_max_nm)
 
-    def slope(self, x_c: float) -> float:
-        """dT_c/dx_c [N*m/m] (negative in the engaging zone)."""
-        s = (self.x_kiss_m - x_c) / (self.x_kiss_m - self.x_full_m)
-        if s <= 0.0 or s >= 1.0:
-            return 0.0
-        return -self.t_max_nm * 6.0 * s * (1.0 - s) / (self.x_kiss_m - self.x_full_m)
 
-
-def _vec_torque(x, xk, xf, tm):
+def _vec_torque(x: float | np.ndarray, xk: float, xf: float, tm: float) -> float | np.ndarray:
     if np.ndim(x) == 0:
         return float(characteristic_torque(float(x), xk, xf, tm))
     return np.array([characteristic_torque(float(v), xk, xf, tm) for v in np.ravel(x)]).reshape(np.shape(x))
 
 
-def _vec_position(t, xk, xf, tm):
+def _vec_position(t: float | np.ndarray, xk: float, xf: float, tm: float) -> float | np.ndarray:
     if np.ndim(t) == 0:
         return float(characteristic_position(float(t), xk, xf, tm))
     return np.array([characteristic_position(float(v), xk, xf, tm) for v in np.ravel(t)]).reshape(np.shape(t))
 
 
-def characteristics(params=None) -> dict[str, ClutchCurve]:
+def characteristics(params: PlantParams | None = None) -> dict[str, ClutchCurve]:
     """The three Fig. 2 curves ("new", "medium", "high") from the shipped (or given) parameters."""
     if params is None:
-        from .params import load_params
         params = load_params()
-    return {name: params.clutch.curve(name) for name in params.clutch.wear_names()}
+    return {name: curve(name, params) for name in params.clutch.wear_names()}
 
 
-def curve(wear: str = "new", params=None) -> ClutchCurve:
-    """One characteristic by wear name ("new", "medium", "high")."""
+def curve(wear: str = "new", params: PlantParams | None = None) -> ClutchCurve:
+    """One characteristic by wear name ("new", "medium", "high"); ValueError for another name."""
     if params is None:
-        from .params import load_params
         params = load_params()
-    return params.clutch.curve(wear)
+    return ClutchCurve(**asdict(params.clutch.curve(wear)))

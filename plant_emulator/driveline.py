@@ -2,15 +2,19 @@
 and the simplified models (8)-(11) the controller design uses.
 
 The full hybrid right-hand side (slipping (1)-(6), engaged (7)+(3)-(6), synchronization (12)-(15)) is
-assembled in :mod:`plant_emulator.kernel`, which switches between the configurations as events.
+assembled in :mod:`plant_emulator.rhs`; :mod:`plant_emulator.kernel` switches between the configurations
+as events.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .jit import jit
-from .layout import P_DA, P_DB, P_ITOT, P_JEQ, P_JM, P_K1, P_K2, P_K3
+from .jit import jit, jit_inline
+from .layout import Z_GEAR, Z_TARGET
+from .param_array import P_DA, P_DB, P_ITOT, P_JEQ, P_JM, P_K1, P_K2, P_K3, pack
+from .params import PlantParams
+from .vehicle import road_load
 
 
 @jit
@@ -60,8 +64,25 @@ def equivalent_inertia(gear, p):
     return p[P_JEQ + gear - 1]
 
 
-def simplified_rhs(state, t_e: float, t_c: float, gear: int, params, t_l: float | None = None,
-                   engaged: bool = False) -> np.ndarray:
+@jit_inline
+def main_inertia_g(gear, target, p):
+    """Inertia on the mainshaft node [kg m^2]: J_eq of the engaged gear, of the gear being synchronised
+    to (eq. 14), or J_m alone in neutral."""
+    if gear > 0:
+        return equivalent_inertia(gear, p)
+    if target > 0:
+        return equivalent_inertia(target, p)
+    return p[P_JM]
+
+
+@jit
+def main_inertia(z, p):
+    """:func:`main_inertia_g` for the discrete state z."""
+    return main_inertia_g(z[Z_GEAR], z[Z_TARGET], p)
+
+
+def simplified_rhs(state: np.ndarray | tuple[float, ...], t_e: float, t_c: float, gear: int,
+                   params: PlantParams, t_l: float | None = None, engaged: bool = False) -> np.ndarray:
     """Right-hand side of the simplified driveline, eqs. (8)-(11) (rigid mainshaft, omega_c = omega_m).
 
     state = (omega_e, omega_c, omega_w, dtheta_cw) [rad/s, rad/s, rad/s, rad]; t_e engine torque, t_c
@@ -69,15 +90,11 @@ def simplified_rhs(state, t_e: float, t_c: float, gear: int, params, t_l: float 
     ``engaged=True`` gives the engaged form ((8)+(9) with omega_e = omega_c; t_c is then ignored).
     Returns d/dt of the state.
     """
-    from .vehicle import road_load
-
-    p = params.pack("new") if hasattr(params, "pack") else params
+    p = pack(params)
     w_e, w_c, w_w, dth = (float(v) for v in state)
-    d = params.driveline if hasattr(params, "driveline") else None
+    d = params.driveline
     i = float(total_ratio(gear, p))
     jeq = float(equivalent_inertia(gear, p))
-    if d is None:
-        raise TypeError("simplified_rhs needs a PlantParams (plant_emulator.params.load_params())")
     j_e = params.engine.j_e_kgm2
     j_c = d.j_c_kgm2
     k, b = d.k_tw_nm_rad, d.beta_tw_nms_rad

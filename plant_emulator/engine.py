@@ -1,9 +1,12 @@
-"""Engine: full-load curve, closed-throttle drag, idle governor and the lagged torque request (eq. 1's T_e)."""
+"""Engine: full-load curve, closed-throttle drag, idle governor, the lagged torque request (eq. 1's T_e),
+and the stall (the engine stops for good below the stall speed)."""
 
 from __future__ import annotations
 
-from .jit import jit
-from .layout import (
+from .events import push_event
+from .jit import jit, jit_inline
+from .layout import EV_STALL, X_WC, X_WE, Z_RUNNING
+from .param_array import (
     P_DR_N,
     P_DR_T,
     P_DR_W,
@@ -13,23 +16,12 @@ from .layout import (
     P_GOV_KP,
     P_GOV_ON,
     P_GOV_TMAX,
+    P_TAU_E,
     P_W_EPS_E,
     P_W_IDLE,
+    P_W_STALL,
 )
-
-
-@jit
-def interp_table(x, p, off_x, off_y, n):
-    """Piecewise-linear interpolation in a table stored in ``p``, held constant beyond both ends."""
-    if x <= p[off_x]:
-        return p[off_y]
-    for k in range(1, n):
-        x1 = p[off_x + k]
-        if x <= x1:
-            x0 = p[off_x + k - 1]
-            y0 = p[off_y + k - 1]
-            return y0 + (p[off_y + k] - y0) * (x - x0) / (x1 - x0)
-    return p[off_y + n - 1]
+from .table import interp_table
 
 
 @jit
@@ -63,3 +55,25 @@ def torque_target(omega_e, request, running, p):
         if gov > req:
             req = gov
     return min(max(req, te_min), te_max), te_max, te_min
+
+
+@jit_inline
+def engine_torque(we, te_state, request, running, p):
+    """Actual engine torque [N*m] and the lag's derivative: (te, dte, te_max, te_min), from scalars."""
+    tgt, te_max, te_min = torque_target(we, request, running, p)
+    tau = p[P_TAU_E]
+    if tau > 0.0:
+        te = te_state
+        if running == 1:
+            te = min(max(te, te_min), te_max)
+        return te, (tgt - te_state) / tau, te_max, te_min
+    return tgt, 0.0, te_max, te_min
+
+
+@jit_inline
+def stall_update(x, z, p, t, ev, nev):
+    """Stall: omega_e below the stall speed stops the engine for good (reported, never hidden)."""
+    if z[Z_RUNNING] == 1 and x[X_WE] < p[P_W_STALL]:
+        z[Z_RUNNING] = 0
+        nev = push_event(ev, nev, t, EV_STALL, x[X_WE], x[X_WC], 0.0)
+    return nev

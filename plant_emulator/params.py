@@ -1,61 +1,92 @@
-"""Plant parameters as frozen dataclasses, loaded from the TOML file that ships with the package
-(``plant_emulator/data/plant.toml``: every value with its unit and source), and packed into the flat
-float64 array the Numba kernel reads (layout in :mod:`plant_emulator.layout`)."""
+"""Plant parameters as frozen dataclasses: the ONE declaration of every parameter.
+
+Each field carries its unit in its name (SI throughout) and, for the sections the Numba kernel reads, its
+slot in the kernel's flat float64 array (``field(metadata=slot("JE"))``: the kernel reads it as
+``p[P_JE]``). :mod:`plant_emulator.param_array` generates the slot indices and packs the array from these
+declarations; :mod:`plant_emulator.param_file` reads them from ``plant_emulator/data/plant.toml``, where
+each value has its source. Pure Python (no Numba), so reading the parameters stays cheap.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import math
-import tomllib
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
-
-import numpy as np
-
-from . import layout as L
+from typing import Any, get_type_hints
 
 WEAR_NAMES = ("new", "medium", "high")
+N_GEARS = 5  #: forward gears of the C530 gearbox
+
+
+@dataclass(frozen=True, slots=True)
+class Slot:
+    """Where a field goes in the kernel's parameter array: index name ``P_<name>``, number of float64 slots.
+
+    A table column (``count`` set) holds up to ``size`` points; the two columns of one table share the slot
+    ``P_<count>`` holding the number of points, and the first of them is the abscissa (increasing)."""
+
+    name: str
+    size: int = 1
+    count: str = ""
+
+
+def slot(name: str) -> dict[str, Slot]:
+    """Field metadata: a scalar (float, or bool packed as 1.0/0.0) at ``P_<name>``."""
+    return {"slot": Slot(name)}
+
+
+def vector(name: str, size: int) -> dict[str, Slot]:
+    """Field metadata: exactly ``size`` values from ``P_<name>`` on."""
+    return {"slot": Slot(name, size)}
+
+
+def column(name: str, size: int, count: str) -> dict[str, Slot]:
+    """Field metadata: one column of a table of at most ``size`` points, point count at ``P_<count>``."""
+    return {"slot": Slot(name, size, count)}
+
+
+def slot_of(f: dataclasses.Field[Any]) -> Slot | None:
+    """The kernel slot declared on a dataclass field (None: the kernel does not read it)."""
+    return f.metadata.get("slot")
 
 
 @dataclass(frozen=True, slots=True)
 class EngineParams:
     """Engine (eq. 1's T_e source): inertia, torque lag, idle governor, full-load and drag curves."""
 
-    j_e_kgm2: float
-    torque_lag_s: float
-    idle_speed_rad_s: float
-    stall_speed_rad_s: float
-    idle_governor: bool
-    idle_governor_gain_nms_rad: float
-    idle_governor_max_torque_nm: float
-    stopped_friction_band_rad_s: float
-    full_load_speed_rad_s: tuple[float, ...]
-    full_load_torque_nm: tuple[float, ...]
-    drag_speed_rad_s: tuple[float, ...]
-    drag_torque_nm: tuple[float, ...]
+    j_e_kgm2: float = field(metadata=slot("JE"))                     #: J_e, engine + flywheel (eq. 1)
+    torque_lag_s: float = field(metadata=slot("TAU_E"))              #: first-order lag of T_e (0: ideal)
+    idle_speed_rad_s: float = field(metadata=slot("W_IDLE"))
+    stall_speed_rad_s: float = field(metadata=slot("W_STALL"))
+    idle_governor: bool = field(metadata=slot("GOV_ON"))
+    idle_governor_gain_nms_rad: float = field(metadata=slot("GOV_KP"))
+    idle_governor_max_torque_nm: float = field(metadata=slot("GOV_TMAX"))
+    stopped_friction_band_rad_s: float = field(metadata=slot("W_EPS_E"))
+    full_load_speed_rad_s: tuple[float, ...] = field(metadata=column("FL_W", 12, count="FL_N"))
+    full_load_torque_nm: tuple[float, ...] = field(metadata=column("FL_T", 12, count="FL_N"))   #: Te,max
+    drag_speed_rad_s: tuple[float, ...] = field(metadata=column("DR_W", 8, count="DR_N"))
+    drag_torque_nm: tuple[float, ...] = field(metadata=column("DR_T", 8, count="DR_N"))         #: Te,min
 
 
 @dataclass(frozen=True, slots=True)
 class DrivelineParams:
     """Driveline of eqs. (1)-(15): inertias, ratios, clutch damper (piecewise k_cm), half-shafts, losses."""
 
-    j_c_kgm2: float
-    j_m_kgm2: float
-    j_s1_kgm2: float
-    j_s2_kgm2: float
-    j_t_kgm2: float
-    gear_ratios: tuple[float, ...]
-    final_drive: float
-    k_cm_pre_nm_rad: float
-    k_cm_main_nm_rad: float
-    k_cm_stop_nm_rad: float
-    dtheta_cm_pre_rad: float
-    dtheta_cm_stop_rad: float
-    beta_cm_nms_rad: float
-    k_tw_nm_rad: float
-    beta_tw_nms_rad: float
-    efficiency: float
+    j_c_kgm2: float = field(metadata=slot("JC"))                     #: J_c, clutch disc (eq. 2)
+    j_m_kgm2: float = field(metadata=slot("JM"))                     #: J_m, mainshaft (eq. 3)
+    j_s1_kgm2: float = field(metadata=slot("JS1"))
+    j_s2_kgm2: float = field(metadata=slot("JS2"))
+    j_t_kgm2: float = field(metadata=slot("JT"))
+    gear_ratios: tuple[float, ...] = field(metadata=vector("IG", N_GEARS))   #: i_g, 1st..5th [-]
+    final_drive: float = field(metadata=slot("ID"))                  #: i_d [-]
+    k_cm_pre_nm_rad: float = field(metadata=slot("K1"))              #: damper pre-stage k_cm (eq. 5)
+    k_cm_main_nm_rad: float = field(metadata=slot("K2"))
+    k_cm_stop_nm_rad: float = field(metadata=slot("K3"))
+    dtheta_cm_pre_rad: float = field(metadata=slot("DA"))            #: pre-stage half width
+    dtheta_cm_stop_rad: float = field(metadata=slot("DB"))           #: main stage ends at the stop
+    beta_cm_nms_rad: float = field(metadata=slot("BCM"))             #: damper viscous beta_cm (eq. 5)
+    k_tw_nm_rad: float = field(metadata=slot("KTW"))                 #: half-shafts + tyres k_tw (eq. 6)
+    beta_tw_nms_rad: float = field(metadata=slot("BTW"))
+    efficiency: float = field(metadata=slot("ETA"))                  #: eta [-], loss (1 - eta)|T_shaft|
 
     def j_eq_kgm2(self, gear: int) -> float:
         """J_eq(i_g, i_d) [kg m^2] (after eq. 6); J_m in neutral."""
@@ -73,10 +104,10 @@ class DrivelineParams:
 class GearboxParams:
     """Synchronizer and dog-clutch behaviour (eqs. 12-15)."""
 
-    synchro_max_torque_nm: float
-    synchro_tolerance_rad_s: float
-    gear_out_max_clutch_torque_nm: float
-    wheel_held_out_of_gear: bool
+    synchro_max_torque_nm: float = field(metadata=slot("TS_MAX"))    #: |T_s| limit (eq. 14)
+    synchro_tolerance_rad_s: float = field(metadata=slot("SYNC_TOL"))
+    gear_out_max_clutch_torque_nm: float = field(metadata=slot("GEAROUT_TMAX"))
+    wheel_held_out_of_gear: bool = field(metadata=slot("WHEEL_HELD"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -89,53 +120,62 @@ class WearParams:
 
 
 @dataclass(frozen=True, slots=True)
+class WearCurve:
+    """One Fig. 2 curve placed on the bearing travel: kiss point and full-torque position [m], full torque
+    [N*m]. :class:`plant_emulator.clutch.ClutchCurve` adds the characteristic T_c(x_c) and its inverse."""
+
+    name: str
+    x_kiss_m: float
+    x_full_m: float
+    t_max_nm: float
+
+
+@dataclass(frozen=True, slots=True)
 class ClutchParams:
     """Dry clutch: stick/slip switch, diaphragm force balance, rest position, the three wear curves."""
 
-    lock_band_rad_s: float
-    stick_time_s: float
-    static_to_kinetic: float
-    mu: float
-    r_eff_m: float
-    lever_ratio: float
-    release_load_at_full_n: float
-    degressive_dx_m: tuple[float, ...]
-    degressive_ratio: tuple[float, ...]
-    rest_gap_m: float
-    preload_rate_n_m: float
-    wear_shift_sign: float
-    x_kiss_new_m: float
-    wear: dict = field(default_factory=dict)  # name -> WearParams (read-only by convention)
+    lock_band_rad_s: float = field(metadata=slot("LOCK_BAND"))
+    stick_time_s: float = field(metadata=slot("T_STICK"))
+    static_to_kinetic: float = field(metadata=slot("MU_RATIO"))      #: static capacity / T_c(x_c) [-]
+    mu: float = field(metadata=slot("MU"))                           #: facing friction coefficient [-]
+    r_eff_m: float = field(metadata=slot("R_EFF"))
+    lever_ratio: float = field(metadata=slot("LEVER"))               #: diaphragm finger lever [-]
+    release_load_at_full_n: float = field(metadata=slot("F_RES"))    #: release load left at x_full (eq. 19)
+    degressive_dx_m: tuple[float, ...] = field(metadata=column("DEG_DX", 8, count="DEG_N"))
+    degressive_ratio: tuple[float, ...] = field(metadata=column("DEG_R", 8, count="DEG_N"))
+    rest_gap_m: float = field(metadata=slot("REST_GAP"))
+    preload_rate_n_m: float = field(metadata=slot("KPRE"))
+    wear_shift_sign: float = field(metadata=slot("WEAR_SIGN"))
+    x_kiss_new_m: float = field(metadata=slot("XKISS_NEW"))
+    wear: dict[str, WearParams] = field(default_factory=dict)  # name -> WearParams (read-only by convention)
 
     def wear_names(self) -> tuple[str, ...]:
         """Names of the wear curves, new to high."""
         return tuple(n for n in WEAR_NAMES if n in self.wear)
 
-    def curve(self, name: str):
-        """The :class:`plant_emulator.clutch.ClutchCurve` for a wear state."""
-        from .clutch import ClutchCurve
-
+    def curve(self, name: str) -> WearCurve:
+        """Kiss point, full-torque position and full torque of a wear state (ValueError: unknown name)."""
         if name not in self.wear:
             raise ValueError(f"unknown clutch wear {name!r}: use one of {', '.join(self.wear_names())}")
         w = self.wear[name]
         x_kiss = self.x_kiss_new_m + self.wear_shift_sign * w.shift_m
-        return ClutchCurve(name, x_kiss, x_kiss - w.span_m, w.t_max_nm)
+        return WearCurve(name, x_kiss, x_kiss - w.span_m, w.t_max_nm)
 
 
 @dataclass(frozen=True, slots=True)
 class VehicleParams:
     """Vehicle and road load T_L(omega_w)."""
 
-    mass_kg: float
-    wheel_radius_m: float
-    wheels_inertia_kgm2: float
-    rolling_resistance: float
-    drag_coefficient: float
-    frontal_area_m2: float
-    air_density_kg_m3: float
-    gravity_m_s2: float
-    grade_rad: float
-    rolling_band_rad_s: float
+    mass_kg: float = field(metadata=slot("MASS"))
+    wheel_radius_m: float = field(metadata=slot("RW"))
+    wheels_inertia_kgm2: float = field(metadata=slot("J_WHEELS"))
+    rolling_resistance: float = field(metadata=slot("F0"))           #: f0 [-]
+    drag_coefficient: float = field(metadata=slot("CD"))             #: Cd [-]
+    frontal_area_m2: float = field(metadata=slot("AREA"))
+    air_density_kg_m3: float = field(metadata=slot("RHO_A"))
+    gravity_m_s2: float = field(metadata=slot("GRAV"))
+    grade_rad: float = field(metadata=slot("GRADE"))
+    rolling_band_rad_s: float = field(metadata=slot("W_EPS_W"))
 
     @property
     def j_w_kgm2(self) -> float:
@@ -147,34 +187,34 @@ class VehicleParams:
 class ActuatorParams:
     """Electro-hydraulic actuator, eqs. (16)-(19)."""
 
-    line_pressure_pa: float
-    tank_pressure_pa: float
-    oil_density_kg_m3: float
-    oil_bulk_modulus_pa: float
-    air_fraction: float
-    air_polytropic: float
-    atmospheric_pressure_pa: float
-    discharge_coefficient: float
-    velocity_coefficient: float
-    radial_clearance_m: float
-    port_width_m: float
-    underlap_m: float
-    leakage_m3_s_pa: float
-    laminar_transition_pa: float
-    spool_mass_kg: float
-    spool_spring_n_m: float
-    spool_preload_n: float
-    spool_damping_ns_m: float
-    solenoid_gain_n_a: float
-    current_max_a: float
-    port_opening_max_m: float
-    piston_area_m2: float
-    dead_volume_m3: float
-    moving_mass_kg: float
-    piston_damping_ns_m: float
-    stroke_max_m: float
-    stop_stiffness_n_m: float
-    stop_damping_ns_m: float
+    line_pressure_pa: float = field(metadata=slot("PL"))             #: p_L (eq. 18)
+    tank_pressure_pa: float = field(metadata=slot("PT"))             #: p_T (eq. 18)
+    oil_density_kg_m3: float = field(metadata=slot("RHO"))
+    oil_bulk_modulus_pa: float = field(metadata=slot("EL"))          #: pure-oil E_l
+    air_fraction: float = field(metadata=slot("ALPHA"))
+    air_polytropic: float = field(metadata=slot("NPOLY"))
+    atmospheric_pressure_pa: float = field(metadata=slot("PATM"))
+    discharge_coefficient: float = field(metadata=slot("PHI"))       #: phi (eqs. 17-18)
+    velocity_coefficient: float = field(metadata=slot("CVEL"))       #: C_v (eq. 17)
+    radial_clearance_m: float = field(metadata=slot("CLEAR"))        #: for the jet angle theta(y_v) (eq. 17)
+    port_width_m: float = field(metadata=slot("WPORT"))
+    underlap_m: float = field(metadata=slot("UNDERLAP"))
+    leakage_m3_s_pa: float = field(metadata=slot("CLK"))
+    laminar_transition_pa: float = field(metadata=slot("DPTR"))
+    spool_mass_kg: float = field(metadata=slot("MV"))                #: m_v (eq. 16)
+    spool_spring_n_m: float = field(metadata=slot("KV"))             #: k_v (eq. 16)
+    spool_preload_n: float = field(metadata=slot("FKO"))             #: F_ko (eq. 16)
+    spool_damping_ns_m: float = field(metadata=slot("BV"))           #: b_v (eq. 16)
+    solenoid_gain_n_a: float = field(metadata=slot("KI"))            #: k_I (eq. 16)
+    current_max_a: float = field(metadata=slot("IMAX"))
+    port_opening_max_m: float = field(metadata=slot("YMAX"))
+    piston_area_m2: float = field(metadata=slot("AP"))               #: A_p (eqs. 18-19)
+    dead_volume_m3: float = field(metadata=slot("VT"))               #: V_t (eq. 18)
+    moving_mass_kg: float = field(metadata=slot("MP"))               #: m_p (eq. 19)
+    piston_damping_ns_m: float = field(metadata=slot("BP"))          #: b_p (eq. 19)
+    stroke_max_m: float = field(metadata=slot("XMAX"))
+    stop_stiffness_n_m: float = field(metadata=slot("KSTOP"))
+    stop_damping_ns_m: float = field(metadata=slot("CSTOP"))
 
     @property
     def null_current_a(self) -> float:
@@ -199,7 +239,7 @@ class IntegrationParams:
 
 @dataclass(frozen=True, slots=True)
 class PlantParams:
-    """The whole parameter tree."""
+    """The whole parameter tree, one section per ``[table]`` of plant.toml."""
 
     engine: EngineParams
     driveline: DrivelineParams
@@ -211,13 +251,9 @@ class PlantParams:
     watchdog: WatchdogParams
     source: str = ""
 
-    def pack(self, wear: str = "new") -> np.ndarray:
-        """Flat float64 parameter array for the kernel, with the chosen clutch wear curve."""
-        return pack(self, wear)
-
-    def replace(self, **sections) -> PlantParams:
+    def replace(self, **sections: Any) -> PlantParams:
         """Copy with whole sections replaced, or single fields as ``section__field=value``."""
-        new = {}
+        new: dict[str, Any] = {}
         for key, val in sections.items():
             if "__" in key:
                 sec, fld = key.split("__", 1)
@@ -228,175 +264,10 @@ class PlantParams:
         return dataclasses.replace(self, **new)
 
 
-_SECTIONS = {
-    "engine": EngineParams,
-    "driveline": DrivelineParams,
-    "gearbox": GearboxParams,
-    "clutch": ClutchParams,
-    "vehicle": VehicleParams,
-    "actuator": ActuatorParams,
-    "integration": IntegrationParams,
-    "watchdog": WatchdogParams,
-}
+def _sections() -> dict[str, type]:
+    hints = get_type_hints(PlantParams)
+    return {f.name: hints[f.name] for f in dataclasses.fields(PlantParams) if dataclasses.is_dataclass(hints[f.name])}
 
 
-def _build(cls, table: dict, where: str):
-    names = [f.name for f in dataclasses.fields(cls) if f.name != "wear"]
-    missing = [n for n in names if n not in table]
-    extra = [k for k in table if k not in names and not (cls is ClutchParams and k == "wear")]
-    if missing:
-        raise ValueError(f"{where}: missing key(s) {', '.join(missing)}")
-    if extra:
-        raise ValueError(f"{where}: unknown key(s) {', '.join(extra)}")
-    kw = {}
-    types = {f.name: str(f.type) for f in dataclasses.fields(cls)}
-    for n in names:
-        v = table[n]
-        try:
-            if isinstance(v, list):
-                kw[n] = tuple(float(e) for e in v)
-            elif types[n] == "bool":
-                if not isinstance(v, bool):
-                    raise ValueError
-                kw[n] = v
-            elif types[n] == "int":
-                kw[n] = int(v)
-            else:
-                kw[n] = float(v)
-        except (TypeError, ValueError):
-            raise ValueError(f"{where}: {n} = {v!r} has the wrong type (expected {types[n]})") from None
-    if cls is ClutchParams:
-        wear = table.get("wear", {})
-        kw["wear"] = {k: _build(WearParams, v, f"{where}.wear.{k}") for k, v in wear.items()}
-        if "new" not in kw["wear"]:
-            raise ValueError(f"{where}: [clutch.wear.new] is required")
-    return cls(**kw)
-
-
-def default_params_path() -> Path:
-    """Path of the shipped parameter file."""
-    return Path(str(resources.files("plant_emulator") / "data" / "plant.toml"))
-
-
-def load_params(path: str | Path | None = None) -> PlantParams:
-    """Load and validate a parameter TOML (default: the shipped one). Raises ValueError with one line."""
-    p = Path(path) if path is not None else default_params_path()
-    try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"parameter file {p} not found: give an existing TOML path") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"parameter file {p} is not valid TOML ({exc})") from None
-    missing = [s for s in _SECTIONS if s not in data]
-    if missing:
-        raise ValueError(f"parameter file {p}: missing section(s) [{'], ['.join(missing)}]")
-    secs = {s: _build(cls, data[s], f"{p.name} [{s}]") for s, cls in _SECTIONS.items()}
-    return PlantParams(**secs, source=str(p))
-
-
-def _put_table(arr, n_off, x_off, y_off, slots, xs, ys, what):
-    if len(xs) != len(ys) or not 2 <= len(xs) <= slots:
-        raise ValueError(f"{what}: need 2..{slots} points with matching lengths")
-    if any(b <= a for a, b in zip(xs, xs[1:])):
-        raise ValueError(f"{what}: abscissae must increase")
-    arr[n_off] = len(xs)
-    arr[x_off:x_off + len(xs)] = xs
-    arr[y_off:y_off + len(ys)] = ys
-
-
-def pack(params: PlantParams, wear: str = "new") -> np.ndarray:
-    """Flat float64 parameter array (see :mod:`plant_emulator.layout`) for one clutch wear curve."""
-    e, d, g, c, v, a = (params.engine, params.driveline, params.gearbox, params.clutch, params.vehicle,
-                        params.actuator)
-    p = np.zeros(L.NP)
-    p[L.P_JE] = e.j_e_kgm2
-    p[L.P_TAU_E] = e.torque_lag_s
-    p[L.P_W_IDLE] = e.idle_speed_rad_s
-    p[L.P_W_STALL] = e.stall_speed_rad_s
-    p[L.P_GOV_ON] = 1.0 if e.idle_governor else 0.0
-    p[L.P_GOV_KP] = e.idle_governor_gain_nms_rad
-    p[L.P_GOV_TMAX] = e.idle_governor_max_torque_nm
-    p[L.P_W_EPS_E] = e.stopped_friction_band_rad_s
-    _put_table(p, L.P_FL_N, L.P_FL_W, L.P_FL_T, 12, e.full_load_speed_rad_s, e.full_load_torque_nm,
-               "engine full-load table")
-    _put_table(p, L.P_DR_N, L.P_DR_W, L.P_DR_T, 8, e.drag_speed_rad_s, e.drag_torque_nm, "engine drag table")
-    p[L.P_JC] = d.j_c_kgm2
-    p[L.P_JM] = d.j_m_kgm2
-    p[L.P_JS1] = d.j_s1_kgm2
-    p[L.P_JS2] = d.j_s2_kgm2
-    p[L.P_JT] = d.j_t_kgm2
-    p[L.P_ID] = d.final_drive
-    if len(d.gear_ratios) != 5:
-        raise ValueError("driveline.gear_ratios: need exactly 5 ratios")
-    p[L.P_IG:L.P_IG + 5] = d.gear_ratios
-    p[L.P_K1] = d.k_cm_pre_nm_rad
-    p[L.P_K2] = d.k_cm_main_nm_rad
-    p[L.P_K3] = d.k_cm_stop_nm_rad
-    p[L.P_DA] = d.dtheta_cm_pre_rad
-    p[L.P_DB] = d.dtheta_cm_stop_rad
-    p[L.P_BCM] = d.beta_cm_nms_rad
-    p[L.P_KTW] = d.k_tw_nm_rad
-    p[L.P_BTW] = d.beta_tw_nms_rad
-    p[L.P_ETA] = d.efficiency
-    p[L.P_TS_MAX] = g.synchro_max_torque_nm
-    p[L.P_SYNC_TOL] = g.synchro_tolerance_rad_s
-    p[L.P_GEAROUT_TMAX] = g.gear_out_max_clutch_torque_nm
-    p[L.P_WHEEL_HELD] = 1.0 if g.wheel_held_out_of_gear else 0.0
-    p[L.P_LOCK_BAND] = c.lock_band_rad_s
-    p[L.P_T_STICK] = c.stick_time_s
-    p[L.P_MU_RATIO] = c.static_to_kinetic
-    p[L.P_JW] = v.j_w_kgm2
-    p[L.P_RW] = v.wheel_radius_m
-    p[L.P_MASS] = v.mass_kg
-    p[L.P_GRAV] = v.gravity_m_s2
-    p[L.P_F0] = v.rolling_resistance
-    p[L.P_GRADE] = v.grade_rad
-    p[L.P_RHO_A] = v.air_density_kg_m3
-    p[L.P_CDA] = v.drag_coefficient * v.frontal_area_m2
-    p[L.P_W_EPS_W] = v.rolling_band_rad_s
-    cur = c.curve(wear)
-    p[L.P_XKISS] = cur.x_kiss_m
-    p[L.P_XFULL] = cur.x_full_m
-    p[L.P_TMAX] = cur.t_max_nm
-    p[L.P_F_RES] = c.release_load_at_full_n
-    p[L.P_REL_GAIN] = 1.0 / (2.0 * c.mu * c.r_eff_m * c.lever_ratio)
-    p[L.P_XREST] = cur.x_full_m - c.rest_gap_m
-    p[L.P_KPRE] = c.preload_rate_n_m
-    _put_table(p, L.P_DEG_N, L.P_DEG_DX, L.P_DEG_R, 8, c.degressive_dx_m, c.degressive_ratio,
-               "clutch degressive release-load table")
-    p[L.P_PL] = a.line_pressure_pa
-    p[L.P_PT] = a.tank_pressure_pa
-    p[L.P_RHO] = a.oil_density_kg_m3
-    p[L.P_EL] = a.oil_bulk_modulus_pa
-    p[L.P_ALPHA] = a.air_fraction
-    p[L.P_NPOLY] = a.air_polytropic
-    p[L.P_PATM] = a.atmospheric_pressure_pa
-    p[L.P_PHI] = a.discharge_coefficient
-    p[L.P_CVEL] = a.velocity_coefficient
-    p[L.P_CLEAR] = a.radial_clearance_m
-    p[L.P_WPORT] = a.port_width_m
-    p[L.P_UNDERLAP] = a.underlap_m
-    p[L.P_CLK] = a.leakage_m3_s_pa
-    p[L.P_DPTR] = a.laminar_transition_pa
-    p[L.P_MV] = a.spool_mass_kg
-    p[L.P_KV] = a.spool_spring_n_m
-    p[L.P_FKO] = a.spool_preload_n
-    p[L.P_BV] = a.spool_damping_ns_m
-    p[L.P_KI] = a.solenoid_gain_n_a
-    p[L.P_IMAX] = a.current_max_a
-    p[L.P_YMAX] = a.port_opening_max_m
-    p[L.P_AP] = a.piston_area_m2
-    p[L.P_VT] = a.dead_volume_m3
-    p[L.P_MP] = a.moving_mass_kg
-    p[L.P_BP] = a.piston_damping_ns_m
-    p[L.P_XMAX] = a.stroke_max_m
-    p[L.P_KSTOP] = a.stop_stiffness_n_m
-    p[L.P_CSTOP] = a.stop_damping_ns_m
-    for gear in range(1, 6):
-        p[L.P_ITOT + gear - 1] = d.total_ratio(gear)
-        p[L.P_JEQ + gear - 1] = d.j_eq_kgm2(gear)
-    p[L.P_ROLL] = v.mass_kg * v.gravity_m_s2 * v.rolling_resistance * math.cos(v.grade_rad)
-    p[L.P_GRADEF] = v.mass_kg * v.gravity_m_s2 * math.sin(v.grade_rad)
-    p[L.P_CQ] = a.discharge_coefficient * a.port_width_m * (2.0 / a.oil_density_kg_m3) ** 0.5
-    p[L.P_PATM_N] = a.atmospheric_pressure_pa ** (1.0 / a.air_polytropic)
-    return p
+#: The section classes by name, in PlantParams order (the TOML tables, and the order of the packed slots).
+SECTIONS: dict[str, type] = _sections()

@@ -5,21 +5,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from hilbus.contract.signals import Commands, Measurements, Synchro
 
 from . import layout as L
-from .clutch import characteristic_torque, release_load
-from .kernel import evaluate, main_inertia, step_cycle_mem, stored_energy
-from .params import PlantParams, load_params
+from .clutch import clutch_torque_p, release_load
+from .driveline import main_inertia
+from .kernel import step_cycle_mem
+from .param_array import pack
+from .param_file import load_params
+from .params import PlantParams
+from .rhs import evaluate, stored_energy
 from .scenario import Driver, Scenario, load_scenario
 
 _IN_GEAR, _SYNCHRONIZING, _NEUTRAL_IDLE = Synchro.IN_GEAR, Synchro.SYNCHRONIZING, Synchro.NEUTRAL_IDLE
 _NSUB_CACHE = 8   #: distinct step lengths whose sub-step count Plant.step keeps (then starts over)
 
-
+# offsets in the one mem buffer (layout M_*) that measurements() and step() read and write through a memoryview
+_M_WE, _M_WC, _M_WW = L.M_X + L.X_WE, L.M_X + L.X_WC, L.M_X + L.X_WW
+_M_XC, _M_PA, _M_TE = L.M_X + L.X_XC, L.M_X + L.X_PA, L.M_AUX + L.A_TE
+_M_I, _M_TE_REQ, _M_TS, _M_GEAR = L.M_U + L.U_I, L.M_U + L.U_TE, L.M_U + L.U_TS, L.M_U + L.U_GEAR
 
 EVENT_NAMES = {
     L.EV_LOCKUP: "LOCKUP",
@@ -56,7 +64,7 @@ class Plant:
         self.wear = wear
         self.scenario = scenario
         self.driver = Driver(scenario)
-        self.p = params.pack(wear)
+        self.p = pack(params, wear)
         self._mem = np.zeros(L.NMEM)
         m = self._mem
         self.x = m[L.M_X:L.M_X + L.NX]
@@ -66,14 +74,15 @@ class Plant:
         self._ev = m[L.M_EV:L.M_EV + L.EV_MAX * L.EV_COLS].reshape(L.EV_MAX, L.EV_COLS)
         self._xch = m[L.M_XCH:L.M_XCH + L.XCH_LEN]
         self.z = np.zeros(L.NZ, dtype=np.int64)
-        self._mv = memoryview(m)       # element access without numpy scalar boxing (Python floats)
-        self._zv = memoryview(self.z)
+        # element access without numpy scalar boxing (Python floats and ints); Any: typeshed's memoryview
+        # holds ints only
+        self._mv: Any = m.data
+        self._zv: Any = self.z.data
         self._dx = np.zeros(L.NX)
         self._ratio = int(params.integration.driveline_substep_ratio)
         self._nsub: dict[float, int] = {}
         self.events: list[PlantEvent] = []
         self._t = 0.0
-        self._k = 0
         self._h = params.integration.substep_s
         self._init_state()
         self._pedal_hold_t, self._pedal_hold = scenario.pedal_hold()
@@ -110,7 +119,7 @@ class Plant:
         z[L.Z_GEAR] = gear
         z[L.Z_RUNNING] = 1 if ini.engine_running else 0
         z[L.Z_SYNCDIR] = 1
-        tchar = characteristic_torque(xc, p[L.P_XKISS], p[L.P_XFULL], p[L.P_TMAX])
+        tchar = clutch_torque_p(xc, p)
         if tchar > 0.0 and (gear == 0 or ww > 0.0):
             x[L.X_WE] = wm if gear > 0 else x[L.X_WE]
             x[L.X_WC] = x[L.X_WE]
@@ -133,34 +142,33 @@ class Plant:
         gear = zv[L.Z_GEAR]
         if gear > 0 or zv[L.Z_TARGET] == 0:
             syn = _IN_GEAR
-        elif mv[L.M_U + L.U_TS] > 0.0:
+        elif mv[_M_TS] > 0.0:
             syn = _SYNCHRONIZING
         else:
             syn = _NEUTRAL_IDLE
-        return Measurements(mv[L.X_WE], mv[L.X_WC], mv[L.X_WW], mv[L.X_XC], mv[L.X_PA],
-                                 mv[L.M_AUX + L.A_TE], gear, syn, self._pedal, self.driver.shift_request)
+        return Measurements(mv[_M_WE], mv[_M_WC], mv[_M_WW], mv[_M_XC], mv[_M_PA], mv[_M_TE], gear, syn,
+                            self._pedal, self.driver.shift_request)
 
     def step(self, cmd: Commands, dt: float = 1e-3) -> None:
         """Apply ``cmd`` over [t, t + dt) (one bus cycle) with fixed RK4 sub-steps; events inside."""
         mv = self._mv
-        mv[L.M_U] = cmd.solenoid_current
-        mv[L.M_U + 1] = cmd.engine_torque_request
-        mv[L.M_U + 2] = cmd.synchro_torque
-        mv[L.M_U + 3] = cmd.gear_request
+        mv[_M_I] = cmd.solenoid_current
+        mv[_M_TE_REQ] = cmd.engine_torque_request
+        mv[_M_TS] = cmd.synchro_torque
+        mv[_M_GEAR] = cmd.gear_request
         nsub = self._nsub.get(dt)
         if nsub is None:
             nsub = self._substeps(dt)
         t0 = self._t
         nev = step_cycle_mem(self._mem, self.z, self.p, t0, dt, nsub, self._ratio)
-        self._k += 1
         t = self._t = t0 + dt
         if nev:
             self._log_events(nev)
         self._pedal = self._pedal_hold if t >= self._pedal_hold_t else self.scenario.pedal(t)
-        rule = self.driver.update(t, mv[L.X_WE], self._zv[L.Z_GEAR], mv[L.X_WC])
+        rule = self.driver.update(t, mv[_M_WE], self._zv[L.Z_GEAR], mv[_M_WC])
         if rule is not None:
             self.events.append(PlantEvent(t, "SHIFT_REQUEST", {
-                "direction": rule.direction, "from_gear": rule.from_gear, "omega_e": float(self.x[0])}))
+                "direction": rule.direction, "from_gear": rule.from_gear, "omega_e": mv[_M_WE]}))
 
     def warm_up(self) -> None:
         """Compile the Numba kernel now by stepping a throwaway twin of this plant (this plant is untouched)."""
@@ -180,12 +188,6 @@ class Plant:
         self._nsub[dt] = nsub
         return nsub
 
-    def run(self, commands, duration: float, dt: float = 1e-3) -> None:
-        """Convenience: step with ``commands(plant) -> Commands`` until ``duration`` seconds have passed."""
-        n = int(round(duration / dt))
-        for _ in range(n):
-            self.step(commands(self), dt)
-
     # -- truth ----------------------------------------------------------------------------------------
     def _log_events(self, nev: int) -> None:
         je, jc = self.params.engine.j_e_kgm2, self.params.driveline.j_c_kgm2
@@ -193,6 +195,7 @@ class Plant:
         for row in rows:
             t, kind, a, b, c = (float(v) for v in row)
             k = int(kind)
+            d: dict[str, Any]
             if k == L.EV_LOCKUP:
                 d = {"slip_accel_before": a, "slip_before": b, "torque_needed": c,
                      "clutch_accel_jump": je / (je + jc) * a}
@@ -248,10 +251,6 @@ class Plant:
             "event_energy": float(x[L.X_E_JUMP]), "stored_energy": float(stored_energy(x, z, self.p)),
             "main_inertia": float(main_inertia(z, self.p)),
         }
-
-    def snapshot(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """Copies of (x, z, t) for tests and reference integrations."""
-        return self.x.copy(), self.z.copy(), self._t
 
 
 def kmh(v_m_s: float) -> float:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from .jit import jit
-from .layout import P_CDA, P_ETA, P_GRADEF, P_RHO_A, P_ROLL, P_RW, P_W_EPS_W
+from .param_array import P_CDA, P_ETA, P_GRADEF, P_RHO_A, P_ROLL, P_RW, P_W_EPS_W
 
 
 @jit

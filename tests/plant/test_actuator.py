@@ -9,6 +9,11 @@ import pytest
 from plant_helpers import drive, make_plant
 from scipy.optimize import brentq
 
+from hilbus.contract.signals import Commands
+from plant_emulator import clutch
+from plant_emulator.actuator import end_stop_force
+from plant_emulator.param_array import pack
+
 
 def _g(dp, dp_tr):
     return dp / (dp * dp + dp_tr * dp_tr) ** 0.25
@@ -23,7 +28,8 @@ def _balance(current, params, wear="new"):
 
     def flow(y, pa):
         y = min(max(y, -ymax), ymax)
-        q = cq * (max(y + d, 0.0) * _g(pl - pa, a.laminar_transition_pa) - max(d - y, 0.0) * _g(pa - pt, a.laminar_transition_pa))
+        dp_tr = a.laminar_transition_pa
+        q = cq * (max(y + d, 0.0) * _g(pl - pa, dp_tr) - max(d - y, 0.0) * _g(pa - pt, dp_tr))
         return q + a.leakage_m3_s_pa * ((pl - pa) - (pa - pt))
 
     def pa_of(y):
@@ -39,7 +45,7 @@ def _balance(current, params, wear="new"):
 
     y = brentq(spool, -2 * ymax, 2 * ymax, xtol=1e-12)
     pa = pa_of(y)
-    cur = c.curve(wear)
+    cur = clutch.curve(wear, params)
     gain = 1.0 / (2 * c.mu * c.r_eff_m * c.lever_ratio)
     x_rest = cur.x_full_m - c.rest_gap_m
 
@@ -98,7 +104,6 @@ def test_full_current_opens_to_end_stop(params):
 
 def _time_to(params, x_target, current, x0):
     pl = make_plant(gear=0, xc0=x0)
-    from hilbus.contract.signals import Commands
     while pl.truth()["x_c"] < x_target:
         pl.step(Commands(current, 0.0, 0.0, 0))
         assert pl.t < 1.0
@@ -106,8 +111,7 @@ def _time_to(params, x_target, current, x0):
 
 
 def test_closed_end_stop_force_pushes_only(params):
-    from plant_emulator.actuator import end_stop_force
-    p = params.pack("new")
+    p = pack(params, "new")
     assert end_stop_force(-1e-4, 0.0, p) == pytest.approx(params.actuator.stop_stiffness_n_m * 1e-4)
     assert end_stop_force(-1e-4, 10.0, p) == 0.0      # moving out fast: no sticky pull
     assert end_stop_force(0.01, -1.0, p) == 0.0       # free travel: no force

@@ -7,6 +7,7 @@ import pytest
 
 from plant_emulator import clutch
 from plant_emulator.clutch import release_load
+from plant_emulator.param_array import pack
 
 
 def test_three_curves_kiss_points_and_capacity(params):
@@ -43,7 +44,7 @@ def test_inverse_round_trip(params, wear):
 def test_release_load_matches_diaphragm_balance(params):
     """params.md section 10 correction 1: F = [5300 - T_c/(2*0.30*0.0955)]/3.7 in the engagement zone,
     tabulated there as 17/96/298/574/875/1152/1354/1432 N at 9..16 mm; 1400/1330/1250 N at 18/20/22 mm."""
-    p = params.pack("new")
+    p = pack(params, "new")
     expected = {9: 17, 10: 96, 11: 298, 12: 574, 13: 875, 14: 1152, 15: 1354, 16: 1432,
                 18: 1400, 20: 1330, 22: 1250}
     for mm, f in expected.items():
@@ -53,7 +54,7 @@ def test_release_load_matches_diaphragm_balance(params):
 def test_engaged_rest_is_vented_equilibrium(params):
     """Correction 2: with no pressure the bearing rests at x_full - 1 mm (F_spring changes sign there)."""
     for wear in ("new", "medium", "high"):
-        p = params.pack(wear)
+        p = pack(params, wear)
         x_rest = params.clutch.curve(wear).x_full_m - params.clutch.rest_gap_m
         assert release_load(x_rest - 1e-4, p) < 0.0 < release_load(x_rest + 1e-4, p)
 

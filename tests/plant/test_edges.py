@@ -8,7 +8,7 @@ import pytest
 from plant_helpers import as_array, drive, make_plant, make_scenario
 
 from hilbus.contract.signals import Commands
-from plant_emulator import Plant
+from plant_emulator import Plant, clutch
 from plant_emulator import layout as L
 
 
@@ -40,7 +40,7 @@ def test_full_throttle_step_overloads_the_clutch(params):
 
 def test_capacity_exceeded_breaks_away_without_chatter(params):
     """A high-wear clutch half open cannot hold full load: it breaks away once and keeps slipping."""
-    cur = params.clutch.curve("high")
+    cur = clutch.curve("high", params)
     pl = make_plant(clutch="high", gear=2, v0=10.0, xc0=cur.position(150.0))
     assert pl.truth()["mode"] == "engaged"
     pl.x[L.X_PA] = 0.0
