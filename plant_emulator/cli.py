@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hilbus.cli import common
 from hilbus.cli.common import EXIT_OK, UserError, fail
+from plant_emulator.param_file import default_params_path
+
+# The plant, the node runtime and the demo are imported inside the commands that use them, on purpose:
+# they bring in Numba and the bus stack, which ``--help`` and a mistyped argument should not wait for.
+
+if TYPE_CHECKING:
+    from plant_emulator.plant import Plant
 
 PROG = "plant-emulator"
 
@@ -63,7 +72,7 @@ def _parser():
     return p
 
 
-def _create_plant(scenario: str, clutch: str):
+def _create_plant(scenario: str, clutch: str) -> tuple[Plant, Path]:
     """The plant for ``scenario`` (name or TOML path) and the scenario file used; bad input -> UserError."""
     from plant_emulator import Plant
     from plant_emulator.scenario import scenarios_dir
@@ -76,16 +85,7 @@ def _create_plant(scenario: str, clutch: str):
     return plant, path
 
 
-def _params_file() -> Path | None:
-    """The packaged plant parameter file (hashed into the run info)."""
-    try:
-        from plant_emulator.params import default_params_path
-    except ImportError:
-        return None
-    return default_params_path()
-
-
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
     from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
@@ -121,7 +121,7 @@ def run(args) -> int:
                 "steps": n_steps,
                 "seed_note": "the plant and driver have no random inputs; the seed is the transport model's",
                 "transport": spec.to_mapping() if spec is not None else None,
-                "plant_params": FileRef.of("packaged", _params_file()).as_dict(),
+                "plant_params": FileRef.of("packaged", default_params_path()).as_dict(),
             },
         )
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:
@@ -167,8 +167,8 @@ def demo() -> int:
     """``plant-emulator demo``: the plant alone, driven open loop (no ECU, no bus)."""
     from plant_emulator.demo import run_open_loop
 
-    result = run_open_loop()
-    return result if isinstance(result, int) else EXIT_OK
+    run_open_loop()
+    return EXIT_OK
 
 
 def main(argv: list[str] | None = None) -> int:
