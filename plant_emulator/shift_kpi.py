@@ -1,0 +1,64 @@
+"""One gearshift's KPI row (paper Table I; the definitions are in :mod:`plant_emulator.kpi`), the paper's own
+figures, and the printed comparison table."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: Table I of the paper (E_d [J], dt [s], |domega_sl/dt(t-)| [rad/s^2]) for N-1, 1-2, 2-3, 3-4, 4-5.
+PAPER_TABLE_I: dict[str, tuple[float, float, float]] = {
+    "N-1": (8600.0, 2.62, 87.1),
+    "1-2": (4757.0, 0.89, 170.6),
+    "2-3": (1328.0, 0.77, 172.2),
+    "3-4": (576.0, 0.78, 90.7),
+    "4-5": (117.0, 0.51, 58.6),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class ShiftKpi:
+    """KPIs of one gearshift (SI units); NaN where the shift did not complete."""
+
+    name: str                  #: "N-1", "1-2", ...
+    to_gear: int
+    t_request: float           #: s
+    t_gear_in: float           #: s
+    t_torque: float            #: s
+    t_lockup: float            #: s
+    E_d: float                 #: J
+    dt_engagement: float       #: s
+    dt_shift: float            #: s
+    slip_accel_lockup: float   #: rad/s^2 (magnitude)
+    omega_e_min: float         #: rad/s
+    jerk_peak: float           #: m/s^3
+    stall: bool
+    breakaways: int = 0        #: BREAKAWAY events between torque transmission and the final lock-up
+
+    @property
+    def complete(self) -> bool:
+        return math.isfinite(self.t_lockup)
+
+
+
+def format_table(rows: list[ShiftKpi], title: str = "") -> str:
+    """The Table I comparison as printed by the bench (engineering units only here); a ``breaks`` column
+    (break-aways before the final lock-up) only when some shift had one."""
+    lines = []
+    brk = any(r.breakaways for r in rows)
+    if title:
+        lines.append(title)
+    hdr = (f"{'shift':<6}{'E_d paper':>10}{'E_d ours':>10}{'dt paper':>10}{'dt ours':>9}{'shift t':>9}"
+           f"{'|dw_sl| paper':>14}{'|dw_sl| ours':>13}{'min w_e':>9}{'jerk':>8}{'stall':>7}")
+    units = (f"{'':<6}{'[J]':>10}{'[J]':>10}{'[s]':>10}{'[s]':>9}{'[s]':>9}{'[rad/s2]':>14}{'[rad/s2]':>13}"
+             f"{'[rpm]':>9}{'[m/s3]':>8}{'':>7}")
+    if brk:
+        hdr, units = hdr + f"{'breaks':>8}", units + f"{'':>8}"
+    lines += [hdr, units]
+    for r in rows:
+        pe, pdt, pacc = PAPER_TABLE_I.get(r.name, (math.nan, math.nan, math.nan))
+        lines.append(
+            f"{r.name:<6}{pe:>10.0f}{r.E_d:>10.0f}{pdt:>10.2f}{r.dt_engagement:>9.3f}{r.dt_shift:>9.3f}"
+            f"{pacc:>14.1f}{r.slip_accel_lockup:>13.1f}{r.omega_e_min * 30.0 / math.pi:>9.0f}"
+            f"{r.jerk_peak:>8.1f}{('yes' if r.stall else 'no'):>7}" + (f"{r.breakaways:>8d}" if brk else ""))
+    return "\n".join(lines)
