@@ -80,7 +80,8 @@ class TruthRecorder:
     ) -> None:
         self.realtime = realtime
         self.path = Path(path) if path is not None else None
-        self._file: IO[str] | None = open(path, "w", newline="") if path is not None else None
+        # the recorder owns the file for the whole run (rows stream in); close() closes it
+        self._file: IO[str] | None = open(path, "w", newline="") if path is not None else None  # noqa: SIM115
         self._writer: Any = None
         keep = path is None if keep_rows is None else keep_rows
         self._kept: list[dict[str, Any]] | None = [] if keep else None
@@ -91,7 +92,7 @@ class TruthRecorder:
         """Add one row: write it, keep it only if asked to."""
         head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
         if self._kept is not None:
-            self._kept.append(dict(zip(self._head_names, head)) | truth)
+            self._kept.append(dict(zip(self._head_names, head, strict=True)) | truth)
         if self._file is not None:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
@@ -120,7 +121,7 @@ class TruthRecorder:
         with open(self.path, newline="") as f:
             reader = csv.reader(f)
             header = next(reader, [])
-            return [dict(zip(header, map(_parse, cells))) for cells in reader]
+            return [dict(zip(header, map(_parse, cells), strict=False)) for cells in reader]
 
     def close(self) -> None:
         """Flush and close the CSV file."""
@@ -132,8 +133,10 @@ class TruthRecorder:
 class PlantModel(Protocol):
     """What the node needs of a plant (``plant_emulator.Plant``; tests use stand-ins)."""
 
-    t: float
     events: list[Any]
+
+    @property
+    def t(self) -> float: ...
 
     def measurements(self) -> Measurements: ...
 
@@ -212,29 +215,29 @@ class PlantApp:
             self.skipped += elapsed - 1
             elapsed = 1
         bus_time = time.time() if self.realtime else None
-        for i in range(elapsed):
+        for _ in range(elapsed):
             if self.steps >= self.n_steps:
                 break
-            if i:  # catching up: the state between two steps of this cycle is needed now
-                self._after_step()
-            self._rows.append((self.steps, self._truth, bus_time))
+            # the state this step starts from (taken here when catching up, else by after_send)
+            self._rows.append((self.steps, self._after_step(), bus_time))
             self.plant.step(commands, dt=BASE_PERIOD_S)
             self.steps += 1
             self._truth = None
         if self.steps >= self.n_steps and not self._done:
-            self._after_step()
-            self._rows.append((self.steps, self._truth, bus_time))
+            self._rows.append((self.steps, self._after_step(), bus_time))
             self._done = True
         return self._publish()
 
-    def _after_step(self) -> None:
-        """The true state after the last step (once), and its KPI sample with that step's events."""
-        if self._truth is None:
-            self._truth = self.plant.truth()
+    def _after_step(self) -> dict[str, Any]:
+        """The true state after the last step (taken once, with its KPI sample and that step's events)."""
+        truth = self._truth
+        if truth is None:
+            truth = self._truth = self.plant.truth()
             if self.kpi is not None:
                 events = self.plant.events
-                self._kpi_feed.append((events[self._events_seen:], self._truth))
+                self._kpi_feed.append((events[self._events_seen:], truth))
                 self._events_seen = len(events)
+        return truth
 
     def after_send(self) -> None:
         """The bookkeeping of the cycles just run (the true state, truth.csv rows, KPI tracker), done once
@@ -310,8 +313,8 @@ def write_report(node: PlantApp, folder: Path | None) -> str:
         w.writerows([(repr(t), kind, detail) for t, kind, detail in all_events(node)])
     with open(folder / "kpi.csv", "w", newline="") as f:
         fields = list(asdict(kpis[0])) if kpis else ["name"]
-        w = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
-        w.writeheader()
-        w.writerows([{k: _cell(v) for k, v in asdict(r).items()} for r in kpis])
+        dw = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
+        dw.writeheader()
+        dw.writerows([{k: _cell(v) for k, v in asdict(r).items()} for r in kpis])
     (folder / "kpi.txt").write_text(table + "\n")
     return table
