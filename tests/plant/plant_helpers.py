@@ -1,8 +1,10 @@
-"""Shared helpers for the plant tests (imported as a module, not a package: tests/ has no __init__): build plants in a chosen state and drive them with fixed commands."""
+"""Shared helpers for the plant tests (imported as a module, not a package: tests/ has no __init__): build
+plants in a chosen state and drive them with fixed commands."""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.integrate import quad
 
 from hilbus.contract.signals import Commands
 from plant_emulator import Plant
@@ -40,7 +42,8 @@ def engage_locked(plant: Plant) -> None:
 def kinetic_energy(tr: dict, params) -> float:
     """Independent kinetic + elastic energy from a truth() dict and the parameter tree [J]."""
     e, d, v = params.engine, params.driveline, params.vehicle
-    jm = d.j_eq_kgm2(tr["gear"]) if tr["gear"] > 0 else (d.j_eq_kgm2(tr["target_gear"]) if tr["target_gear"] else d.j_m_kgm2)
+    gear = tr["gear"] if tr["gear"] > 0 else tr["target_gear"]
+    jm = d.j_eq_kgm2(gear) if gear > 0 else d.j_m_kgm2
     ke = 0.5 * e.j_e_kgm2 * tr["omega_e"] ** 2 + 0.5 * d.j_c_kgm2 * tr["omega_c"] ** 2
     ke += 0.5 * jm * tr["omega_m"] ** 2 + 0.5 * v.j_w_kgm2 * tr["omega_w"] ** 2
     pe = damper_pe(tr["dtheta_cm"], d) + (0.5 * d.k_tw_nm_rad * tr["dtheta_mw"] ** 2 if tr["gear"] > 0 else 0.0)
@@ -49,8 +52,6 @@ def kinetic_energy(tr: dict, params) -> float:
 
 def damper_pe(dth: float, d) -> float:
     """Energy in the piecewise-linear clutch damper by numerical quadrature of its torque curve [J]."""
-    from scipy.integrate import quad
-
     def torque(a):
         s = abs(a)
         k1, k2, k3, a1, b1 = (d.k_cm_pre_nm_rad, d.k_cm_main_nm_rad, d.k_cm_stop_nm_rad,

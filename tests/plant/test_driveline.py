@@ -8,6 +8,7 @@ import pytest
 from plant_helpers import drive, make_plant
 
 from hilbus.contract.signals import Synchro
+from plant_emulator import load_params
 from plant_emulator.driveline import simplified_rhs
 from plant_emulator.vehicle import road_load
 
@@ -66,7 +67,6 @@ def test_simplified_model_power_balance(params):
 
 
 def _engaged_plant(gear=2, kmh=40.0):
-    from plant_emulator import load_params
     i = load_params().driveline.total_ratio(gear)
     return make_plant(gear=gear, v0=kmh / 3.6, xc0=0.008), i
 

@@ -37,6 +37,47 @@ def _index_at(ts: Any, t: float) -> int:
     return lo
 
 
+def _reference_starts(rec, events, pedal_on: float) -> list[tuple[str, int, float, float]]:
+    """(name, to_gear, t_request, t_gear_in) of the launch (if any) and of each shift request."""
+    starts: list[tuple[str, int, float, float]] = []
+    # launch: the pedal is pressed with the car at rest in 1st
+    for i, p in enumerate(rec.pedal):
+        if p > pedal_on:
+            if rec.gear[i] == 1 and abs(rec.omega_w[i]) < 0.5:
+                starts.append(("N-1", 1, rec.t[i], rec.t[i]))
+            break
+    for e in events:
+        if e.kind != "SHIFT_REQUEST":
+            continue
+        g0 = int(e.detail.get("from_gear", 0))
+        g1 = g0 + int(e.detail.get("direction", 1))
+        gin = next((x.t for x in events if x.kind == "GEAR_IN" and x.t >= e.t and x.detail.get("gear") == g1),
+                   math.nan)
+        starts.append((f"{g0}-{g1}", g1, e.t, gin))
+    return starts
+
+
+def _reference_t_torque(rec, t_in: float, t_next: float, torque_threshold: float) -> float:
+    """First sample time from the gear-in sample (before t_next) with |T_c| above the threshold (NaN: none)."""
+    ts = rec.t
+    if math.isfinite(t_in):
+        for i in range(_index_at(ts, t_in), len(ts)):
+            if ts[i] >= t_next:
+                break
+            if abs(rec.T_c[i]) > torque_threshold:
+                return ts[i]
+    return math.nan
+
+
+def _reference_jerk(rec, i_lk: int, i_end: int) -> float:
+    ts, jerk = rec.t, 0.0
+    for i in range(i_lk + 1, i_end + 1):
+        h = ts[i] - ts[i - 1]
+        if h > 0:
+            jerk = max(jerk, abs(rec.vehicle_accel[i] - rec.vehicle_accel[i - 1]) / h)
+    return jerk
+
+
 def _reference_shift_kpis(rec, events, torque_threshold: float = 2.0,
                           window: float = 1.0, pedal_on: float = 0.01) -> list[ShiftKpi]:
     """KPIs of every shift found in the recording: the launch from rest, then each upshift request."""
@@ -47,34 +88,13 @@ def _reference_shift_kpis(rec, events, torque_threshold: float = 2.0,
     lockups = [e for e in events if e.kind == "LOCKUP"]
     breakaways = [e.t for e in events if e.kind == "BREAKAWAY"]
     stalls = [e.t for e in events if e.kind == "STALL"]
-    starts: list[tuple[str, int, float, float]] = []   # (name, to_gear, t_request, t_gear_in)
-    # launch: the pedal is pressed with the car at rest in 1st
-    for i, p in enumerate(rec.pedal):
-        if p > pedal_on:
-            if rec.gear[i] == 1 and abs(rec.omega_w[i]) < 0.5:
-                starts.append(("N-1", 1, ts[i], ts[i]))
-            break
-    for e in events:
-        if e.kind != "SHIFT_REQUEST":
-            continue
-        g0 = int(e.detail.get("from_gear", 0))
-        g1 = g0 + int(e.detail.get("direction", 1))
-        gin = next((x.t for x in events if x.kind == "GEAR_IN" and x.t >= e.t and x.detail.get("gear") == g1),
-                   math.nan)
-        starts.append((f"{g0}-{g1}", g1, e.t, gin))
+    starts = _reference_starts(rec, events, pedal_on)
     out = []
     for n, (name, g1, t_req, t_in) in enumerate(starts):
         t_next = starts[n + 1][2] if n + 1 < len(starts) else math.inf
-        t_tq = t_lk = acc = math.nan
+        t_lk = acc = math.nan
         n_break = 0
-        if math.isfinite(t_in):
-            i0 = _index_at(ts, t_in)
-            for i in range(i0, len(ts)):
-                if ts[i] >= t_next:
-                    break
-                if abs(rec.T_c[i]) > torque_threshold:
-                    t_tq = ts[i]
-                    break
+        t_tq = _reference_t_torque(rec, t_in, t_next, torque_threshold)
         if math.isfinite(t_tq):
             locks = [e for e in lockups if t_tq - 1e-3 <= e.t < t_next]
             if locks:
@@ -90,12 +110,7 @@ def _reference_shift_kpis(rec, events, torque_threshold: float = 2.0,
             e_d = rec.dissipated[i_lk] - rec.dissipated[i_in]
             dte = t_lk - t_tq
             dts = t_lk - t_req
-            i_end = min(_index_at(ts, min(t_lk + window, t_next)), len(ts) - 1)
-            jerk = 0.0
-            for i in range(i_lk + 1, i_end + 1):
-                h = ts[i] - ts[i - 1]
-                if h > 0:
-                    jerk = max(jerk, abs(rec.vehicle_accel[i] - rec.vehicle_accel[i - 1]) / h)
+            jerk = _reference_jerk(rec, i_lk, min(_index_at(ts, min(t_lk + window, t_next)), len(ts) - 1))
             t_win_end = t_lk + window
         else:
             t_win_end = t_next if math.isfinite(t_next) else ts[-1]
@@ -118,7 +133,7 @@ def _bits(v: Any) -> Any:
 
 def _diff(got: list[ShiftKpi], want: list[ShiftKpi]) -> list[str]:
     out = [f"{len(got)} rows, reference {len(want)}"] if len(got) != len(want) else []
-    for k, (g, w) in enumerate(zip(got, want)):
+    for k, (g, w) in enumerate(zip(got, want, strict=False)):
         for f in fields(ShiftKpi):
             a, b = getattr(g, f.name), getattr(w, f.name)
             if _bits(a) != _bits(b):
@@ -410,7 +425,7 @@ def _random_stream(seed: int) -> tuple[list[dict[str, Any]], list[list[Any]], di
 def test_tracker_equals_the_batch_reference_on_random_streams(seed):
     samples, steps, kw = _random_stream(seed)
     tracker, rec = ShiftKpiTracker(**kw), KpiRecorder()
-    for evs, s in zip(steps, samples):
+    for evs, s in zip(steps, samples, strict=True):
         tracker.on_events(evs)
         tracker.on_sample(s)
         rec.record(s)
