@@ -31,7 +31,19 @@ cut at t_next. A launch is the first sample with pedal > pedal_on, if the car is
 Two ways to get the rows, one implementation: :class:`ShiftKpiTracker`, fed online after each step (the
 step's events, then the truth), holds O(1) per shift in progress; :class:`KpiRecorder` keeps the KPI
 signals of every cycle (60 B) for callers that hand over the events only at the end, and
-:func:`shift_kpis` replays such a recording through the tracker.
+:func:`shift_kpis` replays such a recording through the tracker. The row type, the paper's figures and the
+printed table live in :mod:`plant_emulator.shift_kpi`, the tracker in :mod:`plant_emulator.kpi_tracker`;
+everything is importable from here.
+
+In a loop that steps the plant::
+
+    tracker, seen = ShiftKpiTracker(), 0
+    for ...:
+        plant.step(cmd, dt)
+        tracker.on_events(plant.events[seen:])
+        seen = len(plant.events)
+        tracker.on_sample(plant.truth())
+    rows = tracker.finish()
 """
 
 from __future__ import annotations

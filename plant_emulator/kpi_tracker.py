@@ -86,16 +86,7 @@ class ShiftKpiTracker:
 
     ``window`` must be at least 1 ms (the lock band): a shorter window would need samples the tracker has
     already folded.
-
-    In a loop that steps the plant::
-
-        tracker, seen = ShiftKpiTracker(), 0
-        for ...:
-            plant.step(cmd, dt)
-            tracker.on_events(plant.events[seen:])
-            seen = len(plant.events)
-            tracker.on_sample(plant.truth())
-        rows = tracker.finish()
+    (The loop that feeds it is in :mod:`plant_emulator.kpi`'s docstring.)
     """
 
     #: the true signals each sample needs (``plant.truth()`` keys)
