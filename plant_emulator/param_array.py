@@ -17,15 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from .params import N_GEARS, SECTIONS, PlantParams, Slot, VehicleParams, WearCurve, slot_of
+from .params import N_GEARS, SECTIONS, ActuatorParams, PlantParams, Slot, VehicleParams, WearCurve, slot_of
 from .table import put_table
 
 GEARS = range(1, N_GEARS + 1)
 
 
-def _cq(q: PlantParams, c: WearCurve) -> float:
+def _cq(a: ActuatorParams) -> float:
     """Valve flow gain phi * w * sqrt(2 / rho) (eq. 18)."""
-    a = q.actuator
     return a.discharge_coefficient * a.port_width_m * (2.0 / a.oil_density_kg_m3) ** 0.5
 
 
@@ -52,7 +51,7 @@ DERIVED: tuple[Derived, ...] = (
     Derived("TMAX", lambda q, c: c.t_max_nm),                     # full torque [N*m]
     Derived("REL_GAIN", lambda q, c: 1.0 / (2.0 * q.clutch.mu * q.clutch.r_eff_m * q.clutch.lever_ratio)),
     Derived("XREST", lambda q, c: c.x_full_m - q.clutch.rest_gap_m),   # engaged rest of the bearing [m]
-    Derived("CQ", _cq),
+    Derived("CQ", lambda q, c: _cq(q.actuator)),
     Derived("PATM_N", lambda q, c: q.actuator.atmospheric_pressure_pa ** (1.0 / q.actuator.air_polytropic)),
     Derived("ITOT", lambda q, c: tuple(q.driveline.total_ratio(g) for g in GEARS), N_GEARS),   # i_g * i_d
     Derived("JEQ", lambda q, c: tuple(q.driveline.j_eq_kgm2(g) for g in GEARS), N_GEARS),      # J_eq [kg m^2]
@@ -107,7 +106,7 @@ if len(_TABLES) * 2 != len(_COLUMNS):
 
 
 def __getattr__(name: str) -> int:
-    """Reached only for a ``P_`` name that no declaration generated (the others are plain module ints)."""
+    """Reached only for a name not defined above, e.g. a ``P_`` slot no declaration generates."""
     raise AttributeError(f"module {__name__!r} has no parameter slot {name!r}: slots are declared on the fields "
                          "of plant_emulator.params and in param_array.DERIVED")
 
