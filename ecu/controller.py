@@ -336,6 +336,14 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
             # creep on past the estimate until the torque is seen: x_c bar may be wrong
             x_ref = ramp_toward(x_ref, kiss.estimate - cl.engaged_travel, pr.final_rate, dt)
         gear_request = g_new
+    elif phase == Phase.FAULT and ph.closed:
+        # inputs lost with the clutch locked: it stays where it is (x_ref held), the engine is no longer
+        # speed-controlled against the locked driveline, and its torque request ramps to zero at the
+        # engaged rate (the driver's wish is unknown); the recovery finds the clutch locked -> ENGAGED
+        engine_loop = False
+        te_ref = ramp_toward(te_ref, 0.0, per_gear(en.engaged_torque_rate, max(m.gear, 1)), dt)
+        omega_e_ref, d_omega_e_ref = m.omega_e, 0.0
+        gear_request = m.gear
     else:  # STANDBY, FAULT
         x_ref = ramp_toward(x_ref, x_open, pr.open_rate, dt)
         omega_e_ref, d_omega_e_ref = _engine_ramp(cal, omega_e_ref, en.omega_idle)
@@ -370,11 +378,16 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
     cur, i_pos, sat = position_loop(cal.position_loop, i_pos, x_ref, (x_ref - s.x_ref) / dt, m.x_c, dt)
     sat_time = s.sat_time + dt if sat and phase != Phase.ENGAGED else 0.0
     if phase == Phase.FAULT and verdict is Verdict.LOST:
-        # safe state on lost inputs: without fresh feedback a loop would integrate on stale values, so the
-        # clutch is opened open-loop and the engine left to its own idle governor
+        # safe state on lost inputs: without fresh feedback a loop would integrate on stale values, so an
+        # open clutch is opened open-loop and the engine left to its own idle governor; a locked one is
+        # held by the position loop's integral current (as while held)
         if ages.clutch_loop > cal.rx.hold_after:
-            cur, i_pos, sat_time = cal.rx.open_current, 0.0, 0.0
-        if ages.speeds > cal.rx.hold_after:
+            if ph.closed:
+                cur, i_pos = clamp(cal.position_loop.i_null + s.i_pos, cal.position_loop.i_min,
+                                   cal.position_loop.i_max), s.i_pos
+            else:
+                cur, i_pos, sat_time = cal.rx.open_current, 0.0, 0.0
+        if ages.speeds > cal.rx.hold_after and not ph.closed:
             te_ref = 0.0
 
     # the fault bits as a plain int (an IntFlag operation costs ~1 µs; this runs every cycle), one Fault at the end

@@ -6,7 +6,8 @@ starts). Launch: 0 standby -> 5 -> 1 in gear 1. Every transition is on measured 
 hysteresis or a dwell; a phase that overruns its bounded time raises Fault.PHASE_TIMEOUT and goes to
 FAULT (clutch open, engine at idle), which is left to STANDBY once the driver lifts off.
 
-Missing inputs (the input monitor's RX_TIMEOUT) also lead to FAULT; once the inputs are back for the
+Missing inputs (the input monitor's RX_TIMEOUT) also lead to FAULT (entered from ENGAGED, the clutch
+stays locked and the engine torque request ramps down instead); once the inputs are back for the
 recovery time the ECU resumes from what it measures (:func:`recovery_phase`), with no pedal lift needed.
 The same choice puts an ECU that starts (or restarts) with the car already moving into the right phase.
 """
@@ -28,6 +29,7 @@ class PhaseState(NamedTuple):
     shift_armed: bool   #: the driver's request went back to 0 since the last shift
     launch: bool        #: current engagement is a launch from rest (gear 1)
     timeout: Fault      #: latched PHASE_TIMEOUT bit
+    closed: bool = False  #: FAULT entered with the clutch locked (ENGAGED): it stays closed (see controller)
 
 
 class PhaseInputs(NamedTuple):
@@ -75,6 +77,7 @@ def phase_init(gear_at_rest: int = 1) -> PhaseState:
 
 
 def _enter(s: PhaseState, phase: Phase, t: float, **kw: object) -> PhaseState:
+    kw.setdefault("closed", False)
     return s._replace(phase=phase, t_entry=t, dwell=0.0, **kw)
 
 
@@ -95,7 +98,9 @@ def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration)
     ph = s.phase
     slip = m.omega_e - m.omega_c
     if u.inputs_lost and ph != Phase.FAULT:
-        return _enter(s, Phase.FAULT, t)   # inputs stale: safe state until they are valid again
+        # inputs stale: safe state until they are valid again; a locked clutch is kept locked (opening it
+        # blind would drop the drive torque and need a re-engagement without feedback)
+        return _enter(s, Phase.FAULT, t, closed=ph == Phase.ENGAGED)
     limit = _timeout(cal, ph)
     if limit > 0.0 and t - s.t_entry > limit:
         return _enter(s, Phase.FAULT, t, timeout=Fault.PHASE_TIMEOUT)

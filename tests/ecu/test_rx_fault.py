@@ -99,28 +99,56 @@ def test_a_loss_within_the_fault_tolerant_time_holds_the_outputs_and_changes_no_
     assert loop.plant.truth()["locked"] and not any(e.kind == "STALL" for e in loop.plant.events)
 
 
-def test_a_long_loss_opens_the_clutch_then_the_ecu_re_engages_with_the_pedal_pressed(engaged_in_second):
-    loop = engaged_in_second
-    kiss = loop.plant.params.clutch.curve("new").x_kiss_m
+def _lose(loop: Loop, n: int) -> list:
+    """n cycles without any plant input; checks the fault comes exactly after the fault-tolerant time."""
     start = len(loop.statuses)
-    loop.run(400, lost=True)                               # 0.4 s without any plant input
+    loop.run(n, lost=True)
     lost = loop.statuses[start:]
     first_fault = next(i for i, st in enumerate(lost) if st.phase == Phase.FAULT)
     # cycle i of the loss sees an age of (i + 1) ms: the first above the fault-tolerant time is i = FTTI/dt
     assert first_fault == round(RX.fault_time_fast / DT)
     assert all(st.faults & Fault.RX_TIMEOUT and st.fault_episodes == 1 for st in lost[first_fault:])
-    truth = loop.plant.truth()
-    assert truth["x_c"] > kiss and abs(truth["T_c"]) < 1.0           # clutch open: the safe state
-    assert truth["engine_running"] and truth["omega_e"] > loop.plant.params.engine.stall_speed_rad_s
-    assert loop.plant.measurements().pedal > 0.3                       # the driver never lifts off
+    return lost
+
+
+def _recover(loop: Loop) -> list[Phase]:
+    """Fresh inputs again until ENGAGED: the phases the ECU went through, one entry per change."""
     back = len(loop.statuses)
     loop.until(lambda st: st.phase == Phase.ENGAGED, 5.0)
     phases = [st.phase for st in loop.statuses[back:]]
     n_rec = round(RX.recovery_time / DT)                   # the n_rec-th fresh cycle is the one that recovers
     assert all(p == Phase.FAULT for p in phases[:n_rec - 1]) and phases[n_rec - 1] != Phase.FAULT
-    resumed = [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
-    assert resumed == [Phase.FAULT, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING, Phase.ENGAGED]
     assert loop.statuses[-1].fault_episodes == 1 and not loop.statuses[-1].faults & Fault.RX_TIMEOUT
+    return [p for i, p in enumerate(phases) if i == 0 or p != phases[i - 1]]
+
+
+def test_a_long_loss_while_engaged_keeps_the_clutch_locked_and_the_ecu_resumes_engaged(engaged_in_second):
+    loop = engaged_in_second
+    te_before = loop.ecu.signals()["T_e_ref"]
+    n_events = len(loop.plant.events)
+    _lose(loop, 400)                                       # 0.4 s without any plant input
+    assert loop.plant.truth()["locked"]
+    # the engine torque request ramps to zero at the 2nd-gear engaged rate: 340 ms at 290 N*m/s from the fault
+    rate = loop.ecu.calibration.engine.engaged_torque_rate[1]
+    expected = max(te_before - rate * (0.400 - RX.fault_time_fast), 0.0)
+    assert abs(loop.ecu.signals()["T_e_ref"] - expected) <= rate * 2 * DT
+    assert loop.plant.measurements().pedal > 0.3                       # the driver never lifts off
+    assert _recover(loop) == [Phase.FAULT, Phase.ENGAGED]
+    assert [e.kind for e in loop.plant.events[n_events:] if e.kind in ("STALL", "BREAKAWAY")] == []
+
+
+def test_a_long_loss_in_mid_slip_opens_the_clutch_then_the_ecu_re_engages_with_the_pedal_pressed():
+    loop = Loop()
+    loop.until(lambda st: st.phase == Phase.SLIPPING_CLOSING and loop.plant.t > 5.0, 30.0)
+    loop.run(100)                                          # 0.1 s into the 1-2 engagement
+    assert loop.statuses[-1].phase == Phase.SLIPPING_CLOSING
+    kiss = loop.plant.params.clutch.curve("new").x_kiss_m
+    _lose(loop, 400)
+    truth = loop.plant.truth()
+    assert truth["x_c"] > kiss and abs(truth["T_c"]) < 1.0           # clutch open: the safe state
+    assert truth["engine_running"] and truth["omega_e"] > loop.plant.params.engine.stall_speed_rad_s
+    assert loop.plant.measurements().pedal > 0.3
+    assert _recover(loop) == [Phase.FAULT, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING, Phase.ENGAGED]
     assert not any(e.kind == "STALL" for e in loop.plant.events)
 
 
