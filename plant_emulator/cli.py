@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from collections import Counter
 from pathlib import Path
 
 from hilbus.cli import common
@@ -156,7 +157,7 @@ def run(args) -> int:
             "exit_code": r.exit_code, "reason": r.reason, "mode": r.mode, "cycles": r.steps, "wall_s": r.wall_s,
             "clock": dict(r.clock) if r.clock is not None else None, "protocol": r.protocol, "ecu": seen,
             "plant_cycles_skipped": app.skipped,
-            "watchdog_events": [e.kind + " " + e.detail for e in app.watchdog.events], "host": node.host_lines,
+            "watchdog_events": dict(Counter(e.kind for e in app.watchdog.events)), "host": node.host_lines,
             "rx": {n: {"received": c.received, "timeouts": c.timeouts, "longest_gap_s": c.longest_gap_s}
                    for n, c in node.supervisor.counts.items()},
         })
