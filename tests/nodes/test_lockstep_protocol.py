@@ -216,7 +216,9 @@ def test_a_restarted_follower_is_taken_at_the_next_complete_step(dies_after):
     channel = f"virtual:restart-{dies_after}"
     pb, eb1 = open_bus(channel), open_bus(channel)
     eb2 = None
-    options = LockstepOptions(timeout_s=5.0, retransmit_s=0.01)
+    # the peer timeout only bounds a hang: generous, so a loaded CI host (threads starved for seconds) cannot
+    # end the run while the new follower is still starting
+    options = LockstepOptions(timeout_s=20.0, retransmit_s=0.01)
     pn = plant_node(pb, FakePlant(), N)
     first, second = FakeEcu(), FakeEcu()
     e1 = ecu_node(DeadAfter(eb1, dies_after), first)
@@ -250,5 +252,5 @@ def test_a_restarted_follower_is_taken_at_the_next_complete_step(dies_after):
     # every step was computed once by one ECU or the other, except the few the new one spends waiting for
     # one frame of every plant message (the 10 ms ones: at most 10 steps); the dead one's last answer may
     # have been lost, so that step is computed twice
-    assert N - 10 <= first.steps + second.steps <= N + 1 and first.steps in (302, 303)
+    assert N - 10 <= first.steps + second.steps <= N + 1 and first.steps in (302, 303), (first.steps, second.steps)
     assert pr.protocol.get("resends", 0) >= 1
