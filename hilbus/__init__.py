@@ -1,7 +1,11 @@
-"""What the ECU and the plant emulator both need and neither owns, in four rooms:
+"""What the ECU and the plant emulator both need and neither owns, by concern:
 
-- :mod:`hilbus.contract`: the signal types of the bus contract and their mapping to DBC signals;
-- :mod:`hilbus.bus`: opening a bus from a spec, the DBC codec with E2E, receive supervision, logs, bus load;
+- :mod:`hilbus.contract`: the signal types, the message names, their mapping to DBC signals, the Protocols;
+- :mod:`hilbus.bus`: opening a bus from a spec, the DBC and its codec with E2E, receive supervision, logs, bus load;
 - :mod:`hilbus.runtime`: the node runtime (cycle clock, realtime loop, lockstep master/follower, host settings);
-- :mod:`hilbus.cli`: what both command lines share (options, doctor, run info, summaries).
+- :mod:`hilbus.cli`: what both command lines share (options, doctor, run info, summaries);
+- :mod:`hilbus.bench`: the in-process closed loop (plant and controller in one process, no bus).
+
+Each imports only the ones above it: contract nothing of ours, bus the contract, runtime the bus and the
+contract, cli all three, bench the contract only. Nothing here imports ``ecu`` or ``plant_emulator``.
 """

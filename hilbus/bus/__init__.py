@@ -1,1 +1,2 @@
-"""Bus access: open a python-can bus from a spec, the DBC codec with E2E, receive supervision, logs, load."""
+"""The bus: opening one from a spec, the DBC file and its codec (E2E CRC and alive counter), receive
+supervision, logs, and the bus load the DBC implies."""

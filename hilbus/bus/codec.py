@@ -1,8 +1,8 @@
-"""DBC codec for one node: cantools for the signal layout, autosar-e2e for the E2E profile 11 CRC.
+"""DBC codec for one node: cantools for the signal layout, autosar-e2e for the E2E profile 11 CRC, and
+the one place the alive counter is handled (filled on send, checked on receive, forgotten on ``resync``).
 
-The roles of the counter and CRC signals, the E2E profile, data id and maximum counter delta come from
-DBC attributes (``SigType``, ``E2EProfile``, ``E2EDataID``, ``E2EMaxDeltaCounter``), never from names.
-Everything is resolved once in ``Codec.__init__`` so ``encode``/``decode`` do only the per-frame work.
+What each message is (roles, data id, maximum counter delta) comes from ``hilbus.bus.dbc``; everything is
+resolved once in ``Codec.__init__`` so ``encode``/``decode`` do only the per-frame work.
 
 Receive rule (per message, AUTOSAR E2E P11 counter 0..14, ``delta = (counter - last) mod 15``):
 
@@ -22,47 +22,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import can
-import cantools
+from cantools.database import Message
 from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
-DEFAULT_DBC: Path = Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc"
+from hilbus.bus.dbc import DEFAULT_DBC, DbcError, MessageSpec, check_contract, declared_bitrate, load_dbc, message_spec
 
 REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range",
                                    "not_rx")
 P11_COUNTER_MODULO = 15  #: E2E P11 alive counter runs 0..14
 RANGE_EPS = 1e-9         #: relative slack of the [min|max] check (scaled raw values are floats)
-
-
-class DbcError(Exception):
-    """The DBC file is unreadable or breaks the contract (message is one line)."""
-
-
-@dataclass(frozen=True, slots=True)
-class MessageSpec:
-    """What a node needs to know about one DBC message."""
-
-    name: str
-    frame_id: int
-    length: int                      #: exact DLC in bytes
-    cycle_time_s: float | None       #: GenMsgCycleTime [s]; None if the message is not cyclic
-    send_type: str                   #: GenMsgSendType by name ("Cyclic", "OnEvent", ...)
-    data_id: int                     #: E2E data id (16 bit)
-    sender: str
-    receivers: frozenset[str]
-    signals: tuple[str, ...]         #: application signals (counter and CRC excluded)
-    initial: Mapping[str, float] = field(hash=False)  #: GenSigStartValue, physical, per application signal
-    minimum: Mapping[str, float] = field(hash=False)  #: physical [min] per application signal
-    maximum: Mapping[str, float] = field(hash=False)  #: physical [max] per application signal
-    max_delta_counter: int = 2       #: E2EMaxDeltaCounter
-    timeout_s: float | None = None   #: GenMsgTimeoutTime [s]: receive deadline; None = no deadline
-    timeout_action: str = "hold"     #: RxTimeoutAction past the deadline: "hold" (last valid value) or "replace"
-    counter_signal: str = ""
-    crc_signal: str = ""
-    is_extended_id: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,7 +73,7 @@ class _Layout:
         "template",
     )
 
-    def __init__(self, spec: MessageSpec, message: cantools.database.Message, is_rx: bool) -> None:
+    def __init__(self, spec: MessageSpec, message: Message, is_rx: bool) -> None:
         self.spec = spec
         self.message = message
         self.template = {spec.crc_signal: 0, spec.counter_signal: 0, **spec.initial}
@@ -111,108 +83,6 @@ class _Layout:
         self.crc_name = spec.crc_signal
         self.counter_name = spec.counter_signal
         self.is_rx = is_rx
-
-
-def _attr(obj: object, db: cantools.database.Database, name: str) -> object:
-    """Attribute value of a message/signal, enum values by name, falling back to BA_DEF_DEF_."""
-    attrs = obj.dbc.attributes if obj.dbc is not None else {}
-    definitions = db.dbc.attribute_definitions
-    if name in attrs:
-        attribute = attrs[name]
-        value = attribute.value
-        choices = attribute.definition.choices
-    else:
-        definition = definitions.get(name)
-        if definition is None:
-            return None
-        value = definition.default_value
-        choices = definition.choices
-    if choices and isinstance(value, int) and 0 <= value < len(choices):
-        return choices[value]
-    return value
-
-
-def load_dbc(path: Path | str = DEFAULT_DBC) -> cantools.database.Database:
-    """Load ``path`` with cantools in strict mode; DbcError with a one-line reason otherwise."""
-    path = Path(path)
-    try:
-        return cantools.database.load_file(str(path), database_format="dbc", strict=True)
-    except FileNotFoundError:
-        raise DbcError(f"DBC file {path} not found: pass an existing file (the contract is {DEFAULT_DBC})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DbcError(f"cannot read DBC file {path}: {exc}; check the path and permissions") from None
-    except Exception as exc:  # cantools raises several parser/strict-mode exception types
-        reason = " ".join(str(exc).split())
-        raise DbcError(f"invalid DBC file {path}: {reason}; fix it or use {DEFAULT_DBC}") from None
-
-
-def _message_spec(db: cantools.database.Database, msg: cantools.database.Message, path: Path) -> MessageSpec:
-    """Validate one message against the contract (E2E P11 header, Intel integer signals) and describe it."""
-    where = f"DBC {path}: message {msg.name}"
-    profile = _attr(msg, db, "E2EProfile")
-    if profile != "P11":
-        raise DbcError(f"{where} has E2EProfile {profile!r}; every message must declare \"P11\"")
-    data_id = _attr(msg, db, "E2EDataID")
-    max_delta = _attr(msg, db, "E2EMaxDeltaCounter")
-    send_type = msg.send_type
-    if send_type is None or msg.dbc is None or "GenMsgCycleTime" not in msg.dbc.attributes:
-        raise DbcError(f"{where} lacks GenMsgCycleTime/GenMsgSendType attributes; declare both")
-    counter = crc = ""
-    app: list[str] = []
-    initial: dict[str, float] = {}
-    minimum: dict[str, float] = {}
-    maximum: dict[str, float] = {}
-    for sig in msg.signals:
-        if sig.byte_order != "little_endian" or sig.is_float or sig.is_multiplexer or sig.multiplexer_ids:
-            raise DbcError(f"{where}: signal {sig.name} must be a plain Intel (little-endian) integer signal")
-        role = _attr(sig, db, "SigType")
-        if role == "MessageCounter":
-            if (sig.start, sig.length) != (8, 4) or counter:
-                raise DbcError(f"{where}: one counter, at 8|4 (E2E P11 header), expected; got {sig.name}")
-            counter = sig.name
-        elif role == "MessageChecksum":
-            if (sig.start, sig.length) != (0, 8) or crc:
-                raise DbcError(f"{where}: one CRC, at 0|8 (E2E P11 header), expected; got {sig.name}")
-            crc = sig.name
-        else:
-            app.append(sig.name)
-            raw_lo, raw_hi = (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1) if sig.is_signed else (
-                0, (1 << sig.length) - 1)
-            lo = sig.minimum if sig.minimum is not None else sig.conversion.raw_to_scaled(raw_lo, False)
-            hi = sig.maximum if sig.maximum is not None else sig.conversion.raw_to_scaled(raw_hi, False)
-            if not raw_lo <= round((lo - sig.offset) / sig.scale) <= round((hi - sig.offset) / sig.scale) <= raw_hi:
-                raise DbcError(f"{where}: signal {sig.name} [{lo}|{hi}] does not fit its {sig.length} bits")
-            minimum[sig.name], maximum[sig.name] = float(lo), float(hi)
-            if sig.raw_initial is not None:
-                initial[sig.name] = sig.conversion.raw_to_scaled(sig.raw_initial, False)
-            else:
-                initial[sig.name] = min(max(0.0, minimum[sig.name]), maximum[sig.name])
-    if not counter or not crc:
-        raise DbcError(f"{where} needs one SigType \"MessageCounter\" and one \"MessageChecksum\" signal")
-    cycle_ms = msg.cycle_time
-    timeout_ms = _attr(msg, db, "GenMsgTimeoutTime")
-    action = str(_attr(msg, db, "RxTimeoutAction") or "Hold").lower()
-    if action not in ("hold", "replace"):
-        raise DbcError(f"{where} has RxTimeoutAction {action!r}; use \"Hold\" or \"Replace\"")
-    timeout_s = float(timeout_ms) / 1000.0 if timeout_ms else None
-    if timeout_s is not None and cycle_ms and timeout_s < cycle_ms / 1000.0:
-        raise DbcError(f"{where}: GenMsgTimeoutTime {timeout_ms} ms is shorter than its cycle time {cycle_ms} ms; "
-                       f"declare at least one cycle (typically 3)")
-    return MessageSpec(
-        name=msg.name, frame_id=msg.frame_id, length=msg.length,
-        cycle_time_s=cycle_ms / 1000.0 if cycle_ms else None, send_type=str(send_type),
-        data_id=int(data_id), sender=msg.senders[0] if msg.senders else "",
-        receivers=frozenset(msg.receivers), signals=tuple(app), initial=initial,
-        minimum=minimum, maximum=maximum, max_delta_counter=int(max_delta),
-        counter_signal=counter, crc_signal=crc, is_extended_id=msg.is_extended_frame,
-        timeout_s=timeout_s, timeout_action=action,
-    )
-
-
-def message_specs(dbc: Path | str = DEFAULT_DBC) -> dict[str, MessageSpec]:
-    """Every message of ``dbc`` as a :class:`MessageSpec`, validated against the contract."""
-    db = load_dbc(dbc)
-    return {m.name: _message_spec(db, m, Path(dbc)) for m in db.messages}
 
 
 class Codec:
@@ -226,8 +96,7 @@ class Codec:
             raise DbcError(f"node {node!r} is not in DBC {path} (nodes: {', '.join(nodes)})")
         self.node = node
         self.dbc_path = path
-        self.database = db
-        self.bitrate: int | None = db.dbc.attributes["Baudrate"].value if "Baudrate" in db.dbc.attributes else None
+        self.bitrate: int | None = declared_bitrate(db)
         self.reject_counter_jumps = reject_counter_jumps
         self.tx: dict[str, MessageSpec] = {}
         self.rx: dict[str, MessageSpec] = {}
@@ -236,7 +105,7 @@ class Codec:
         self._by_id: dict[tuple[int, bool], _Layout] = {}
         self._own_ids: frozenset[int] = frozenset()
         for msg in db.messages:
-            spec = _message_spec(db, msg, path)
+            spec = message_spec(db, msg, path)
             is_rx = node in spec.receivers and spec.sender != node
             layout = _Layout(spec, msg, is_rx)
             self.specs[spec.name] = spec
@@ -246,6 +115,7 @@ class Codec:
                 self.tx[spec.name] = spec
             elif is_rx:
                 self.rx[spec.name] = spec
+        check_contract(self.specs, path)
         self._own_ids = frozenset(s.frame_id for s in self.tx.values())
 
     # --- send -------------------------------------------------------------------------------------
@@ -376,8 +246,8 @@ class Codec:
     def quantize(self, name: str, signals: Mapping[str, float]) -> dict[str, float]:
         """The values ``signals`` take after one trip through message ``name`` (saturation + resolution);
         no counter is advanced."""
-        msg = self._by_name[name].message
         layout = self._by_name[name]
+        msg = layout.message
         values = dict(layout.template)
         for sig, lo, hi in layout.clamp:
             if sig in signals:
@@ -385,10 +255,6 @@ class Codec:
         out = msg.decode(msg.encode(values, scaling=True, padding=False, strict=False),
                          decode_choices=False, scaling=True)
         return {k: out[k] for k in layout.spec.signals}
-
-    def resolution(self, name: str, signal: str) -> float:
-        """Physical size of one LSB of ``name.signal``."""
-        return float(self._by_name[name].message.get_signal_by_name(signal).scale)
 
     def initial_values(self) -> dict[str, dict[str, float]]:
         """Start values (GenSigStartValue) of every message's application signals."""

@@ -11,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from hilbus.bus.codec import DEFAULT_DBC, load_dbc, message_specs
+from hilbus.bus.dbc import DEFAULT_DBC, DbcError, declared_bitrate, load_dbc, message_spec
+from hilbus.contract.messages import BASE_PERIOD_S
 
 LOAD_LIMIT = 0.50  #: worst-case cyclic load allowed (safety-critical powertrain convention)
 
@@ -29,6 +30,8 @@ def frame_bits_worst(dlc: int, extended: bool = False) -> int:
 
 @dataclass(frozen=True)
 class MessageLoad:
+    """One message's frame length in bits and its share of the bitrate."""
+
     name: str
     frame_id: int
     sender: str
@@ -43,6 +46,8 @@ class MessageLoad:
 
 @dataclass(frozen=True)
 class BusLoad:
+    """Every message's load at ``bitrate``, cyclic ones apart from the lockstep markers."""
+
     bitrate: int
     base_cycle_s: float
     cyclic: tuple[MessageLoad, ...]
@@ -70,12 +75,14 @@ def bus_load(dbc: Path | str = DEFAULT_DBC, bitrate: int | None = None) -> BusLo
     """Per-message and total load of ``dbc`` at its declared ``Baudrate`` (or ``bitrate``)."""
     db = load_dbc(dbc)
     if bitrate is None:
-        attr = db.dbc.attributes.get("Baudrate")
-        bitrate = int(attr.value) if attr is not None else 500_000
-    specs = message_specs(dbc)
+        bitrate = declared_bitrate(db)
+        if bitrate is None:
+            raise DbcError(f"DBC {dbc} declares no Baudrate; add BA_ \"Baudrate\" or give the bitrate")
+    specs = {m.name: message_spec(db, m, Path(dbc)) for m in db.messages}
     cycles = [s.cycle_time_s for s in specs.values() if s.cycle_time_s]
-    base = min(cycles) if cycles else 1e-3
-    cyclic, event = [], []
+    base = min(cycles) if cycles else BASE_PERIOD_S
+    cyclic: list[MessageLoad] = []
+    event: list[MessageLoad] = []
     for s in sorted(specs.values(), key=lambda s: s.frame_id):
         nb, wb = frame_bits_nominal(s.length, s.is_extended_id), frame_bits_worst(s.length, s.is_extended_id)
         period = s.cycle_time_s or base

@@ -1,1 +1,3 @@
-"""The bus contract as types: the SI signal dataclasses and their mapping to the DBC signals."""
+"""The bus contract as code: the SI signal types, the message names the code uses, the mapping between the
+two and the DBC's signals, and the Protocols a plant model and a controller offer. Imports nothing else of
+ours, so the in-process bench and every node can build on it."""

@@ -12,25 +12,23 @@ import math
 from collections.abc import Mapping
 from typing import Protocol
 
-from hilbus.bus.codec import Codec
+# The message names are declared in hilbus.contract.messages; the ``X as X`` form re-exports them for the
+# nodes that still pick messages as ``mapping.STATUS`` (new code imports hilbus.contract.messages).
+from hilbus.contract.messages import ACTUATION as ACTUATION
+from hilbus.contract.messages import CLUTCH_LOOP as CLUTCH_LOOP
+from hilbus.contract.messages import COMMAND_MESSAGES as COMMAND_MESSAGES
+from hilbus.contract.messages import DRIVER as DRIVER
+from hilbus.contract.messages import GEARBOX as GEARBOX
+from hilbus.contract.messages import GEARBOX_CMD as GEARBOX_CMD
+from hilbus.contract.messages import MEASUREMENT_MESSAGES as MEASUREMENT_MESSAGES
+from hilbus.contract.messages import SPEEDS as SPEEDS
+from hilbus.contract.messages import STATUS as STATUS
 from hilbus.contract.signals import Commands, EcuStatus, Fault, InputAges, Measurements, Phase, Synchro
 
 RPM_PER_RAD_S = 30.0 / math.pi  #: rpm per rad/s
 MM_PER_M = 1000.0
 BAR_PER_PA = 1e-5
 PERCENT_PER_UNIT = 100.0
-
-from hilbus.contract.messages import (  # noqa: F401  (re-exported: the mapping's users pick messages by role)
-    ACTUATION,
-    CLUTCH_LOOP,
-    COMMAND_MESSAGES,
-    DRIVER,
-    GEARBOX,
-    GEARBOX_CMD,
-    MEASUREMENT_MESSAGES,
-    SPEEDS,
-    STATUS,
-)
 
 FAULT_SIGNALS: dict[Fault, str] = {
     Fault.RX_TIMEOUT: "FaultRxTimeout",
@@ -41,7 +39,7 @@ FAULT_SIGNALS: dict[Fault, str] = {
     Fault.ACTUATOR_SATURATED: "FaultActuatorSaturated",
 }
 
-EPISODE_MODULO = 32  #: ECU_Status.FaultEpisodes is 5 bits wide
+EPISODE_MODULO = 32  #: ECU_Status.FaultEpisodes wraps at 2**5 (its DBC width; tests/bus checks the two agree)
 
 Latest = Mapping[str, Mapping[str, float]]
 
@@ -50,6 +48,13 @@ class AgeSource(Protocol):
     """Anything that tells the age of a received message's latest valid value (``RxSupervisor``)."""
 
     def age(self, name: str, now: float) -> float: ...
+
+
+class Quantizer(Protocol):
+    """Anything that tells the values signals take after one trip through a message (``Codec``): the
+    contract names only this, so it needs nothing of the bus package."""
+
+    def quantize(self, name: str, signals: Mapping[str, float]) -> dict[str, float]: ...
 
 
 def input_ages(rx: AgeSource, now: float) -> InputAges:
@@ -70,6 +75,7 @@ def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:
 
 
 def _synchro(value: float) -> Synchro:
+    """The synchro state a decoded value names; an undefined one reads as NEUTRAL_IDLE."""
     raw = round(value)
     return Synchro(raw) if raw in Synchro._value2member_map_ else Synchro.NEUTRAL_IDLE
 
@@ -137,26 +143,27 @@ def signals_to_status(latest: Latest) -> EcuStatus:
     )
 
 
-def _quantized(codec: Codec, per_message: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+def _quantized(codec: Quantizer, per_message: dict[str, dict[str, float]]) -> dict[str, dict[str, float]]:
+    """Each message's values after one trip through the DBC."""
     return {name: codec.quantize(name, values) for name, values in per_message.items()}
 
 
-def quantize_measurements(m: Measurements, codec: Codec) -> Measurements:
+def quantize_measurements(m: Measurements, codec: Quantizer) -> Measurements:
     """``m`` after one trip through the DBC (resolution and [min|max] saturation)."""
     return signals_to_measurements(_quantized(codec, measurements_to_signals(m)))
 
 
-def quantize_commands(c: Commands, codec: Codec) -> Commands:
+def quantize_commands(c: Commands, codec: Quantizer) -> Commands:
     """``c`` after one trip through the DBC."""
     return signals_to_commands(_quantized(codec, commands_to_signals(c)))
 
 
-def quantize_status(s: EcuStatus, codec: Codec) -> EcuStatus:
+def quantize_status(s: EcuStatus, codec: Quantizer) -> EcuStatus:
     """``s`` after one trip through the DBC."""
     return signals_to_status(_quantized(codec, status_to_signals(s)))
 
 
-def quantize(obj: Measurements | Commands | EcuStatus, codec: Codec) -> Measurements | Commands | EcuStatus:
+def quantize(obj: Measurements | Commands | EcuStatus, codec: Quantizer) -> Measurements | Commands | EcuStatus:
     """Generic form of ``quantize_*``: the value ``obj`` takes after one trip through the DBC."""
     if isinstance(obj, Measurements):
         return quantize_measurements(obj, codec)

@@ -1,10 +1,14 @@
-"""The message names of the bus contract (dbc/amt.dbc) that code refers to, in one place.
+"""The names of the bus contract (dbc/amt.dbc) that code refers to, in one place, and the base cycle.
 
-The DBC declares layouts, periods, deadlines and E2E roles; these are only the names the nodes' code
-needs to pick messages by role. ``hilbus.bus.codec`` checks at load time that they exist.
+The DBC declares everything else about a message (layout, period, receive deadline and timeout action,
+E2E roles, senders and receivers), and the code reads it from there (``hilbus.bus.codec.MessageSpec``).
+These are only the names the nodes need to pick messages by role; ``hilbus.bus.codec.Codec`` refuses a
+DBC that lacks one of them, with a one-line reason.
 """
 
 from __future__ import annotations
+
+BASE_PERIOD_S = 1e-3  #: the bus base cycle (the DBC's shortest GenMsgCycleTime), one plant step, one lockstep step [s]
 
 SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER = ("PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver")
 ACTUATION, GEARBOX_CMD, STATUS = ("ECU_Actuation", "ECU_GearboxCmd", "ECU_Status")
@@ -17,3 +21,6 @@ LOCKSTEP_MESSAGES: tuple[str, ...] = (STEP, STEP_ACK)
 #: lockstep marker -> (step index signal, frame count signal)
 MARKER_SIGNALS: dict[str, tuple[str, str]] = {STEP: ("StepIndex", "StepFrames"),
                                              STEP_ACK: ("StepAckIndex", "StepAckFrames")}
+
+#: every message the code names (the codec checks the DBC declares each, the markers with their signals)
+CONTRACT_MESSAGES: tuple[str, ...] = (*MEASUREMENT_MESSAGES, *COMMAND_MESSAGES, STATUS, *LOCKSTEP_MESSAGES)

@@ -4,14 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Protocol
 
-BASE_PERIOD_S = 1e-3  #: bus base cycle and plant step [s]
-
-
-class _Spec(Protocol):
-    frame_id: int
-    cycle_time_s: float | None
+from hilbus.bus.dbc import MessageSpec
+from hilbus.contract.messages import BASE_PERIOD_S
 
 
 @dataclass(frozen=True)
@@ -22,7 +17,7 @@ class Schedule:
     every: Mapping[str, int]
 
     @classmethod
-    def from_specs(cls, specs: Mapping[str, _Spec], base_period_s: float = BASE_PERIOD_S) -> Schedule:
+    def from_specs(cls, specs: Mapping[str, MessageSpec], base_period_s: float = BASE_PERIOD_S) -> Schedule:
         """Schedule the cyclic messages of ``specs`` (name -> MessageSpec); messages without a positive
         cycle time (the lockstep markers) are left out."""
         every: dict[str, int] = {}

@@ -43,7 +43,7 @@ indices in messages are 0-based (``rule[0]`` is the first ``[[transport.rule]]``
     message = "PLANT_Speeds"
     bursts = [[5.125, 0.010]]
 
-An absent spec means no model: the runtime constructs none (see :func:`build_transport_model`).
+An absent spec means no model: the runtime constructs none, and frames pass untouched and undelayed.
 """
 
 from __future__ import annotations
@@ -60,10 +60,10 @@ from typing import Any
 
 import can
 
-from hilbus.contract.messages import LOCKSTEP_MESSAGES
+from hilbus.bus.codec import Codec
+from hilbus.contract.messages import BASE_PERIOD_S, LOCKSTEP_MESSAGES
 
 ALL_MESSAGES = "*"          #: rule message that matches every data message of the node
-DEFAULT_CYCLE_S = 1e-3      #: base cycle [s]
 _CYCLE_TOL = 1e-6           #: burst edges within this many cycles of a cycle boundary are taken as on it
 COUNT_KEYS: tuple[str, ...] = ("received", "delivered", "dropped_random", "dropped_burst", "late", "duplicated")
 
@@ -267,7 +267,7 @@ class TransportModel:
     Frames with an id not in ``names_by_id`` are only delayed.
     """
 
-    def __init__(self, spec: TransportSpec, names_by_id: Mapping[int, str], cycle_s: float = DEFAULT_CYCLE_S,
+    def __init__(self, spec: TransportSpec, names_by_id: Mapping[int, str], cycle_s: float = BASE_PERIOD_S,
                  *, all_names: Collection[str] | None = None) -> None:
         spec = spec.validated()
         where = f"transport in {spec.source or '<TransportSpec>'}:"
@@ -305,7 +305,7 @@ class TransportModel:
         self._last_k: int | None = None
 
     @classmethod
-    def from_codec(cls, spec: TransportSpec, codec: Any, cycle_s: float = DEFAULT_CYCLE_S) -> TransportModel:
+    def from_codec(cls, spec: TransportSpec, codec: Codec, cycle_s: float = BASE_PERIOD_S) -> TransportModel:
         """The model for the node of ``codec`` (uses ``codec.rx`` / ``codec.specs``; lockstep frames left out)."""
         names_by_id = {s.frame_id: name for name, s in codec.rx.items() if name not in LOCKSTEP_MESSAGES}
         return cls(spec, names_by_id, cycle_s, all_names=list(codec.specs))
@@ -335,37 +335,7 @@ class TransportModel:
         self._last_k = k
         due = k + self.delay_cycles
         for msg in frames:
-            seq = self._seq
-            self._seq += 1
-            fid = msg.arbitration_id
-            label = self._names.get(fid)
-            if label is None:
-                label = f"0x{fid:X}"
-                self._counts.setdefault(label, dict.fromkeys(COUNT_KEYS, 0))
-            c = self._counts[label]
-            c["received"] += 1
-            burst = rand_drop = dup = False
-            late = 0
-            for st in self._stages.get(fid, ()):
-                rng = st.rng
-                u_drop, u_late, u_dup = rng.random(), rng.random(), rng.random()  # always 3 draws per frame
-                burst = burst or st.in_burst(k)
-                rand_drop = rand_drop or u_drop < st.drop
-                if u_late < st.late:
-                    late += st.late_cycles
-                dup = dup or u_dup < st.dup
-            if burst:
-                c["dropped_burst"] += 1
-                continue
-            if rand_drop:
-                c["dropped_random"] += 1
-                continue
-            if late:
-                c["late"] += 1
-            heapq.heappush(self._pending, (due + late, due, seq, 0, label, msg))
-            if dup:
-                c["duplicated"] += 1
-                heapq.heappush(self._pending, (due + late, due, seq, 1, label, copy.deepcopy(msg)))
+            self._admit(k, due, msg)
         out: list[tuple[int, int, int, str, can.Message]] = []
         while self._pending and self._pending[0][0] <= k:
             _, d, s, j, label, msg = heapq.heappop(self._pending)
@@ -374,6 +344,41 @@ class TransportModel:
         for *_, label, _msg in out:
             self._counts[label]["delivered"] += 1
         return [e[4] for e in out]
+
+    def _admit(self, k: int, due: int, msg: can.Message) -> None:
+        """One frame received in cycle ``k``: count it, draw its fate from its rules' streams, and hold
+        it (and its duplicate) until its release cycle unless it is dropped."""
+        seq = self._seq
+        self._seq += 1
+        fid = msg.arbitration_id
+        label = self._names.get(fid)
+        if label is None:
+            label = f"0x{fid:X}"
+            self._counts.setdefault(label, dict.fromkeys(COUNT_KEYS, 0))
+        c = self._counts[label]
+        c["received"] += 1
+        burst = rand_drop = dup = False
+        late = 0
+        for st in self._stages.get(fid, ()):
+            rng = st.rng
+            u_drop, u_late, u_dup = rng.random(), rng.random(), rng.random()  # always 3 draws per frame
+            burst = burst or st.in_burst(k)
+            rand_drop = rand_drop or u_drop < st.drop
+            if u_late < st.late:
+                late += st.late_cycles
+            dup = dup or u_dup < st.dup
+        if burst:
+            c["dropped_burst"] += 1
+            return
+        if rand_drop:
+            c["dropped_random"] += 1
+            return
+        if late:
+            c["late"] += 1
+        heapq.heappush(self._pending, (due + late, due, seq, 0, label, msg))
+        if dup:
+            c["duplicated"] += 1
+            heapq.heappush(self._pending, (due + late, due, seq, 1, label, copy.deepcopy(msg)))
 
     def summary(self) -> str:
         """One line: seed, delay, frames in/out/held and the faults injected per message."""
@@ -391,8 +396,3 @@ class TransportModel:
                 parts.append(f"{name} {', '.join(bits)}")
         return head + ("; " + "; ".join(parts) if parts else "; no faults injected")
 
-
-def build_transport_model(spec: TransportSpec | None, codec: Any,
-                          cycle_s: float = DEFAULT_CYCLE_S) -> TransportModel | None:
-    """The model for ``codec`` 's node, or None without a spec (no model: frames pass untouched, undelayed)."""
-    return None if spec is None else TransportModel.from_codec(spec, codec, cycle_s)

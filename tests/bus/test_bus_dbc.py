@@ -9,6 +9,8 @@ import cantools
 import pytest
 
 from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError, load_dbc
+from hilbus.contract.mapping import EPISODE_MODULO, FAULT_SIGNALS
+from hilbus.contract.messages import BASE_PERIOD_S, CONTRACT_MESSAGES, LOCKSTEP_MESSAGES, MARKER_SIGNALS
 from hilbus.contract.signals import Fault, Phase, Synchro
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
@@ -28,7 +30,7 @@ def sig(msg: str, name: str):
 
 
 def test_default_dbc_is_the_repo_file():
-    assert DEFAULT_DBC == Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc"
+    assert Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc" == DEFAULT_DBC
 
 
 def test_nodes_messages_and_bitrate():
@@ -53,6 +55,20 @@ def test_every_message_declares_cycle_send_type_and_comment():
         else:
             assert m.send_type == "Cyclic"
             assert m.cycle_time == (1 if m.name in FAST else 10), m.name
+
+
+def test_the_names_the_code_uses_are_the_dbcs():
+    """hilbus.contract.messages names messages and marker signals; the DBC declares each (the codec refuses
+    a DBC that does not), the base cycle is its shortest cycle time, and the mapping's fault bits and the
+    episode counter's wrap are its ECU_Status signals."""
+    names = {m.name for m in DB.messages}
+    assert set(CONTRACT_MESSAGES) == names and set(LOCKSTEP_MESSAGES) == LOCKSTEP
+    for marker, signals in MARKER_SIGNALS.items():
+        assert set(signals) <= {s.name for s in DB.get_message_by_name(marker).signals}
+    assert min(m.cycle_time for m in DB.messages if m.cycle_time) / 1000 == BASE_PERIOD_S
+    assert 1 << sig("ECU_Status", "FaultEpisodes").length == EPISODE_MODULO
+    assert {s.name for s in DB.get_message_by_name("ECU_Status").signals if s.length == 1
+            and s.name.startswith("Fault")} == set(FAULT_SIGNALS.values())
 
 
 def test_lockstep_messages_direction():
@@ -107,7 +123,7 @@ def covers(msg: str, name: str, lo: float, hi: float, resolution: float) -> None
     assert s.scale <= resolution, f"{name} resolution {s.scale} > {resolution}"
     raw_max = (s.maximum - s.offset) / s.scale
     raw_min = (s.minimum - s.offset) / s.scale
-    assert 0 <= raw_min and raw_max <= (1 << s.length) - 1, f"{name}: [min|max] not representable"
+    assert raw_min >= 0 and raw_max <= (1 << s.length) - 1, f"{name}: [min|max] not representable"
 
 
 def test_signal_ranges_sized_to_the_physics():
@@ -136,6 +152,8 @@ def test_codec_refuses_broken_dbcs(tmp_path):
         "noe2e.dbc": text.replace('BA_ "E2EProfile" BO_ 257 1;', ""),
         "norole.dbc": text.replace('BA_ "SigType" SG_ 256 Speeds_Counter 1;', ""),
         "motorola.dbc": text.replace("EngineSpeed : 16|16@1+", "EngineSpeed : 23|16@0+"),
+        "renamed.dbc": text.replace("PLANT_Driver", "PLANT_Pedals"),      # a message the code names is gone
+        "nocount.dbc": text.replace("StepAckFrames", "StepAckCount"),     # a lockstep marker signal is gone
     }
     for name, content in cases.items():
         path = tmp_path / name

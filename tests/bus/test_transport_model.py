@@ -14,18 +14,18 @@ import can
 import pytest
 
 from hilbus.bus.codec import Codec
+from hilbus.contract.messages import LOCKSTEP_MESSAGES
 from hilbus.runtime.transport_model import (
     FaultRule,
     TransportModel,
     TransportSpec,
     TransportSpecError,
-    build_transport_model,
     load_transport_spec,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
 _ECU = Codec("ECU")
-ECU_RX = {s.frame_id: name for name, s in _ECU.rx.items() if not name.startswith("HIL_")}
+ECU_RX = {s.frame_id: name for name, s in _ECU.rx.items() if name not in LOCKSTEP_MESSAGES}
 ALL_NAMES = list(_ECU.specs)
 SPEEDS = _ECU.specs["PLANT_Speeds"].frame_id
 CLUTCH = _ECU.specs["PLANT_ClutchLoop"].frame_id
@@ -361,11 +361,6 @@ def test_programmatic_spec_is_validated_and_bad_cycle_time_rejected():
         model(FaultRule("PLANT_Speeds", drop_probability=2.0))
     with pytest.raises(TransportSpecError, match="cycle_s = 0"):
         model(cycle_s=0)
-
-
-def test_no_spec_no_model():
-    assert build_transport_model(None, Codec("ECU")) is None
-    assert isinstance(build_transport_model(TransportSpec(), Codec("ECU")), TransportModel)
 
 
 # --- TOML -------------------------------------------------------------------------------------------------

@@ -1,0 +1,222 @@
+"""The contract file: dbc/amt.dbc read with cantools (strict), checked, and described per message.
+
+What a node needs of a message comes from the DBC's attributes, never from names: the E2E roles
+(``SigType``, ``E2EProfile``, ``E2EDataID``, ``E2EMaxDeltaCounter``), the period (``GenMsgCycleTime``,
+``GenMsgSendType``), the receive deadline (``GenMsgTimeoutTime``) and what a receiver uses past it
+(``RxTimeoutAction`` Hold/Replace). :func:`message_spec` turns each message into a :class:`MessageSpec`;
+every way a file breaks the contract is a :class:`DbcError` of one line naming the file, the message
+and the fix. The codec (``hilbus.bus.codec``) and the bus-load report build on these.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cantools
+from cantools.database import Database, Message, Signal
+
+from hilbus.contract.messages import CONTRACT_MESSAGES, MARKER_SIGNALS
+
+DEFAULT_DBC: Path = Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc"
+
+E2E_HEADER = {"MessageChecksum": (0, 8), "MessageCounter": (8, 4)}  #: E2E P11 CRC at 0|8, counter at 8|4
+
+
+class DbcError(Exception):
+    """The DBC file is unreadable or breaks the contract (message is one line)."""
+
+
+@dataclass(frozen=True, slots=True)
+class MessageSpec:
+    """What a node needs to know about one DBC message."""
+
+    name: str
+    frame_id: int
+    length: int                      #: exact DLC in bytes
+    cycle_time_s: float | None       #: GenMsgCycleTime [s]; None if the message is not cyclic
+    send_type: str                   #: GenMsgSendType by name ("Cyclic", "OnEvent", ...)
+    data_id: int                     #: E2E data id (16 bit)
+    sender: str
+    receivers: frozenset[str]
+    signals: tuple[str, ...]         #: application signals (counter and CRC excluded)
+    initial: Mapping[str, float] = field(hash=False)  #: GenSigStartValue, physical, per application signal
+    minimum: Mapping[str, float] = field(hash=False)  #: physical [min] per application signal
+    maximum: Mapping[str, float] = field(hash=False)  #: physical [max] per application signal
+    max_delta_counter: int = 2       #: E2EMaxDeltaCounter
+    timeout_s: float | None = None   #: GenMsgTimeoutTime [s]: receive deadline; None = no deadline
+    timeout_action: str = "hold"     #: RxTimeoutAction past the deadline: "hold" (last valid value) or "replace"
+    counter_signal: str = ""
+    crc_signal: str = ""
+    is_extended_id: bool = False
+
+
+AttrValue = int | float | str | None
+
+
+def _attr(obj: Message | Signal, db: Database, name: str) -> AttrValue:
+    """Attribute value of a message/signal, enum values by name, falling back to BA_DEF_DEF_."""
+    attrs = obj.dbc.attributes if obj.dbc is not None else {}
+    value: AttrValue
+    if name in attrs:
+        attribute = attrs[name]
+        value, choices = attribute.value, attribute.definition.choices
+    else:
+        definition = db.dbc.attribute_definitions.get(name) if db.dbc is not None else None
+        if definition is None:
+            return None
+        value, choices = definition.default_value, definition.choices
+    if choices and isinstance(value, int) and 0 <= value < len(choices):
+        return choices[value]
+    return value
+
+
+def _int_attr(msg: Message, db: Database, name: str, where: str) -> int:
+    """An integer attribute of ``msg`` (its own value or the BA_DEF_DEF_ default)."""
+    value = _attr(msg, db, name)
+    if not isinstance(value, int):
+        raise DbcError(f"{where} has {name} {value!r}; declare it as an integer attribute")
+    return value
+
+
+def load_dbc(path: Path | str = DEFAULT_DBC) -> Database:
+    """Load ``path`` with cantools in strict mode; DbcError with a one-line reason otherwise."""
+    path = Path(path)
+    try:
+        db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
+    except FileNotFoundError:
+        raise DbcError(f"DBC file {path} not found: pass an existing file (the contract is {DEFAULT_DBC})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DbcError(f"cannot read DBC file {path}: {exc}; check the path and permissions") from None
+    except Exception as exc:  # cantools raises several parser/strict-mode exception types
+        reason = " ".join(str(exc).split())
+        raise DbcError(f"invalid DBC file {path}: {reason}; fix it or use {DEFAULT_DBC}") from None
+    if not isinstance(db, Database):  # load_file's other result, a diagnostics database, is not a DBC's
+        raise DbcError(f"invalid DBC file {path}: not a CAN database; fix it or use {DEFAULT_DBC}")
+    return db
+
+
+@dataclass
+class _Signals:
+    """A message's signals sorted by role: the E2E header and the application signals with their ranges."""
+
+    counter: str = ""
+    crc: str = ""
+    app: list[str] = field(default_factory=list)
+    initial: dict[str, float] = field(default_factory=dict)
+    minimum: dict[str, float] = field(default_factory=dict)
+    maximum: dict[str, float] = field(default_factory=dict)
+
+
+def _header_signal(found: _Signals, role: str, sig: Signal, where: str) -> None:
+    """Take the E2E counter or CRC signal, which must sit where E2E P11 puts it, once."""
+    start, length = E2E_HEADER[role]
+    is_counter = role == "MessageCounter"
+    if (sig.start, sig.length) != (start, length) or (found.counter if is_counter else found.crc):
+        raise DbcError(f"{where}: one {'counter' if is_counter else 'CRC'}, at {start}|{length} (E2E P11 header), "
+                       f"expected; got {sig.name}")
+    if is_counter:
+        found.counter = sig.name
+    else:
+        found.crc = sig.name
+
+
+def _app_signal(found: _Signals, sig: Signal, where: str) -> None:
+    """Take an application signal with its physical [min|max] (checked to fit its bits) and start value."""
+    bits = sig.length
+    raw_lo, raw_hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if sig.is_signed else (0, (1 << bits) - 1)
+    lo = sig.minimum if sig.minimum is not None else sig.conversion.raw_to_scaled(raw_lo, False)
+    hi = sig.maximum if sig.maximum is not None else sig.conversion.raw_to_scaled(raw_hi, False)
+    if not raw_lo <= round((lo - sig.offset) / sig.scale) <= round((hi - sig.offset) / sig.scale) <= raw_hi:
+        raise DbcError(f"{where}: signal {sig.name} [{lo}|{hi}] does not fit its {bits} bits")
+    found.app.append(sig.name)
+    found.minimum[sig.name], found.maximum[sig.name] = float(lo), float(hi)
+    if sig.raw_initial is not None:
+        found.initial[sig.name] = sig.conversion.raw_to_scaled(sig.raw_initial, False)
+    else:
+        found.initial[sig.name] = min(max(0.0, found.minimum[sig.name]), found.maximum[sig.name])
+
+
+def _signals(db: Database, msg: Message, where: str) -> _Signals:
+    """The message's signals by role (``SigType``); each must be a plain Intel integer signal."""
+    found = _Signals()
+    for sig in msg.signals:
+        if sig.byte_order != "little_endian" or sig.is_float or sig.is_multiplexer or sig.multiplexer_ids:
+            raise DbcError(f"{where}: signal {sig.name} must be a plain Intel (little-endian) integer signal")
+        role = _attr(sig, db, "SigType")
+        if role in E2E_HEADER:
+            _header_signal(found, str(role), sig, where)
+        else:
+            _app_signal(found, sig, where)
+    if not found.counter or not found.crc:
+        raise DbcError(f"{where} needs one SigType \"MessageCounter\" and one \"MessageChecksum\" signal")
+    return found
+
+
+def _deadline(db: Database, msg: Message, where: str) -> tuple[float | None, str]:
+    """GenMsgTimeoutTime [s] (None: no deadline) and RxTimeoutAction ("hold" or "replace")."""
+    timeout_ms = _attr(msg, db, "GenMsgTimeoutTime")
+    action = str(_attr(msg, db, "RxTimeoutAction") or "Hold").lower()
+    if action not in ("hold", "replace"):
+        raise DbcError(f"{where} has RxTimeoutAction {action!r}; use \"Hold\" or \"Replace\"")
+    if timeout_ms is not None and not isinstance(timeout_ms, int):
+        raise DbcError(f"{where} has GenMsgTimeoutTime {timeout_ms!r}; declare it in whole milliseconds")
+    timeout_s = timeout_ms / 1000.0 if timeout_ms else None
+    cycle_ms = msg.cycle_time
+    if timeout_s is not None and cycle_ms and timeout_s < cycle_ms / 1000.0:
+        raise DbcError(f"{where}: GenMsgTimeoutTime {timeout_ms} ms is shorter than its cycle time {cycle_ms} ms; "
+                       f"declare at least one cycle (typically 3)")
+    return timeout_s, action
+
+
+def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
+    """Validate one message against the contract (E2E P11 header, Intel integer signals) and describe it."""
+    where = f"DBC {path}: message {msg.name}"
+    profile = _attr(msg, db, "E2EProfile")
+    if profile != "P11":
+        raise DbcError(f"{where} has E2EProfile {profile!r}; every message must declare \"P11\"")
+    send_type = msg.send_type
+    if send_type is None or msg.dbc is None or "GenMsgCycleTime" not in msg.dbc.attributes:
+        raise DbcError(f"{where} lacks GenMsgCycleTime/GenMsgSendType attributes; declare both")
+    found = _signals(db, msg, where)
+    timeout_s, action = _deadline(db, msg, where)
+    cycle_ms = msg.cycle_time
+    return MessageSpec(
+        name=msg.name, frame_id=msg.frame_id, length=msg.length,
+        cycle_time_s=cycle_ms / 1000.0 if cycle_ms else None, send_type=str(send_type),
+        data_id=_int_attr(msg, db, "E2EDataID", where),
+        sender=msg.senders[0] if msg.senders else "",
+        receivers=frozenset(msg.receivers), signals=tuple(found.app), initial=found.initial,
+        minimum=found.minimum, maximum=found.maximum,
+        max_delta_counter=_int_attr(msg, db, "E2EMaxDeltaCounter", where),
+        counter_signal=found.counter, crc_signal=found.crc, is_extended_id=msg.is_extended_frame,
+        timeout_s=timeout_s, timeout_action=action,
+    )
+
+
+def declared_bitrate(db: Database) -> int | None:
+    """The bus's ``Baudrate`` [bit/s] as the DBC declares it (or its BA_DEF_DEF_ default), None if neither."""
+    if db.dbc is None:
+        return None
+    attribute = db.dbc.attributes.get("Baudrate")
+    if attribute is not None:
+        value = attribute.value
+    else:
+        definition = db.dbc.attribute_definitions.get("Baudrate")
+        value = definition.default_value if definition is not None else None
+    return value if isinstance(value, int) else None
+
+
+def check_contract(specs: Mapping[str, MessageSpec], path: Path | str,
+                   names: Iterable[str] = CONTRACT_MESSAGES) -> None:
+    """Refuse a DBC that lacks a message the code names (``hilbus.contract.messages``) or a marker's signals."""
+    for name in names:
+        spec = specs.get(name)
+        if spec is None:
+            raise DbcError(f"DBC {path} has no message {name}, which hilbus.contract.messages names; add it "
+                           f"or use {DEFAULT_DBC}")
+        missing = [s for s in MARKER_SIGNALS.get(name, ()) if s not in spec.signals]
+        if missing:
+            raise DbcError(f"DBC {path}: message {name} lacks signal {missing[0]} of the lockstep protocol; "
+                           f"add it or use {DEFAULT_DBC}")
