@@ -41,6 +41,7 @@ class BusSpec:
 
     @property
     def kwargs(self) -> dict[str, Any]:
+        """The extra constructor options as keyword arguments."""
         return dict(self.options)
 
     def describe(self) -> str:
@@ -49,17 +50,6 @@ class BusSpec:
             return "python-can configuration (can.ini/~/.canrc, CAN_INTERFACE/CAN_CHANNEL)"
         extra = " ".join(f"{k}={v}" for k, v in self.options)
         return " ".join(p for p in (self.interface, str(self.channel or ""), extra) if p)
-
-    def tool_args(self) -> str:
-        """The same bus as python-can / cantools command-line options (``-i ... -c ... --bus-kwargs ...``)."""
-        if self.interface is None:
-            return ""
-        args = f"-i {self.interface}"
-        if self.channel is not None:
-            args += f" -c {self.channel}"
-        if self.options:
-            args += " --bus-kwargs " + " ".join(f"{k}={v}" for k, v in self.options)
-        return args
 
 
 def _udp_spec(text: str, rest: str) -> BusSpec:
@@ -190,10 +180,6 @@ def open_bus(spec: str | BusSpec | None, **kwargs: Any) -> can.BusABC:
         merged = _udp_kwargs(bus_spec, merged)
         channel = channel or UDP_GROUP_IPV4
         where = f"udp_multicast {channel} port={merged['port']} hop_limit=0"
-        try:
-            import msgpack  # noqa: F401  (udp_multicast needs it; import here for a clear message)
-        except ImportError:
-            raise BusUnavailable("udp_multicast needs msgpack: pip install 'python-can[multicast]'") from None
     try:
         return can.Bus(interface=interface, channel=channel, **merged)
     except BusUnavailable:

@@ -1,17 +1,14 @@
-"""Bus logging with python-can's writers, chosen by file extension, closed on Ctrl-C and SIGTERM too.
+"""Bus logging with python-can's writers, chosen by file extension.
 
 ``.log`` is candump -L format (readable by canplayer, ``cantools decode``/``plot``), ``.asc`` Vector ASCII,
-``.blf`` Vector binary. :func:`termination_raises` turns SIGTERM/SIGHUP into ``SystemExit`` (SIGINT already
-raises ``KeyboardInterrupt``) so ``with BusLog(...)`` / ``finally`` blocks run and nothing is lost.
+``.blf`` Vector binary. A node closes its log when its run ends; the command lines turn SIGINT, SIGTERM
+and SIGHUP into a stop at a step boundary (``hilbus.cli.common.stop_on_signals``), so a log is complete
+after any of them.
 """
 
 from __future__ import annotations
 
-import signal
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from types import FrameType
 
 import can
 
@@ -75,38 +72,3 @@ class BusLog:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _raise_exit(signum: int, frame: FrameType | None) -> None:
-    raise SystemExit(128 + signum)
-
-
-def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
-def install_termination_handlers() -> dict[int, object]:
-    """SIGINT -> KeyboardInterrupt, SIGTERM/SIGHUP -> SystemExit(128 + signum); returns the previous
-    handlers (for :func:`restore_handlers`). Main thread only."""
-    previous: dict[int, object] = {}
-    wanted = {signal.SIGINT: _raise_interrupt, signal.SIGTERM: _raise_exit}
-    if hasattr(signal, "SIGHUP"):
-        wanted[signal.SIGHUP] = _raise_exit
-    for signum, handler in wanted.items():
-        previous[signum] = signal.signal(signum, handler)
-    return previous
-
-
-def restore_handlers(previous: dict[int, object]) -> None:
-    for signum, handler in previous.items():
-        signal.signal(signum, handler)
-
-
-@contextmanager
-def termination_raises() -> Iterator[None]:
-    """Within the block, SIGINT/SIGTERM/SIGHUP raise (so ``finally`` and ``with`` exits run)."""
-    previous = install_termination_handlers()
-    try:
-        yield
-    finally:
-        restore_handlers(previous)

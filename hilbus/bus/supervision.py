@@ -27,6 +27,8 @@ from hilbus.bus.codec import REJECT_REASONS, Codec, Decoded, Rejected
 
 
 class RxState(Enum):
+    """Deadline state of one RX message."""
+
     WAITING = "waiting"              #: no frame yet, first deadline not reached
     FIRST_TIMEOUT = "first_timeout"  #: no frame ever, first deadline passed
     OK = "ok"
@@ -143,9 +145,6 @@ class RxSupervisor:
             return self.latest
         return {name: self.values(name, now) for name in self.latest}
 
-    def never_received(self) -> list[str]:
-        return [n for n, t in self.last_rx.items() if t is None]
-
     def all_received(self, names: Iterable[str] | None = None) -> bool:
         """True once every (given) RX message has delivered at least one valid frame."""
         return all(self.last_rx[n] is not None for n in (self.codec.rx if names is None else names))
@@ -156,6 +155,7 @@ class RxSupervisor:
         return max(times) if times else None
 
     def total_rejected(self) -> int:
+        """Frames rejected so far: the RX messages', unknown ids' and other DBC messages'."""
         return (sum(sum(c.rejected.values()) for c in self.counts.values()) + sum(self.unknown.values())
                 + sum(sum(v.values()) for v in self.other.values()))
 

@@ -1,5 +1,5 @@
 """BusLog: python-can writers by extension, read back by python-can (and cantools for .log), complete
-after Ctrl-C or SIGTERM in the middle of a run."""
+after Ctrl-C, SIGTERM or SIGHUP in the middle of a run."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ import can
 import cantools
 import pytest
 
+from hilbus.bus.codec import DEFAULT_DBC, Codec, Decoded
 from hilbus.bus.log import BusLog, LogError
-from hilbus.bus.codec import DEFAULT_DBC, Codec
 
 SUFFIXES = (".log", ".asc", ".blf")
 
@@ -38,7 +38,7 @@ def test_written_log_reads_back(tmp_path, suffix):
             log.log(msg, rx=bool(i % 2))
     back = list(can.LogReader(str(path)))
     assert len(back) == len(frames) == log.frames
-    for a, b in zip(frames, back):
+    for a, b in zip(frames, back, strict=True):
         assert (b.arbitration_id, bytes(b.data), b.is_extended_id) == (a.arbitration_id, bytes(a.data), False)
         # .asc stores times relative to the start of the log; all three keep the spacing
         assert b.timestamp - back[0].timestamp == pytest.approx(a.timestamp - frames[0].timestamp, abs=1e-5)
@@ -67,31 +67,28 @@ def test_unknown_extension_and_unwritable_path(tmp_path):
 
 CHILD = textwrap.dedent("""
     import sys, time
-    from hilbus.bus.log import BusLog, termination_raises
     from hilbus.bus.codec import Codec
+    from hilbus.bus.log import BusLog
+    from hilbus.cli.common import stop_on_signals
     plant = Codec("PLANT")
-    log = BusLog(sys.argv[1])
     n = 0
-    with termination_raises():
-        try:
-            while True:
-                log.log(plant.encode("PLANT_Speeds", {"EngineSpeed": float(n % 8000)}))
-                n += 1
-                if n == 200:
-                    print("ready", flush=True)
-                time.sleep(0.0002)
-        except (KeyboardInterrupt, SystemExit) as exc:
-            print("stopped", type(exc).__name__, flush=True)
-            raise
-        finally:
-            log.close()
-            print("frames", n, flush=True)
+    with BusLog(sys.argv[1]) as log, stop_on_signals() as stop:
+        while not stop.is_set():
+            log.log(plant.encode("PLANT_Speeds", {"EngineSpeed": float(n % 8000)}))
+            n += 1
+            if n == 200:
+                print("ready", flush=True)
+            time.sleep(0.0002)
+        print("stopped", flush=True)
+    print("frames", n, flush=True)
 """)
 
 
 @pytest.mark.parametrize("suffix", SUFFIXES)
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_log_complete_after_interrupt(tmp_path, suffix, signum):
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_log_complete_after_a_stop_signal(tmp_path, suffix, signum):
+    """A node stops at a step boundary on SIGINT/SIGTERM/SIGHUP (as the command lines do) and closes its log:
+    every frame it logged reads back."""
     path = tmp_path / f"run{suffix}"
     child = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], stdout=subprocess.PIPE, text=True)
     try:
@@ -103,10 +100,9 @@ def test_log_complete_after_interrupt(tmp_path, suffix, signum):
         if child.poll() is None:
             child.kill()
     lines = out.split("\n")
-    assert any(line.startswith("stopped") for line in lines)
+    assert "stopped" in lines and child.returncode == 0
     logged = int(next(line for line in lines if line.startswith("frames")).split()[1])
-    assert child.returncode == (128 + signal.SIGTERM if signum == signal.SIGTERM else -signal.SIGINT)
     back = list(can.LogReader(str(path)))
     assert logged >= 200 and len(back) == logged
     decoder = Codec("ECU")
-    assert all(decoder.decode(m).__class__.__name__ == "Decoded" for m in back)
+    assert all(isinstance(decoder.decode(m), Decoded) for m in back)
