@@ -1,5 +1,10 @@
 """What the ``ecu`` and ``plant-emulator`` command lines share: bus/mode/log options, one-line errors,
-clean stop on SIGINT/SIGTERM, opening the bus and the log, and the run info next to the log."""
+clean stop on SIGINT/SIGTERM/SIGHUP, opening the codec, the bus and the log.
+
+The command lines import this module before they parse their arguments, so it imports only the standard
+library at the top: ``--help`` and ``doctor`` do not pay for cantools and python-can. The three openers
+import the bus package when they are called (the lazy imports below are that, not hidden structure).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,15 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+from types import FrameType
+from typing import TYPE_CHECKING, NoReturn
+
+if TYPE_CHECKING:
+    import can
+
+    from hilbus.bus.codec import Codec
+    from hilbus.bus.log import BusLog
+    from hilbus.runtime.app import RunResult
 
 EXIT_OK = 0
 EXIT_USAGE = 2  #: bad usage, unavailable bus, unreadable input, missing peer
@@ -22,7 +35,7 @@ class UserError(Exception):
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (``prog: error: ...`` plus the hint to use --help), exit 2."""
 
-    def error(self, message: str) -> None:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
@@ -108,7 +121,7 @@ def stop_on_signals() -> Iterator[threading.Event]:
         yield stop
         return
 
-    def handler(signum: int, frame: Any) -> None:
+    def handler(signum: int, frame: FrameType | None) -> None:
         stop.set()
 
     wanted = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
@@ -120,9 +133,10 @@ def stop_on_signals() -> Iterator[threading.Event]:
             signal.signal(s, h)
 
 
-def load_codec(node: str, dbc: str | None) -> Any:
+def load_codec(node: str, dbc: str | None) -> Codec:
     """The node's codec; a bad DBC becomes a UserError."""
-    from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
+    from hilbus.bus.codec import Codec
+    from hilbus.bus.dbc import DEFAULT_DBC, DbcError
 
     try:
         return Codec(node, dbc if dbc is not None else DEFAULT_DBC)
@@ -130,7 +144,7 @@ def load_codec(node: str, dbc: str | None) -> Any:
         raise UserError(str(exc)) from None
 
 
-def open_bus(spec: str) -> Any:
+def open_bus(spec: str) -> can.BusABC:
     """Open the bus of ``spec``; an unavailable bus becomes a UserError with the fix."""
     from hilbus.bus.interface import BusUnavailable
     from hilbus.bus.interface import open_bus as _open
@@ -141,7 +155,7 @@ def open_bus(spec: str) -> Any:
         raise UserError(str(exc)) from None
 
 
-def open_log(path: str | None) -> Any:
+def open_log(path: str | None) -> BusLog | None:
     """The bus log writer for ``path`` (format by extension), or None."""
     if path is None:
         return None
@@ -159,7 +173,7 @@ def fail(prog: str, message: str) -> int:
     return EXIT_USAGE
 
 
-def finish(prog: str, result: Any) -> int:
+def finish(prog: str, result: RunResult) -> int:
     """A node run's outcome: its reason on stdout and exit 0, or a one-line error and exit 2."""
     if result.exit_code != EXIT_OK:
         return fail(prog, result.reason)

@@ -14,6 +14,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import can
+
+from hilbus.bus.interface import free_udp_port, open_bus
+
 
 @dataclass(frozen=True)
 class Probe:
@@ -55,12 +59,9 @@ def probe_interface(name: str = "vcan0") -> Probe:
 
 def probe_udp_multicast(timeout_s: float = 1.0) -> Probe:
     """Does a host-local udp_multicast frame (hop_limit=0) reach a second bus on a fresh port?"""
-    import can
-
-    from hilbus.bus.interface import free_udp_port, open_bus
-
     port = free_udp_port()
-    a = b = None
+    a: can.BusABC | None = None
+    b: can.BusABC | None = None
     try:
         a = open_bus(f"udp:{port}")   # the same host-local bus the nodes use (hop_limit=0)
         b = open_bus(f"udp:{port}")
@@ -90,7 +91,8 @@ def host_kind() -> list[str]:
             kinds.append("wsl2")
     except OSError:
         pass
-    if Path("/.dockerenv").exists() or Path("/run/.containerenv").exists() or os.environ.get("container"):
+    # systemd-nspawn, podman and LXC set the lower-case ``container`` variable
+    if Path("/.dockerenv").exists() or Path("/run/.containerenv").exists() or os.environ.get("container"):  # noqa: SIM112
         kinds.append("container")
     if os.environ.get("CI") or os.environ.get("GITHUB_ACTIONS"):
         kinds.append("ci")

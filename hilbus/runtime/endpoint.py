@@ -18,7 +18,7 @@ from __future__ import annotations
 import socket
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -27,6 +27,7 @@ import msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
 
 from hilbus.bus.codec import Codec
+from hilbus.runtime.app import Outputs
 
 
 class FrameLog(Protocol):
@@ -89,10 +90,10 @@ class Endpoint:
 
     def flush_log(self) -> None:
         """Write the queued frames to the log (lockstep: called while waiting for the peer)."""
-        if self._to_log:
-            log = self.log
+        log = self.log
+        if log is not None and self._to_log:
             for msg in self._to_log:
-                log.log(msg)  # type: ignore[union-attr]
+                log.log(msg)
             self._to_log.clear()
 
     def send(self, name: str, signals: Mapping[str, float]) -> can.Message:
@@ -100,6 +101,17 @@ class Endpoint:
         msg = self.codec.encode(name, signals, timestamp=0.0)
         self.send_message(msg, name)
         return msg
+
+    def send_due(self, outputs: Outputs | None, names: Iterable[str]) -> list[tuple[can.Message, str]]:
+        """Send each of ``names`` the node has outputs for (the messages due this cycle, in that order);
+        returns the frames with their names (lockstep keeps them to resend the same bytes)."""
+        sent = []
+        if outputs:
+            for name in names:
+                signals = outputs.get(name)
+                if signals is not None:
+                    sent.append((self.send(name, signals), name))
+        return sent
 
     def recv(self, timeout: float) -> can.Message | None:
         """The next frame from another sender within ``timeout`` s, or None."""

@@ -28,13 +28,13 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import can
 
 from hilbus.bus.codec import Decoded, Rejected
 from hilbus.contract.messages import LOCKSTEP_MESSAGES, MARKER_SIGNALS, STEP, STEP_ACK
-from hilbus.runtime.app import NodeApp, Outputs, RunResult, after_send
+from hilbus.runtime.app import NodeApp, RunResult, after_send
 from hilbus.runtime.endpoint import Endpoint
 from hilbus.runtime.peer import PeerWatch
 from hilbus.runtime.receive import Receiver
@@ -46,9 +46,16 @@ SPIN_S = 0.002             #: a node process polls this long before blocking: th
 
 _DATA, _MARKER = 1, 2
 
+#: one step's frames as they were kept, each with its decoded form when it was decoded on arrival
+KeptFrames = list[tuple[can.Message, Decoded | Rejected | None]]
+#: frames a node sent for a step with their message names, kept to resend the same bytes
+SentFrames = list[tuple[can.Message, str]]
+
 
 @dataclass(frozen=True)
 class LockstepOptions:
+    """How a lockstep role waits, resends and gives up."""
+
     period_s: float = BASE_PERIOD_S
     retransmit_s: float = RETRANSMIT_S
     timeout_s: float | None = None      #: end when the peer sent no valid marker for this long
@@ -67,20 +74,32 @@ class _Framer:
     (``sequence=False``: the counters are checked only once the step is complete), so little is left to do
     when the marker comes."""
 
-    def __init__(self, endpoint: Endpoint, marker: str, predecode: bool) -> None:
-        codec = endpoint.codec
+    def __init__(self, receiver: Receiver, marker: str) -> None:
+        codec = receiver.codec
         self.codec = codec
-        self.predecode = predecode
+        self.receiver = receiver
+        self.predecode = receiver.model is None
         self.kinds: dict[int, int] = {s.frame_id: _DATA for n, s in codec.rx.items() if n not in LOCKSTEP_MESSAGES}
         self.kinds[codec.rx[marker].frame_id] = _MARKER
         self.index_signal, self.frames_signal = MARKER_SIGNALS[marker]
         self.frames: dict[int, tuple[can.Message, Decoded | Rejected | None]] = {}
         self.mixed = False
 
-    def kind(self, msg: can.Message) -> int:
-        return 0 if msg.is_extended_id else self.kinds.get(msg.arbitration_id, 0)
+    def sort(self, msg: can.Message, now: float) -> tuple[int, int] | None:
+        """Take one received frame: a data frame is kept for the group (a damaged one is counted at ``now``),
+        a valid marker gives its (step index, frame count), anything else is counted by the receive path."""
+        kind = 0 if msg.is_extended_id else self.kinds.get(msg.arbitration_id, 0)
+        if kind == _DATA:
+            damaged = self._add(msg)
+            if damaged is not None:
+                self.receiver.supervisor.on_frame(damaged, now)
+            return None
+        got = self._marker(msg) if kind == _MARKER else None
+        if got is None:
+            self.receiver.account(msg, now)
+        return got
 
-    def add(self, msg: can.Message) -> Rejected | None:
+    def _add(self, msg: can.Message) -> Rejected | None:
         """Keep a data frame for the group; a damaged one (length, CRC) is returned for the count instead."""
         if self.predecode:
             pre: Decoded | Rejected | None = self.codec.decode(msg, sequence=False)
@@ -96,41 +115,75 @@ class _Framer:
             self.mixed = True
         return None
 
-    def marker(self, msg: can.Message) -> tuple[int, int] | None:
+    def _marker(self, msg: can.Message) -> tuple[int, int] | None:
         """(step index, frame count) of a valid marker, or None (rejected: the caller counts it)."""
         d = self.codec.decode(msg, sequence=False)
         if not isinstance(d, Decoded):
             return None
         return int(d.signals[self.index_signal]), int(d.signals[self.frames_signal])
 
-    def take(self, n: int) -> list[tuple[can.Message, Decoded | Rejected | None]] | None:
+    def take(self, n: int) -> KeptFrames | None:
         """The frames since the last marker if they are one each of exactly n messages; starts anew."""
         frames, mixed = list(self.frames.values()), self.mixed
         self.clear()
         return None if mixed or len(frames) != n else frames
 
     def clear(self) -> None:
+        """Forget the frames since the last marker (a stale or repeated marker closed them)."""
         self.frames = {}
         self.mixed = False
 
-
-def _deliver(receiver: Receiver, k: int, now: float, frames: list[tuple[can.Message, Decoded | Rejected | None]]
-             ) -> None:
-    """A complete step's frames to the receive path (decoded already, or through the transport model)."""
-    if receiver.model is None:
-        receiver.take_decoded(k, now, frames)  # type: ignore[arg-type]
-    else:
-        receiver.take(k, now, [msg for msg, _ in frames])
+    def deliver(self, k: int, now: float, frames: KeptFrames) -> None:
+        """A complete step's frames to the receive path (decoded already, or through the transport model)."""
+        if self.predecode:
+            self.receiver.take_decoded(k, now, frames)
+        else:
+            self.receiver.take(k, now, [msg for msg, _ in frames])
 
 
-def _outputs_due(endpoint: Endpoint, outputs: Outputs | None, names: list[str]) -> list[tuple[can.Message, str]]:
-    sent = []
-    if outputs:
-        for name in names:
-            signals = outputs.get(name)
-            if signals is not None:
-                sent.append((endpoint.send(name, signals), name))
-    return sent
+@dataclass
+class _Link:
+    """What a lockstep role works with: its side of the bus, the marker framing, the peer watch, its counts."""
+
+    endpoint: Endpoint
+    framer: _Framer
+    watch: PeerWatch
+    options: LockstepOptions
+    stop: threading.Event
+    stats: Counter[str] = field(default_factory=Counter)
+
+
+def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float) -> KeptFrames | None:
+    """Master: wait for the follower's complete answer to step k, resending the step every ``retransmit_s``;
+    None when stopped or when the follower has been silent for ``timeout_s`` since ``last_progress``."""
+    endpoint, framer, watch, stats, options = link.endpoint, link.framer, link.watch, link.stats, link.options
+    stop, t_k = link.stop, k * options.period_s
+    sent_at = time.monotonic()
+    while not stop.is_set():
+        msg = endpoint.recv(max(0.0, sent_at + options.retransmit_s - time.monotonic()))
+        now = time.monotonic()
+        if now - sent_at >= options.retransmit_s:  # checked whatever arrives: junk must not keep us waiting
+            silent = now - last_progress
+            if watch.expired(silent):
+                return None
+            what = f"no {STEP_ACK}" if k == 0 else f"no answer to step {k}"
+            watch.report(silent, f"{what} ({stats['resends']} resends)", framer.receiver.supervisor)
+            for frame, name in frames:
+                endpoint.send_message(frame, name, resend=True)
+            stats["resends"] += 1
+            sent_at = now
+        got = None if msg is None else framer.sort(msg, t_k)
+        if got is None:
+            continue
+        if got[0] != k:
+            framer.clear()
+            stats["stale"] += 1
+            continue
+        answer = framer.take(got[1])
+        stats["incomplete" if answer is None else "answered"] += 1
+        if answer is not None:
+            return answer
+    return None
 
 
 def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: LockstepOptions,
@@ -141,10 +194,9 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
     dt = options.period_s
     sup = receiver.supervisor
     schedule = Schedule.from_specs(endpoint.codec.tx, dt)
-    framer = _Framer(endpoint, STEP_ACK, predecode=receiver.model is None)
-    index_name, frames_name = MARKER_SIGNALS[STEP]
     watch = PeerWatch(app.name, peer, options.bus_spec, app.peer_hint("lockstep"), options.timeout_s, out)
-    stats: Counter[str] = Counter()
+    link = _Link(endpoint, _Framer(receiver, STEP_ACK), watch, options, stop)
+    index_name, frames_name = MARKER_SIGNALS[STEP]
     k = 0
     endpoint.sim_clock = lambda: k * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
@@ -153,52 +205,19 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
     outputs = app.cycle(0, 0.0, sup, 0)
     code, reason = 0, f"{app.name}: stopped"
     while not app.done and not stop.is_set():
-        frames = _outputs_due(endpoint, outputs, schedule.due(k))
+        frames = endpoint.send_due(outputs, schedule.due(k))
         marker = endpoint.send(STEP, {index_name: k, frames_name: len(frames)})
         frames.append((marker, STEP))
         after_send(app)            # the master's bookkeeping and the log while the follower computes
         endpoint.flush_log()
-        answer = None
-        sent_at = time.monotonic()
-        while answer is None and not stop.is_set():
-            msg = endpoint.recv(max(0.0, sent_at + options.retransmit_s - time.monotonic()))
-            now = time.monotonic()
-            if now - sent_at >= options.retransmit_s:  # checked whatever arrives: junk must not keep us waiting
-                silent = now - last_progress
-                if watch.expired(silent):
-                    break
-                what = "no HIL_StepAck" if k == 0 else f"no answer to step {k}"
-                watch.report(silent, f"{what} ({stats['resends']} resends)", sup)
-                for frame, name in frames:
-                    endpoint.send_message(frame, name, resend=True)
-                stats["resends"] += 1
-                sent_at = now
-            if msg is None:
-                continue
-            kind = framer.kind(msg)
-            if kind == _DATA:
-                damaged = framer.add(msg)
-                if damaged is not None:
-                    receiver.supervisor.on_frame(damaged, k * dt)
-            elif kind == _MARKER:
-                got = framer.marker(msg)
-                if got is None:
-                    receiver.account(msg, k * dt)
-                elif got[0] == k:
-                    answer = framer.take(got[1])
-                    stats["incomplete" if answer is None else "answered"] += 1
-                else:
-                    framer.clear()
-                    stats["stale"] += 1
-            else:
-                receiver.account(msg, k * dt)
+        answer = _await_answer(link, frames, k, last_progress)
         if answer is None:
             if not stop.is_set():
                 code = 2
-                reason = watch.never_came() if stats["answered"] == 0 else watch.went_silent(f"at step {k}")
+                reason = watch.never_came() if link.stats["answered"] == 0 else watch.went_silent(f"at step {k}")
             break
         last_progress = time.monotonic()
-        _deliver(receiver, k, k * dt, answer)
+        link.framer.deliver(k, k * dt, answer)
         sup.update(k * dt)
         k += 1
         outputs = app.cycle(k, (k - 1) * dt, sup, 1)
@@ -206,7 +225,44 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
     endpoint.flush_log()
     if app.done:
         reason = f"{app.name}: done"
-    return RunResult(code, reason, "lockstep", k, time.monotonic() - start, None, dict(stats))
+    return RunResult(code, reason, "lockstep", k, time.monotonic() - start, None, dict(link.stats))
+
+
+def _serve(app: NodeApp, link: _Link, schedule: Schedule, j: int, last: int | None, frames: KeptFrames
+           ) -> SentFrames:
+    """Follower: compute step j once on its complete frames, send the outputs due and ``HIL_StepAck``;
+    returns what was sent, kept to answer a repeated ``HIL_Step(j)`` with the same bytes."""
+    endpoint, sup, dt = link.endpoint, link.framer.receiver.supervisor, link.options.period_s
+    if last is None:
+        sup.start = j * dt
+    elif j != last + 1:
+        link.stats["gaps"] += 1
+    t = j * dt
+    link.framer.deliver(j, t, frames)
+    sup.update(t)
+    if sup.all_received(app.start_messages):
+        outputs = app.cycle(j, t, sup, 0 if last is None else j - last)
+    else:  # a follower that joins mid-run waits for one frame of every message (10 ms ones included)
+        outputs = app.idle(t, sup)
+    stored = endpoint.send_due(outputs, schedule.due(j))
+    index_name, frames_name = MARKER_SIGNALS[STEP_ACK]
+    ack = endpoint.send(STEP_ACK, {index_name: j, frames_name: len(stored)})
+    stored.append((ack, STEP_ACK))
+    after_send(app)
+    endpoint.flush_log()
+    return stored
+
+
+def _answer_again(link: _Link, j: int, last: int, stored: SentFrames) -> None:
+    """Follower: a marker of a step already served. The last one again means the master missed our answer:
+    the same bytes again, never a second computation; an older one is stale."""
+    link.framer.clear()
+    if j == last:
+        for frame, name in stored:
+            link.endpoint.send_message(frame, name, resend=True)
+        link.stats["resends"] += 1
+    else:
+        link.stats["stale"] += 1
 
 
 def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: LockstepOptions,
@@ -217,12 +273,11 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
     dt = options.period_s
     sup = receiver.supervisor
     schedule = Schedule.from_specs(endpoint.codec.tx, dt)
-    framer = _Framer(endpoint, STEP, predecode=receiver.model is None)
-    index_name, frames_name = MARKER_SIGNALS[STEP_ACK]
     watch = PeerWatch(app.name, peer, options.bus_spec, app.peer_hint("lockstep"), options.timeout_s, out)
-    stats: Counter[str] = Counter()
+    link = _Link(endpoint, _Framer(receiver, STEP), watch, options, stop)
+    stats = link.stats
     last: int | None = None
-    stored: list[tuple[can.Message, str]] = []
+    stored: SentFrames = []
     endpoint.sim_clock = lambda: (0 if last is None else last + 1) * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     start = last_marker = time.monotonic()
@@ -231,59 +286,28 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         msg = endpoint.recv(POLL_S)
         now = time.monotonic()
         if last is None:
-            watch.report(now - start, "no valid HIL_Step", sup)
+            watch.report(now - start, f"no valid {STEP}", sup)
         if watch.expired(now - last_marker):  # checked whatever arrives: junk keeps nobody alive
             code, reason = (2, watch.never_came()) if last is None else (
                 0, watch.went_silent(f"after step {last}"))
             break
-        if msg is None:
-            continue
-        kind = framer.kind(msg)
-        t_next = (0 if last is None else last + 1) * dt
-        if kind == _DATA:
-            damaged = framer.add(msg)
-            if damaged is not None:
-                receiver.supervisor.on_frame(damaged, t_next)
-            continue
-        got = framer.marker(msg) if kind == _MARKER else None
+        got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
         if got is None:
-            receiver.account(msg, t_next)
             continue
         j, n = got
         last_marker = now
         if last is not None and j <= last:
-            framer.clear()
             if j == 0 and last > 0:
                 code, reason = 2, (f"{app.name}: the {peer} restarted (step 0 after step {last}); start the "
                                    f"{app.name} again for a fresh run")
                 break
-            if j == last:  # the master did not get our answer: the same bytes again
-                for frame, name in stored:
-                    endpoint.send_message(frame, name, resend=True)
-                stats["resends"] += 1
-            else:
-                stats["stale"] += 1
+            _answer_again(link, j, last, stored)
             continue
-        frames = framer.take(n)
+        frames = link.framer.take(n)
         if frames is None:  # a frame of this step was lost: wait for the master's resend
             stats["incomplete"] += 1
             continue
-        if last is None:
-            sup.start = j * dt
-        elif j != last + 1:
-            stats["gaps"] += 1
-        t = j * dt
-        _deliver(receiver, j, t, frames)
-        sup.update(t)
-        if sup.all_received(app.start_messages):
-            outputs = app.cycle(j, t, sup, 0 if last is None else j - last)
-        else:  # a follower that joins mid-run waits for one frame of every message (10 ms ones included)
-            outputs = app.idle(t, sup)
-        stored = _outputs_due(endpoint, outputs, schedule.due(j))
-        ack = endpoint.send(STEP_ACK, {index_name: j, frames_name: len(stored)})
-        stored.append((ack, STEP_ACK))
-        after_send(app)
-        endpoint.flush_log()
+        stored = _serve(app, link, schedule, j, last, frames)
         last = j
         stats["steps"] += 1
     endpoint.flush_log()

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hilbus.bus.supervision import RxSupervisor
-from hilbus.runtime.app import NodeApp, Outputs, RunResult, after_send
+from hilbus.runtime.app import NodeApp, RunResult, after_send
 from hilbus.runtime.clock import CycleClock
 from hilbus.runtime.endpoint import Endpoint
 from hilbus.runtime.peer import PeerWatch
@@ -32,14 +32,6 @@ class RealtimeOptions:
     timeout_s: float | None = None      #: end when the peer sent no valid frame for this long
     duration_s: float | None = None     #: end after this many seconds of wall time
     bus_spec: str = ""
-
-
-def _send_due(endpoint: Endpoint, outputs: Outputs | None, names: list[str]) -> None:
-    if outputs:
-        for name in names:
-            signals = outputs.get(name)
-            if signals is not None:
-                endpoint.send(name, signals)
 
 
 def run_realtime(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: RealtimeOptions,
@@ -78,14 +70,14 @@ def run_realtime(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
             if not sup.all_received(app.start_messages):
                 missing = ", ".join(n for n in app.start_messages if sup.last_rx[n] is None)
                 watch.report(now, f"nothing valid from {missing}", sup)
-                _send_due(endpoint, app.idle(now, sup), schedule.due_since(prev, clock.k))
+                endpoint.send_due(app.idle(now, sup), schedule.due_since(prev, clock.k))
                 prev = clock.k
                 continue
             started, k0, prev = True, clock.k, -1
         k = clock.k - k0
         outputs = app.cycle(k, now, sup, k - k_done if k else 0)
         k_done = k
-        _send_due(endpoint, outputs, schedule.due_since(prev, k))
+        endpoint.send_due(outputs, schedule.due_since(prev, k))
         after_send(app)
         prev = k
         if app.done:

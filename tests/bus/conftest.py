@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from hilbus.bus.interface import free_udp_port
 from hilbus.bus.codec import Codec
+from hilbus.bus.interface import free_udp_port
 
 
 @pytest.fixture(scope="session")

@@ -138,7 +138,7 @@ def test_bit_flips_are_rejected(node, name):
             error = bytearray(len(good))
             for b in bits:
                 error[b // 8] ^= 1 << (b % 8)
-            probe.data = bytearray(x ^ e for x, e in zip(good, error))
+            probe.data = bytearray(x ^ e for x, e in zip(good, error, strict=True))
             rx.resync()
             out = rx.decode(probe)
             total += 1

@@ -10,8 +10,9 @@ from pathlib import Path
 import can
 import pytest
 
-from hilbus.bus.interface import BusSpec, BusUnavailable, free_udp_port, open_bus, parse_bus_spec
 from hilbus.bus.codec import Codec
+from hilbus.bus.interface import BusSpec, BusUnavailable, free_udp_port, open_bus, parse_bus_spec
+from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract.mapping import (
     commands_to_signals,
     measurements_to_signals,
@@ -19,7 +20,7 @@ from hilbus.contract.mapping import (
     signals_to_measurements,
 )
 from hilbus.contract.signals import Commands, Measurements, Synchro
-from hilbus.bus.supervision import RxSupervisor
+from hilbus.runtime.endpoint import Endpoint
 
 
 @pytest.mark.parametrize("spec,interface,channel,kwargs", [
@@ -192,8 +193,6 @@ def test_two_nodes_on_udp_ignore_their_own_echo(udp_port):
 def test_lockstep_polling_reads_the_udp_socket_directly_and_gives_the_same_frames(udp_port):
     """The endpoint's polling fast path (python-can's udp socket read directly) is taken on udp_multicast,
     returns the same frames as python-can's own recv would, and drops own echoes before building them."""
-    from hilbus.runtime.endpoint import Endpoint
-
     spec = f"udp:{udp_port}"
     plant_bus, ecu_bus = open_bus(spec), open_bus(spec)
     plant, ecu = Endpoint(plant_bus, Codec("PLANT")), Endpoint(ecu_bus, Codec("ECU"))

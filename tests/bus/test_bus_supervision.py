@@ -7,8 +7,9 @@ import can
 import pytest
 
 from hilbus.bus.codec import Codec, Rejected
-from hilbus.cli.summary import lateness_line, traffic_table
+from hilbus.bus.dbc import DEFAULT_DBC
 from hilbus.bus.supervision import RxState, RxSupervisor
+from hilbus.cli.summary import lateness_line, traffic_table
 
 
 def test_first_timeout_then_ok_then_timeout():
@@ -107,8 +108,6 @@ def test_a_counter_gap_across_a_timeout_is_not_counted_as_lost_frames():
 def test_replace_substitutes_the_start_values_past_the_deadline(tmp_path):
     """A message declared RxTimeoutAction Replace reads as its GenSigStartValue once past its deadline;
     Hold (the default) keeps the last valid value."""
-    from hilbus.bus.codec import DEFAULT_DBC
-
     text = DEFAULT_DBC.read_text().replace('BA_ "RxTimeoutAction" BO_ 514 0;', 'BA_ "RxTimeoutAction" BO_ 514 1;')
     dbc = tmp_path / "replace.dbc"
     dbc.write_text(text)
