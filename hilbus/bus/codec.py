@@ -103,7 +103,6 @@ class Codec:
         self.specs: dict[str, MessageSpec] = {}
         self._by_name: dict[str, _Layout] = {}
         self._by_id: dict[tuple[int, bool], _Layout] = {}
-        self._own_ids: frozenset[int] = frozenset()
         for msg in db.messages:
             spec = message_spec(db, msg, path)
             is_rx = node in spec.receivers and spec.sender != node
@@ -116,7 +115,7 @@ class Codec:
             elif is_rx:
                 self.rx[spec.name] = spec
         check_contract(self.specs, path)
-        self._own_ids = frozenset(s.frame_id for s in self.tx.values())
+        self.own_ids: frozenset[int] = frozenset(s.frame_id for s in self.tx.values())  #: 11-bit ids it sends
 
     # --- send -------------------------------------------------------------------------------------
     def encode(self, name: str, signals: Mapping[str, float], timestamp: float | None = None) -> can.Message:
@@ -151,7 +150,7 @@ class Codec:
 
     def own(self, msg: can.Message) -> bool:
         """True if this node transmits ``msg``'s id (udp_multicast echoes a node's own frames)."""
-        return msg.arbitration_id in self._own_ids and not msg.is_extended_id
+        return msg.arbitration_id in self.own_ids and not msg.is_extended_id
 
     # --- receive ----------------------------------------------------------------------------------
     def damaged(self, msg: can.Message) -> Rejected | None:

@@ -72,7 +72,7 @@ class Endpoint:
         multicast = getattr(bus, "_multicast", None) if isinstance(bus, UdpMulticastBus) else None
         self._udp_socket = getattr(multicast, "_socket", None)
         self._udp_max = getattr(multicast, "max_buffer", 4096)
-        self._own_ids = frozenset(s.frame_id for s in codec.tx.values())
+        self._own_ids = codec.own_ids
 
     def _now(self) -> float:
         return self.sim_clock() if self.sim_clock is not None else time.time()
