@@ -55,10 +55,12 @@ class BusLoad:
 
     @property
     def cyclic_nominal(self) -> float:
+        """Cyclic load without stuffing (fraction of the bitrate)."""
         return sum(m.nominal_load for m in self.cyclic)
 
     @property
     def cyclic_worst(self) -> float:
+        """Cyclic load at worst-case stuffing, each frame at its own length."""
         return sum(m.worst_load for m in self.cyclic)
 
     @property
@@ -68,6 +70,7 @@ class BusLoad:
 
     @property
     def event_worst(self) -> float:
+        """The lockstep markers' worst-case load at one step per base cycle."""
         return sum(m.worst_load for m in self.event)
 
 

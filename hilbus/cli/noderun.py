@@ -17,6 +17,7 @@ from hilbus.bus.codec import Codec
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.cli.common import UserError, stop_on_signals
 from hilbus.cli.summary import lateness_line, traffic_table
+from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.runtime import host
 from hilbus.runtime.app import NodeApp, RunResult
 from hilbus.runtime.endpoint import Endpoint, FrameLog
@@ -90,7 +91,7 @@ def summary_lines(run: NodeRun, name: str) -> list[str]:
     """What a node prints when it ends: mode, steps and speed or lateness, traffic, resends, faults."""
     r = run.result
     lines = []
-    sim = r.steps * 1e-3
+    sim = r.steps * BASE_PERIOD_S
     if r.mode == "lockstep":
         speed = f" ({sim / r.wall_s:.1f}x real time)" if r.wall_s > 0 else ""
         proto = ", ".join(f"{k} {v}" for k, v in sorted(r.protocol.items()) if k not in ("answered", "steps"))

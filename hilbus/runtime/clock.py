@@ -51,6 +51,7 @@ class CycleClock:
 
     @property
     def period_s(self) -> float:
+        """The cycle period [s]."""
         return self.period_ns / 1e9
 
     @property

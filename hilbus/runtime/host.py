@@ -31,6 +31,8 @@ class HostSetupError(Exception):
 
 @dataclass(frozen=True)
 class HostOptions:
+    """The realtime host settings of one node process (the command line's --rt-priority, --cpu, ...)."""
+
     rt_priority: int | None = None   #: SCHED_FIFO priority 1..99, None = leave the policy (SCHED_OTHER)
     cpu: int | None = None           #: pin the process to this CPU
     mlock: bool = False              #: lock current and future memory (no page faults in the loop)
@@ -142,6 +144,7 @@ class Cyclictest:
         return parse_cyclictest(out)
 
     def line(self) -> str:
+        """The host's own figure in one line, or why there is none."""
         stats = self.result()
         if self.missing:
             return "cyclictest: not installed (apt-get install rt-tests); no host reference for this run"

@@ -36,6 +36,7 @@ class PeerWatch:
                  f"({self.hint})")
 
     def expired(self, silent_s: float) -> bool:
+        """True when the peer has been silent for the timeout (never, without one)."""
         return self.timeout_s is not None and silent_s >= self.timeout_s
 
     def never_came(self) -> str:

@@ -254,6 +254,7 @@ class _Stage:
                              for s, d in rule.bursts)
 
     def in_burst(self, k: int) -> bool:
+        """True when cycle k lies in one of the rule's burst windows."""
         return any(lo <= k < hi for lo, hi in self.windows)
 
 
