@@ -24,6 +24,7 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import can
 from cantools.database import Message
@@ -196,7 +197,8 @@ class Codec:
             if isinstance(seq, Rejected):
                 return seq
             lost, jump = seq
-        values = layout.message.decode(data, decode_choices=False, scaling=True)
+        # a plain message (no container, no multiplexing) with choices left undecoded: signal -> number
+        values = cast("dict[str, float]", layout.message.decode(cast(bytes, data), decode_choices=False, scaling=True))
         del values[layout.counter_name]
         del values[layout.crc_name]
         for sig, lo, hi in layout.clamp:
@@ -251,8 +253,8 @@ class Codec:
         for sig, lo, hi in layout.clamp:
             if sig in signals:
                 values[sig] = min(max(signals[sig], lo), hi)
-        out = msg.decode(msg.encode(values, scaling=True, padding=False, strict=False),
-                         decode_choices=False, scaling=True)
+        out = cast("dict[str, float]", msg.decode(msg.encode(values, scaling=True, padding=False, strict=False),
+                                                   decode_choices=False, scaling=True))
         return {k: out[k] for k in layout.spec.signals}
 
     def initial_values(self) -> dict[str, dict[str, float]]:

@@ -122,18 +122,26 @@ def _header_signal(found: _Signals, role: str, sig: Signal, where: str) -> None:
         found.crc = sig.name
 
 
+def _physical(sig: Signal, raw: float, where: str) -> float:
+    """The physical value of ``raw`` (a number: choices are not decoded)."""
+    value = sig.conversion.raw_to_scaled(raw, False)
+    if not isinstance(value, (int, float)):
+        raise DbcError(f"{where}: signal {sig.name} scales to {value!r}; declare a numeric factor and offset")
+    return value
+
+
 def _app_signal(found: _Signals, sig: Signal, where: str) -> None:
     """Take an application signal with its physical [min|max] (checked to fit its bits) and start value."""
     bits = sig.length
     raw_lo, raw_hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if sig.is_signed else (0, (1 << bits) - 1)
-    lo = sig.minimum if sig.minimum is not None else sig.conversion.raw_to_scaled(raw_lo, False)
-    hi = sig.maximum if sig.maximum is not None else sig.conversion.raw_to_scaled(raw_hi, False)
+    lo = sig.minimum if sig.minimum is not None else _physical(sig, raw_lo, where)
+    hi = sig.maximum if sig.maximum is not None else _physical(sig, raw_hi, where)
     if not raw_lo <= round((lo - sig.offset) / sig.scale) <= round((hi - sig.offset) / sig.scale) <= raw_hi:
         raise DbcError(f"{where}: signal {sig.name} [{lo}|{hi}] does not fit its {bits} bits")
     found.app.append(sig.name)
     found.minimum[sig.name], found.maximum[sig.name] = float(lo), float(hi)
     if sig.raw_initial is not None:
-        found.initial[sig.name] = sig.conversion.raw_to_scaled(sig.raw_initial, False)
+        found.initial[sig.name] = _physical(sig, sig.raw_initial, where)
     else:
         found.initial[sig.name] = min(max(0.0, found.minimum[sig.name]), found.maximum[sig.name])
 
@@ -200,6 +208,7 @@ def declared_bitrate(db: Database) -> int | None:
     if db.dbc is None:
         return None
     attribute = db.dbc.attributes.get("Baudrate")
+    value: AttrValue
     if attribute is not None:
         value = attribute.value
     else:

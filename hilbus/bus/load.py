@@ -102,7 +102,8 @@ def format_bus_load(load: BusLoad, limit: float = LOAD_LIMIT) -> str:
     out = [f"bus load at {load.bitrate / 1e6:g} Mbit/s (frame bits incl. 3-bit IFS; worst = max. bit stuffing)",
            head, "-" * len(head)]
     for m in load.cyclic:
-        out.append(f"{m.name:<22} {m.frame_id:>#6x} {m.sender:<5} {m.dlc:>3} {m.cycle_s * 1e3:>6g}ms "
+        cycle_ms = m.cycle_s * 1e3 if m.cycle_s else 0.0   # every cyclic message has one
+        out.append(f"{m.name:<22} {m.frame_id:>#6x} {m.sender:<5} {m.dlc:>3} {cycle_ms:>6g}ms "
                    f"{m.nominal_bits:>4} {m.worst_bits:>5} {m.nominal_load:>8.2%} {m.worst_load:>8.2%}")
     out.append(f"{'cyclic total':<22} {'':>6} {'':<5} {'':>3} {'':>8} {'':>4} {'':>5} "
                f"{load.cyclic_nominal:>8.2%} {load.cyclic_worst:>8.2%}")

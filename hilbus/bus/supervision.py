@@ -139,7 +139,7 @@ class RxSupervisor:
             return self.initial[name]
         return self.latest[name]
 
-    def view(self, now: float) -> dict[str, Mapping[str, float]]:
+    def view(self, now: float) -> Mapping[str, Mapping[str, float]]:
         """:meth:`values` of every RX message."""
         if not self.replace:
             return self.latest

@@ -167,7 +167,7 @@ class Endpoint:
 
     def drain(self) -> list[can.Message]:
         """Every frame from other senders already waiting (non-blocking)."""
-        out = []
+        out: list[can.Message] = []
         while True:
             try:
                 msg = self.bus.recv(timeout=0.0)

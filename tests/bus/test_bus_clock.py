@@ -72,13 +72,14 @@ def test_stall_lateness_is_measured_from_the_missed_deadline():
     t0 = clock._t0
     for _ in range(5):
         clock.wait()
-    k_before = clock.k
+    k_before, skipped_before = clock.k, clock.skipped   # a loaded host may have skipped some already
     time.sleep(5e-3)                      # the deliberate stall
     late = clock.wait()
     st = clock.stats()
+    skipped = st["skipped"] - skipped_before
     assert late >= 4e-3 and st["lateness_max_s"] >= 4e-3
-    assert st["skipped"] >= 4
+    assert skipped >= 4
     assert st["overruns"] >= 1 + st["skipped"]
-    assert clock.k == k_before + 1 + st["skipped"]
+    assert clock.k == k_before + 1 + skipped
     clock.wait()
     assert 0 <= time.monotonic_ns() - (t0 + clock.k * clock.period_ns) < clock.period_ns
