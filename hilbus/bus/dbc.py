@@ -10,7 +10,7 @@ and the fix. The codec (``hilbus.bus.codec``) and the bus-load report build on t
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -217,10 +217,9 @@ def declared_bitrate(db: Database) -> int | None:
     return value if isinstance(value, int) else None
 
 
-def check_contract(specs: Mapping[str, MessageSpec], path: Path | str,
-                   names: Iterable[str] = CONTRACT_MESSAGES) -> None:
+def check_contract(specs: Mapping[str, MessageSpec], path: Path | str) -> None:
     """Refuse a DBC that lacks a message the code names (``hilbus.contract.messages``) or a marker's signals."""
-    for name in names:
+    for name in CONTRACT_MESSAGES:
         spec = specs.get(name)
         if spec is None:
             raise DbcError(f"DBC {path} has no message {name}, which hilbus.contract.messages names; add it "

@@ -2,8 +2,9 @@
 clean stop on SIGINT/SIGTERM/SIGHUP, opening the codec, the bus and the log.
 
 The command lines import this module before they parse their arguments, so it imports only the standard
-library at the top: ``--help`` and ``doctor`` do not pay for cantools and python-can. The three openers
-import the bus package when they are called (the lazy imports below are that, not hidden structure).
+library at the top: ``--help`` does not pay for cantools and python-can (about 0.3 s), nor ``doctor`` for
+cantools. The openers import the bus package when they are called (these lazy imports are that, not hidden
+structure).
 """
 
 from __future__ import annotations
