@@ -18,7 +18,7 @@ from __future__ import annotations
 import socket
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -27,6 +27,7 @@ import msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
 
 from hilbus.bus.codec import Codec
+from hilbus.runtime.app import Outputs
 
 
 class FrameLog(Protocol):
@@ -71,7 +72,7 @@ class Endpoint:
         multicast = getattr(bus, "_multicast", None) if isinstance(bus, UdpMulticastBus) else None
         self._udp_socket = getattr(multicast, "_socket", None)
         self._udp_max = getattr(multicast, "max_buffer", 4096)
-        self._own_ids = frozenset(s.frame_id for s in codec.tx.values())
+        self._own_ids = codec.own_ids
 
     def _now(self) -> float:
         return self.sim_clock() if self.sim_clock is not None else time.time()
@@ -89,10 +90,10 @@ class Endpoint:
 
     def flush_log(self) -> None:
         """Write the queued frames to the log (lockstep: called while waiting for the peer)."""
-        if self._to_log:
-            log = self.log
+        log = self.log
+        if log is not None and self._to_log:
             for msg in self._to_log:
-                log.log(msg)  # type: ignore[union-attr]
+                log.log(msg)
             self._to_log.clear()
 
     def send(self, name: str, signals: Mapping[str, float]) -> can.Message:
@@ -100,6 +101,17 @@ class Endpoint:
         msg = self.codec.encode(name, signals, timestamp=0.0)
         self.send_message(msg, name)
         return msg
+
+    def send_due(self, outputs: Outputs | None, names: Iterable[str]) -> list[tuple[can.Message, str]]:
+        """Send each of ``names`` the node has outputs for (the messages due this cycle, in that order);
+        returns the frames with their names (lockstep keeps them to resend the same bytes)."""
+        sent = []
+        if outputs:
+            for name in names:
+                signals = outputs.get(name)
+                if signals is not None:
+                    sent.append((self.send(name, signals), name))
+        return sent
 
     def recv(self, timeout: float) -> can.Message | None:
         """The next frame from another sender within ``timeout`` s, or None."""
@@ -155,7 +167,7 @@ class Endpoint:
 
     def drain(self) -> list[can.Message]:
         """Every frame from other senders already waiting (non-blocking)."""
-        out = []
+        out: list[can.Message] = []
         while True:
             try:
                 msg = self.bus.recv(timeout=0.0)
