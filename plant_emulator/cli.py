@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 from hilbus.cli import common
-from hilbus.cli.common import EXIT_OK, UserError, fail
+from hilbus.cli.common import UserError, fail
 
 PROG = "plant-emulator"
 
@@ -54,10 +54,10 @@ def _parser():
         help="write truth.csv (true states on the bus time base), events.csv, kpi.csv/kpi.txt "
         "and runinfo into DIR",
     )
-    sub.add_parser(
+    sub.add_parser(  # its options are plant_emulator.demo's own: main() hands them over
         "demo",
-        help="open-loop plant demo (no ECU, no bus)",
-        description="Run the plant engineer's open-loop demo (plant_emulator.demo.run_open_loop).",
+        help="open-loop plant demo (no ECU, no bus): [--scenario NAME] [--clutch WEAR] [--duration S]",
+        add_help=False,
     )
     common.add_doctor_parser(sub)
     return p
@@ -163,23 +163,26 @@ def run(args) -> int:
     return common.finish(PROG, node.result)
 
 
-def demo() -> int:
-    """``plant-emulator demo``: the plant alone, driven open loop (no ECU, no bus)."""
-    from plant_emulator.demo import run_open_loop
+def demo(argv: list[str]) -> int:
+    """``plant-emulator demo [options]``: the plant alone, driven open loop (no ECU, no bus), with the options
+    of ``python -m plant_emulator.demo``."""
+    from plant_emulator import demo as open_loop
 
-    result = run_open_loop()
-    return result if isinstance(result, int) else EXIT_OK
+    return open_loop.main(argv, prog=f"{PROG} demo")
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``plant-emulator`` command."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args, rest = parser.parse_known_args(argv)
+    if args.command == "demo":
+        return demo(rest)
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     if args.command == "doctor":
         from hilbus.cli import doctor
 
         return doctor.main()
-    if args.command == "demo":
-        return demo()
     try:
         return run(args)
     except UserError as exc:

@@ -14,18 +14,32 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Mapping
+from typing import IO, Any
 
-from hilbus.contract.signals import Commands, Measurements
+from hilbus.bench import Bench, Step, cycles
+from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase
 
 from .engine import full_load_torque
 from .plant import Plant, kmh, rpm
 
+#: the sequence's phases as the ECU's phases (for the status a bench observer sees)
+_PHASES = {"standby": Phase.STANDBY, "launch": Phase.SLIPPING_CLOSING, "engaged": Phase.ENGAGED,
+           "opening": Phase.SLIPPING_OPENING, "sync": Phase.SYNCHRONIZATION, "closing": Phase.SLIPPING_CLOSING}
+
 
 class OpenLoopSequence:
-    """Fixed command sequence: launch ramp, then for each shift request open / change gear / close."""
+    """Fixed command sequence: launch ramp, then for each shift request open / change gear / close.
+
+    ``seq(m, t, dt) -> Commands`` computes the commands at time ``t``; as a bench controller
+    (:class:`hilbus.contract.protocols.Controller`) :meth:`step` does the same on its own clock, which
+    advances by ``dt`` per cycle from 0 exactly as the plant's does.
+    """
 
     def __init__(self, plant: Plant, launch_s: float = 3.0, open_s: float = 0.2, close_s: float = 0.8,
-                 synchro_nm: float = 40.0, kp_a_m: float = 400.0, ki_a_ms: float = 2000.0):
+                 synchro_nm: float = 40.0, kp_a_m: float = 400.0, ki_a_ms: float = 2000.0,
+                 dt: float = BASE_PERIOD_S) -> None:
         self.plant = plant
         cur = plant.params.clutch.curve(plant.wear)
         self.x_kiss, self.x_full = cur.x_kiss_m, cur.x_full_m
@@ -43,6 +57,9 @@ class OpenLoopSequence:
         self.gear = int(plant.truth()["gear"])
         self.next_gear = self.gear
         self.log: list[tuple[float, str]] = []
+        self.dt = dt
+        self.t = 0.0             #: the controller's clock [s] (bench use): t_k at the next step
+        self._x_ref = self.x_open
 
     def _enter(self, phase: str, t: float, x_c: float) -> None:
         self.phase, self.t_phase, self.x_from = phase, t, x_c
@@ -52,9 +69,18 @@ class OpenLoopSequence:
         s = min(max((t - self.t_phase) / dur, 0.0), 1.0)
         return self.x_from + (x_to - self.x_from) * s
 
-    def __call__(self, m: Measurements, t: float, dt: float = 1e-3) -> Commands:
+    def __call__(self, m: Measurements, t: float, dt: float = BASE_PERIOD_S) -> Commands:
+        """The commands at time ``t`` [s] on measurements ``m``; ``dt`` is the servo's integration step."""
         te_pedal = m.pedal * float(full_load_torque(m.omega_e, self.plant.p))
-        te, ts, x_ref = te_pedal, 0.0, self.x_open
+        te, x_ref = self._drive_phases(m, t, te_pedal)
+        te, ts, x_ref = self._shift_phases(m, t, te_pedal, te, x_ref)
+        self._x_ref = x_ref
+        return Commands(solenoid_current=self._servo(x_ref, m.x_c, dt), engine_torque_request=te,
+                        synchro_torque=ts, gear_request=self._gear_request(m))
+
+    def _drive_phases(self, m: Measurements, t: float, te_pedal: float) -> tuple[float, float]:
+        """standby -> launch -> engaged (a phase entered here runs at once): (engine torque, x_c set-point)."""
+        te, x_ref = te_pedal, self.x_open
         if self.phase == "standby":
             x_ref, te = self.x_open, 0.0
             if m.pedal > 0.05:
@@ -68,6 +94,12 @@ class OpenLoopSequence:
             if m.shift_request != 0 and 1 <= m.gear + m.shift_request <= 5:
                 self.next_gear = m.gear + m.shift_request
                 self._enter("opening", t, m.x_c)
+        return te, x_ref
+
+    def _shift_phases(self, m: Measurements, t: float, te_pedal: float, te: float,
+                      x_ref: float) -> tuple[float, float, float]:
+        """opening -> sync -> closing (-> engaged, next cycle): (engine torque, synchro torque, x_c set-point)."""
+        ts = 0.0
         if self.phase == "opening":
             s = min((t - self.t_phase) / self.open_s, 1.0)
             te = te_pedal * (1.0 - s)
@@ -82,38 +114,61 @@ class OpenLoopSequence:
             x_ref = self._ramp(t, self.x_closed, self.close_s)
             if t - self.t_phase >= self.close_s:
                 self._enter("engaged", t, m.x_c)
-        gear_req = self.next_gear if self.phase in ("sync", "closing", "engaged") else m.gear
-        if self.phase == "standby" or self.phase == "launch":
-            gear_req = m.gear if m.gear else 1
-        err = x_ref - m.x_c
+        return te, ts, x_ref
+
+    def _gear_request(self, m: Measurements) -> int:
+        if self.phase in ("standby", "launch"):
+            return m.gear if m.gear else 1
+        return self.next_gear if self.phase in ("sync", "closing", "engaged") else m.gear
+
+    def _servo(self, x_ref: float, x_c: float, dt: float) -> float:
+        """Valve current of the PI position servo (integrating only while the current is not saturated)."""
+        err = x_ref - x_c
         cur = self.i0 + self.kp * err + self.integ
         if 0.0 < cur < self.i_max:
             self.integ += self.ki * err * dt
-        cur = min(max(cur, 0.0), self.i_max)
-        return Commands(solenoid_current=cur, engine_torque_request=te, synchro_torque=ts, gear_request=gear_req)
+        return min(max(cur, 0.0), self.i_max)
+
+    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
+        """One bench cycle at the controller's clock (inputs are taken as fresh: an open-loop script)."""
+        cmd = self(m, self.t, self.dt)
+        self.t += self.dt
+        status = EcuStatus(_PHASES[self.phase], self.next_gear, 0.0, self.x_kiss, Fault.NONE)
+        return cmd, status
+
+    def signals(self) -> Mapping[str, Any]:
+        """The script's state after the last step: phase name, position set-point, servo integrator."""
+        return {"t": self.t, "phase": self.phase, "x_c_ref": self._x_ref, "i_position": self.integ,
+                "next_gear": self.next_gear}
+
+
+class _Samples:
+    """Bench observer: (t, omega_e, omega_c, vehicle speed, gear, mode) at the end of every simulated second."""
+
+    def __init__(self) -> None:
+        self.rows: list[tuple[float, float, float, float, int, str]] = []
+
+    def __call__(self, step: Step) -> None:
+        if step.k % 1000 == 999:
+            tr = step.truth()
+            self.rows.append((tr["t"], tr["omega_e"], tr["omega_c"], tr["vehicle_speed"], tr["gear"], tr["mode"]))
 
 
 def run_open_loop(scenario: str = "default", clutch: str = "new", duration: float | None = None,
-                  dt: float = 1e-3, verbose: bool = True, out=sys.stdout) -> dict:
-    """Drive the scenario's plant with :class:`OpenLoopSequence`; returns a summary (events, speeds,
-    wall time) and prints it when ``verbose``."""
+                  dt: float = BASE_PERIOD_S, verbose: bool = True, out: IO[str] = sys.stdout) -> dict[str, Any]:
+    """Drive the scenario's plant with :class:`OpenLoopSequence` on the bench; returns a summary (events,
+    speeds, wall time) and prints it when ``verbose``."""
     plant = Plant.create(clutch=clutch, scenario=scenario)
-    seq = OpenLoopSequence(plant)
-    dur = plant.scenario.duration_s if duration is None else duration
-    n = int(round(dur / dt))
-    samples = []
+    seq = OpenLoopSequence(plant, dt=dt)
+    samples = _Samples()
+    bench = Bench(plant, seq, dt=dt, observers=[samples])
     t0 = time.perf_counter()
-    for k in range(n):
-        m = plant.measurements()
-        plant.step(seq(m, plant.t, dt), dt)
-        if k % 1000 == 999:
-            tr = plant.truth()
-            samples.append((tr["t"], tr["omega_e"], tr["omega_c"], tr["vehicle_speed"], tr["gear"], tr["mode"]))
+    bench.run(cycles(plant.scenario.duration_s if duration is None else duration, dt))
     wall = time.perf_counter() - t0
     tr = plant.truth()
     summary = {"scenario": plant.scenario.name, "clutch": clutch, "simulated_s": plant.t, "wall_s": wall,
                "realtime_factor": plant.t / wall if wall > 0 else float("inf"), "events": list(plant.events),
-               "final": tr, "samples": samples}
+               "final": tr, "samples": samples.rows}
     if verbose:
         print(f"open-loop drive: scenario {plant.scenario.name!r}, clutch {clutch!r}, {plant.t:.1f} s simulated "
               f"in {wall:.2f} s ({summary['realtime_factor']:.0f}x real time)", file=out)
@@ -122,24 +177,34 @@ def run_open_loop(scenario: str = "default", clutch: str = "new", duration: floa
             det = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in ev.detail.items())
             print(f"  {ev.t:8.3f} s  {ev.kind:<17} {det}", file=out)
         print("   t [s]  engine [rpm]  clutch [rpm]  speed [km/h]  gear  mode", file=out)
-        for t, we, wc, v, g, mode in samples[::max(1, len(samples) // 15)]:
+        for t, we, wc, v, g, mode in samples.rows[::max(1, len(samples.rows) // 15)]:
             print(f"  {t:6.1f}  {rpm(we):12.0f}  {rpm(wc):12.0f}  {kmh(v):12.1f}  {g:4d}  {mode}", file=out)
         print(f"final: {kmh(tr['vehicle_speed']):.1f} km/h in gear {tr['gear']}, engine {rpm(tr['omega_e']):.0f} rpm, "
               f"clutch energy {tr['dissipated']:.0f} J", file=out)
     return summary
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m plant_emulator.demo [--scenario NAME] [--clutch WEAR] [--duration S]``."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default="default")
-    ap.add_argument("--clutch", default="new", choices=["new", "medium", "high"])
-    ap.add_argument("--duration", type=float, default=None)
+def _positive_seconds(text: str) -> float:
+    value = float(text)
+    if not (value > 0.0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number of seconds")
+    return value
+
+
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    """``python -m plant_emulator.demo`` (and ``plant-emulator demo``) ``[--scenario NAME] [--clutch WEAR]
+    [--duration S]``: bad input is one line on stderr, exit 2."""
+    ap = argparse.ArgumentParser(prog=prog, description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--scenario", default="default", metavar="FILE|NAME",
+                    help="scenario TOML file or packaged name (default: default)")
+    ap.add_argument("--clutch", default="new", choices=["new", "medium", "high"], help="clutch wear (default: new)")
+    ap.add_argument("--duration", type=_positive_seconds, default=None, metavar="S",
+                    help="simulated seconds (default: the scenario's own length)")
     a = ap.parse_args(argv)
     try:
         run_open_loop(a.scenario, a.clutch, a.duration)
-    except ValueError as exc:
-        print(f"plant-emulator demo: {exc}", file=sys.stderr)
+    except (ValueError, OSError) as exc:
+        print(f"{ap.prog}: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     return 0
 

@@ -6,6 +6,8 @@ needs to pick messages by role. ``hilbus.bus.codec`` checks at load time that th
 
 from __future__ import annotations
 
+BASE_PERIOD_S = 1e-3  #: the bus base cycle and the plant step [s]: the fastest GenMsgCycleTime in dbc/amt.dbc
+
 SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER = ("PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver")
 ACTUATION, GEARBOX_CMD, STATUS = ("ECU_Actuation", "ECU_GearboxCmd", "ECU_Status")
 MEASUREMENT_MESSAGES: tuple[str, ...] = (SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER)  #: plant -> ECU

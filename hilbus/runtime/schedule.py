@@ -6,7 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
-BASE_PERIOD_S = 1e-3  #: bus base cycle and plant step [s]
+from hilbus.contract.messages import BASE_PERIOD_S
 
 
 class _Spec(Protocol):
