@@ -25,19 +25,19 @@ import statistics
 import subprocess
 import sys
 import time
-from pathlib import Path
-
-REPO = Path(__file__).resolve().parent.parent
-if str(REPO) not in sys.path:
-    sys.path.insert(0, str(REPO))
+from collections.abc import Mapping
+from typing import Any
 
 from ecu import Ecu
-from hilbus.contract import mapping
-from hilbus.runtime.clock import CycleClock
+from hilbus.bench import Bench
 from hilbus.bus.codec import Codec
-from hilbus.runtime.schedule import BASE_PERIOD_S, Schedule
-from hilbus.cli.summary import lateness_line
 from hilbus.bus.supervision import RxSupervisor
+from hilbus.cli.summary import lateness_line
+from hilbus.contract import mapping
+from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.contract.signals import FRESH, Commands, EcuStatus, InputAges, Measurements
+from hilbus.runtime.clock import CycleClock
+from hilbus.runtime.schedule import Schedule
 from plant_emulator import Plant
 
 
@@ -54,40 +54,45 @@ def _line(name: str, values_s: list[float]) -> str:
     )
 
 
-class Loop:
-    """Plant + ECU closed over the codec; ``cycle()`` returns the timed ECU parts
-    (decode, control, encode)."""
+class EcuOverCodec:
+    """A bench controller: the real ECU behind both nodes' codecs, as the realtime node runs it. Each
+    :meth:`step` encodes the plant's frames due (untimed), then times the ECU's three parts (decode
+    inputs, control, encode outputs) into :attr:`timings`, and returns the commands as the plant's codec
+    decodes them (untimed)."""
 
-    def __init__(self, scenario: str) -> None:
-        self.plant = Plant.create(scenario=scenario)
-        self.ecu = Ecu.create()
+    def __init__(self, ecu: Ecu) -> None:
+        self.ecu = ecu
         self.pc, self.ec = Codec("PLANT"), Codec("ECU")
         self.plant_tx = Schedule.from_specs(self.pc.tx)
         self.ecu_tx = Schedule.from_specs(self.ec.tx)
         self.sup = RxSupervisor(self.ec, start=0.0)
         self.plant_sup = RxSupervisor(self.pc, start=0.0)
         self.k = 0
+        self.timings: list[tuple[float, float, float]] = []
 
-    def cycle(self) -> tuple[float, float, float]:
+    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
         k, now = self.k, self.k * BASE_PERIOD_S
-        sig = mapping.measurements_to_signals(self.plant.measurements())
+        sig = mapping.measurements_to_signals(m)
         frames = [self.pc.encode(n, sig[n]) for n in self.plant_tx.due(k)]  # plant side, untimed
         t0 = time.perf_counter()
         for msg in frames:  # ECU: decode inputs
             self.sup.on_frame(self.ec.decode(msg), now)
         t1 = time.perf_counter()
         self.sup.update(now)  # ECU: control
-        m = mapping.signals_to_measurements(self.sup.view(now))
-        cmd, status = self.ecu.step(m, mapping.input_ages(self.sup, now))
+        seen = mapping.signals_to_measurements(self.sup.view(now))
+        cmd, status = self.ecu.step(seen, mapping.input_ages(self.sup, now))
         t2 = time.perf_counter()
         out = {**mapping.commands_to_signals(cmd), **mapping.status_to_signals(status)}
         sent = [self.ec.encode(n, out[n]) for n in self.ecu_tx.due(k)]  # ECU: encode outputs
         t3 = time.perf_counter()
         for msg in sent:  # plant side, untimed
             self.plant_sup.on_frame(self.pc.decode(msg), now)
-        self.plant.step(mapping.signals_to_commands(self.plant_sup.latest), dt=BASE_PERIOD_S)
         self.k += 1
-        return t1 - t0, t2 - t1, t3 - t2
+        self.timings.append((t1 - t0, t2 - t1, t3 - t2))
+        return mapping.signals_to_commands(self.plant_sup.latest), status
+
+    def signals(self) -> Mapping[str, Any]:
+        return self.ecu.signals()
 
 
 def _cyclictest(cycles: int) -> subprocess.Popen | None:
@@ -123,27 +128,14 @@ def _cyclictest_stats(out: str) -> dict[str, int] | None:
     return stats
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description="ECU per-cycle cost and 1 ms cycle lateness")
-    ap.add_argument("--cycles", type=int, default=20000, help="cycles for the cost measurement (>= 10000)")
-    ap.add_argument("--lateness-cycles", type=int, default=5000, help="1 ms cycles for the lateness run")
-    ap.add_argument("--scenario", default="default")
-    ap.add_argument("--spin-us", type=float, default=0.0, help="busy-wait before each deadline (as the nodes' --spin-us)")
-    args = ap.parse_args(argv)
-    print(
-        f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, "
-        f"Python {platform.python_version()}"
-    )
-
-    loop = Loop(args.scenario)
-    for _ in range(200):  # warm-up (first-call costs, JIT of the plant)
-        loop.cycle()
-    dec, ctl, enc = [], [], []
-    for _ in range(args.cycles):
-        a, b, c = loop.cycle()
-        dec.append(a), ctl.append(b), enc.append(c)
-    total = [a + b + c for a, b, c in zip(dec, ctl, enc)]
-    print(f"ECU cycle cost over {args.cycles} cycles of scenario {args.scenario!r} (no bus I/O):")
+def _cost(bench: Bench, node: EcuOverCodec, cycles: int, scenario: str) -> None:
+    """Part 1: the ECU's per-cycle cost, as fast as it runs."""
+    bench.run(200)  # warm-up (first-call costs, JIT of the plant)
+    node.timings.clear()
+    bench.run(cycles)
+    dec, ctl, enc = (list(part) for part in zip(*node.timings, strict=True))
+    total = [sum(t) for t in node.timings]
+    print(f"ECU cycle cost over {cycles} cycles of scenario {scenario!r} (no bus I/O):")
     for name, values in (("decode inputs", dec), ("control", ctl), ("encode outputs", enc), ("total", total)):
         print(_line(name, values))
     med = statistics.median(total) * 1e6
@@ -152,35 +144,53 @@ def main(argv: list[str] | None = None) -> int:
         f"{100 - med / 10:.0f} % of a 1 ms cycle left)"
     )
 
-    ct = _cyclictest(args.lateness_cycles)
-    clock = CycleClock(BASE_PERIOD_S, spin_s=args.spin_us * 1e-6)
+
+def _lateness(bench: Bench, node: EcuOverCodec, cycles: int, spin_us: float) -> None:
+    """Part 2: the same work on a 1 ms CycleClock, with cyclictest alongside when it is installed."""
+    ct = _cyclictest(cycles)
+    clock = CycleClock(BASE_PERIOD_S, spin_s=spin_us * 1e-6)
     clock.start()
-    costs = []
-    for _ in range(args.lateness_cycles):
+    node.timings.clear()
+    for _ in range(cycles):
         clock.wait()
-        costs.append(sum(loop.cycle()))
-    print(
-        f"realtime 1 ms loop with the ECU work, {args.lateness_cycles} cycles "
-        f"(CycleClock: {'sleep to %g us before the deadline, then spin' % args.spin_us if args.spin_us else 'sleep to the deadline'}):"
-    )
+        bench.step()
+    costs = [sum(t) for t in node.timings]
+    how = f"sleep to {spin_us:g} us before the deadline, then spin" if spin_us else "sleep to the deadline"
+    print(f"realtime 1 ms loop with the ECU work, {cycles} cycles (CycleClock: {how}):")
     print("  " + lateness_line(clock.stats()))
     print(_line("cycle cost", costs))
     if ct is None:
-        print(
-            "  cyclictest: not installed (apt-get install rt-tests), no kernel-latency reference in this run"
-        )
-    else:
-        out, _ = ct.communicate()
-        ref = _cyclictest_stats(out)
-        if ref is None:
-            print(f"  cyclictest output not understood: {out.strip()[-200:]}")
-        else:
-            ours = clock.stats()
-            print(f"  cyclictest alongside (1 ms, SCHED_OTHER, wake-up latency): p50 {ref['p50']} us, "
-                  f"p99 {ref['p99']} us, avg {ref['avg']} us, max {ref['max']} us")
-            p99 = ours["lateness_p99_s"] * 1e6
-            print(f"  our 1 ms lateness p99 / cyclictest p99 = {p99:.0f} / {ref['p99']} us "
-                  f"= {p99 / max(ref['p99'], 1):.2f}")
+        print("  cyclictest: not installed (apt-get install rt-tests), no kernel-latency reference in this run")
+        return
+    out, _ = ct.communicate()
+    ref = _cyclictest_stats(out)
+    if ref is None:
+        print(f"  cyclictest output not understood: {out.strip()[-200:]}")
+        return
+    ours = clock.stats()
+    print(f"  cyclictest alongside (1 ms, SCHED_OTHER, wake-up latency): p50 {ref['p50']} us, "
+          f"p99 {ref['p99']} us, avg {ref['avg']} us, max {ref['max']} us")
+    p99 = ours["lateness_p99_s"] * 1e6
+    print(f"  our 1 ms lateness p99 / cyclictest p99 = {p99:.0f} / {ref['p99']} us "
+          f"= {p99 / max(ref['p99'], 1):.2f}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description="ECU per-cycle cost and 1 ms cycle lateness")
+    ap.add_argument("--cycles", type=int, default=20000, help="cycles for the cost measurement (>= 10000)")
+    ap.add_argument("--lateness-cycles", type=int, default=5000, help="1 ms cycles for the lateness run")
+    ap.add_argument("--scenario", default="default")
+    ap.add_argument("--spin-us", type=float, default=0.0,
+                    help="busy-wait before each deadline (as the nodes' --spin-us)")
+    args = ap.parse_args(argv)
+    print(
+        f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, "
+        f"Python {platform.python_version()}"
+    )
+    node = EcuOverCodec(Ecu.create())
+    bench = Bench(Plant.create(scenario=args.scenario), node)
+    _cost(bench, node, args.cycles, args.scenario)
+    _lateness(bench, node, args.lateness_cycles, args.spin_us)
     return 0
 
 

@@ -22,80 +22,117 @@ import os
 import platform
 import sys
 import time
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
+from scipy.integrate import solve_ivp
+
+from hilbus.bench import Bench, cycles
+from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.contract.signals import Commands, Measurements
+from plant_emulator import Plant
+from plant_emulator import layout as L
+from plant_emulator.demo import OpenLoopSequence
+from plant_emulator.jit import JIT_ENABLED
+from plant_emulator.kernel import clutch_update, evaluate, gearbox_update, stall_update, stop_update
 
 
-def run_plant(scenario: str, seconds: float | None):
+class TimedPlant:
+    """The plant as a bench :class:`~hilbus.contract.protocols.PlantModel`, summing the wall time spent in
+    its own ``measurements()`` and ``step()`` into :attr:`in_plant` (the command source is left out)."""
+
+    def __init__(self, plant: Plant) -> None:
+        self.plant = plant
+        self.in_plant = 0.0
+
+    @property
+    def t(self) -> float:
+        return self.plant.t
+
+    def measurements(self) -> Measurements:
+        t0 = time.perf_counter()
+        m = self.plant.measurements()
+        self.in_plant += time.perf_counter() - t0
+        return m
+
+    def step(self, cmd: Commands, dt: float = BASE_PERIOD_S) -> None:
+        t0 = time.perf_counter()
+        self.plant.step(cmd, dt)
+        self.in_plant += time.perf_counter() - t0
+
+    def truth(self) -> Mapping[str, Any]:
+        return self.plant.truth()
+
+
+def run_plant(scenario: str, seconds: float | None) -> tuple[float, float, float, Plant]:
     """Fixed-step plant: returns (simulated s, wall s in the plant, wall s of the whole loop, plant)."""
-    from plant_emulator import Plant
-    from plant_emulator.demo import OpenLoopSequence
-
     pl = Plant.create(scenario=scenario)
-    seq = OpenLoopSequence(pl)
-    n = int(round((pl.scenario.duration_s if seconds is None else seconds) / 1e-3))
-    clock = time.perf_counter
-    in_plant = 0.0
-    t_loop = clock()
-    for _ in range(n):
-        t0 = clock()
-        m = pl.measurements()
-        t1 = clock()
-        cmd = seq(m, pl.t)
-        t2 = clock()
-        pl.step(cmd)
-        in_plant += (t1 - t0) + (clock() - t2)
-    loop = clock() - t_loop
-    return pl.t, in_plant, loop, pl
+    timed = TimedPlant(pl)
+    bench = Bench(timed, OpenLoopSequence(pl))
+    t_loop = time.perf_counter()
+    bench.run(cycles(pl.scenario.duration_s if seconds is None else seconds))
+    loop = time.perf_counter() - t_loop
+    return pl.t, timed.in_plant, loop, pl
 
 
-def run_ivp(scenario: str, seconds: float, method: str, rtol: float):
-    """The same equations through solve_ivp, one call per 1 ms cycle; returns (simulated s, wall s, plant)."""
-    from scipy.integrate import solve_ivp
+class IvpPlant:
+    """The same equations through solve_ivp, as a bench PlantModel: each step integrates the right-hand side
+    (plant_emulator.kernel.evaluate) over the cycle with the commands held, then applies the discrete
+    switches at the cycle end, on the state arrays of ``pl``."""
 
-    from plant_emulator import Plant
-    from plant_emulator import layout as L
-    from plant_emulator.demo import OpenLoopSequence
-    from plant_emulator.kernel import clutch_update, evaluate, gearbox_update, stall_update, stop_update
+    def __init__(self, pl: Plant, method: str, rtol: float) -> None:
+        self.pl, self.method, self.rtol = pl, method, rtol
+        self.dx, self.aux = np.zeros(L.NX), np.zeros(L.NA)
+        self.w = np.zeros((6, L.NX))
+        self.ev = np.zeros((L.EV_MAX, L.EV_COLS))
+        self.atol = np.full(L.NX, 1e-6)
+        self.atol[[L.X_XC, L.X_VC, L.X_DCM, L.X_DMW]] = 1e-9
+        self.atol[L.X_YV] = 1e-10
+        self.atol[L.X_VV] = 1e-8
+        self.atol[L.X_PA] = 10.0
+        self.atol[L.X_E_ENG:] = 1e-3
+        self.t = 0.0
 
-    pl = Plant.create(scenario=scenario)
-    seq = OpenLoopSequence(pl)
-    x, z, p, u = pl.x, pl.z, pl.p, pl.u
-    dx, aux = np.zeros(L.NX), np.zeros(L.NA)
-    w = np.zeros((6, L.NX))
-    ev = np.zeros((L.EV_MAX, L.EV_COLS))
-    atol = np.full(L.NX, 1e-6)
-    atol[[L.X_XC, L.X_VC, L.X_DCM, L.X_DMW]] = 1e-9
-    atol[L.X_YV] = 1e-10
-    atol[L.X_VV] = 1e-8
-    atol[L.X_PA] = 10.0
-    atol[L.X_E_ENG:] = 1e-3
+    def _f(self, t: float, xx: np.ndarray) -> np.ndarray:
+        pl = self.pl
+        evaluate(xx, pl.z, pl.p, pl.u, self.dx, self.aux)
+        return self.dx.copy()
 
-    def f(t, xx):
-        evaluate(xx, z, p, u, dx, aux)
-        return dx.copy()
+    def measurements(self) -> Measurements:
+        return self.pl.measurements()
 
-    n = round(seconds / 1e-3)
-    t_wall = time.perf_counter()
-    t = 0.0
-    for _ in range(n):
-        cmd = seq(pl.measurements(), t)
+    def step(self, cmd: Commands, dt: float = BASE_PERIOD_S) -> None:
+        pl, t = self.pl, self.t
+        x, z, p, u = pl.x, pl.z, pl.p, pl.u
         u[:] = (cmd.solenoid_current, cmd.engine_torque_request, cmd.synchro_torque, cmd.gear_request)
-        sol = solve_ivp(f, (t, t + 1e-3), x.copy(), method=method, rtol=rtol, atol=atol)
+        sol = solve_ivp(self._f, (t, t + dt), x.copy(), method=self.method, rtol=self.rtol, atol=self.atol)
         x[:] = sol.y[:, -1]
-        t += 1e-3
-        nev = stop_update(x, z, p, t, ev, 0)
-        nev = stall_update(x, z, p, t, ev, nev)
-        nev = clutch_update(x, z, p, u, x[L.X_XC], t, 1e-3, ev, nev, w)
-        gearbox_update(x, z, p, u, x[L.X_XC], t, ev, nev, w)
-        evaluate(x, z, p, u, dx, pl.aux)
+        t = self.t = t + dt
+        nev = stop_update(x, z, p, t, self.ev, 0)
+        nev = stall_update(x, z, p, t, self.ev, nev)
+        nev = clutch_update(x, z, p, u, x[L.X_XC], t, dt, self.ev, nev, self.w)
+        gearbox_update(x, z, p, u, x[L.X_XC], t, self.ev, nev, self.w)
+        evaluate(x, z, p, u, self.dx, pl.aux)
         pl._t = t
         pl._pedal = pl.scenario.pedal(t)
         pl.driver.update(t, x[L.X_WE], int(z[L.Z_GEAR]), x[L.X_WC])
-    return t, time.perf_counter() - t_wall, pl
+
+    def truth(self) -> Mapping[str, Any]:
+        return self.pl.truth()
 
 
-def main(argv=None) -> int:
+def run_ivp(scenario: str, seconds: float, method: str, rtol: float) -> tuple[float, float, Plant]:
+    """The same equations through solve_ivp, one call per 1 ms cycle; returns (simulated s, wall s, plant)."""
+    pl = Plant.create(scenario=scenario)
+    ivp = IvpPlant(pl, method, rtol)
+    bench = Bench(ivp, OpenLoopSequence(pl))
+    t_wall = time.perf_counter()
+    bench.run(cycles(seconds))
+    return ivp.t, time.perf_counter() - t_wall, pl
+
+
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description="plant emulator real-time factor vs solve_ivp")
     ap.add_argument("--scenario", default="default")
     ap.add_argument("--ivp-seconds", type=float, default=2.0, help="scenario segment for the solve_ivp run [s]")
@@ -107,7 +144,6 @@ def main(argv=None) -> int:
         print("bench_plant: --repeat must be at least 1", file=sys.stderr)
         return 2
     try:
-        from plant_emulator.jit import JIT_ENABLED
         run_plant(a.scenario, 0.2)  # JIT compile / load the cache outside the timing
         load0 = os.getloadavg()[0]
         runs = [run_plant(a.scenario, None) for _ in range(a.repeat)]
@@ -151,5 +187,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
     raise SystemExit(main())

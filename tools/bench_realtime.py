@@ -74,8 +74,8 @@ def _row(i: int, out: Path, text: str, ref: dict[str, dict], tol: float) -> tupl
     ecu_late = _lateness(ecu_line) or (0,) * 5
     cyc = _CYCLIC.search(text)
     ok = complete == len(SHIFTS) and stalls == 0 and e_d <= tol and dt <= tol
-    per_shift = " ".join(f"{kpis.get(s, {}).get('E_d') or math.nan:5.0f}/{kpis.get(s, {}).get('dt_engagement') or math.nan:.3f}"
-                         for s in SHIFTS)
+    rows = [kpis.get(s, {}) for s in SHIFTS]
+    per_shift = " ".join(f"{r.get('E_d') or math.nan:5.0f}/{r.get('dt_engagement') or math.nan:.3f}" for r in rows)
     line = (f"{i:>3} {per_shift}  {complete}/5 {stalls:>3} {episodes!s:>4} {e_d * 100:6.1f} {dt * 100:6.1f}  "
             f"{plant_late[0]:>4}/{plant_late[1]:>5}/{plant_late[2]:>6} {plant_late[3]:>5} {plant_late[4]:>5}  "
             f"{ecu_late[1]:>5}/{ecu_late[2]:>6}  "

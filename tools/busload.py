@@ -1,6 +1,7 @@
 """Print the worst-case and nominal CAN bus load of dbc/amt.dbc per message and in total.
 
-Exit 0 if the worst-case cyclic load (every frame at 135 bits) is within the limit, 1 if over it, 2 for an unreadable/invalid DBC.
+Exit 0 if the worst-case cyclic load (every frame at 135 bits) is within the limit, 1 if over it, 2 for an
+unreadable/invalid DBC.
 """
 
 from __future__ import annotations
@@ -9,8 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from hilbus.bus.load import LOAD_LIMIT, bus_load, format_bus_load
 from hilbus.bus.codec import DEFAULT_DBC, DbcError
+from hilbus.bus.load import LOAD_LIMIT, bus_load, format_bus_load
 
 
 def main(argv: list[str] | None = None) -> int:

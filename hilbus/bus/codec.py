@@ -29,7 +29,18 @@ import can
 import cantools
 from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
-DEFAULT_DBC: Path = Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc"
+import hilbus
+
+
+def _contract_file() -> Path:
+    """The bus contract: ``hilbus/dbc/amt.dbc`` inside an installed wheel (setup.py's build step puts the
+    checkout's dbc/amt.dbc there), else the checkout's own dbc/amt.dbc (an editable install, a source tree)."""
+    package = Path(hilbus.__file__).resolve().parent
+    shipped = package / "dbc" / "amt.dbc"
+    return shipped if shipped.is_file() else package.parent / "dbc" / "amt.dbc"
+
+
+DEFAULT_DBC: Path = _contract_file()
 
 REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range",
                                    "not_rx")

@@ -10,11 +10,11 @@ import can
 import cantools
 import pytest
 from e2e.p11 import e2e_p11_check
-from e2e_oracle import crc8_sae_j1850, p11_crc
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hilbus.bus.codec import DEFAULT_DBC, REJECT_REASONS, Codec, Decoded, Rejected
+from tests.e2e_oracle import crc8_sae_j1850, p11_crc
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
 NODES = ("ECU", "PLANT")

@@ -77,9 +77,8 @@ def test_same_seed_same_output_in_another_process():
     """The streams are seeded from strings (SHA-512 in random), not hash(): another interpreter with another
     PYTHONHASHSEED makes the same decisions."""
     code = (
-        "import json, sys\n"
-        f"sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n"
-        "import test_transport_model as t\n"
+        "import json\n"
+        "import tests.bus.test_transport_model as t\n"
         "print(json.dumps(t.run(t.model(*t.MIXED, seed=7), 500, ids=(t.SPEEDS, t.CLUTCH))))\n"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}

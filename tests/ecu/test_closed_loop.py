@@ -9,9 +9,9 @@ import math
 import numpy as np
 import pytest
 
+from amt_hil.closed_loop import run_closed_loop
 from hilbus.contract.signals import Phase
 from plant_emulator.kpi import PAPER_TABLE_I
-from tools.closed_loop import run_closed_loop
 
 SHIFTS = ["N-1", "1-2", "2-3", "3-4", "4-5"]
 

@@ -11,10 +11,11 @@ import pytest
 
 from ecu import Ecu, load_calibration
 from ecu.input_monitor import MonitorState, Verdict, monitor_step
-from hilbus.contract.signals import InputAges, Fault, Phase
+from hilbus.bench import Bench, HoldOnLoss, cycles
+from hilbus.contract.messages import BASE_PERIOD_S as DT
+from hilbus.contract.signals import Fault, InputAges, Phase
 from plant_emulator import Plant
 
-DT = 1e-3
 CAL = load_calibration()
 RX = CAL.rx
 
@@ -51,30 +52,33 @@ def test_recovery_needs_fresh_inputs_without_a_break_for_the_recovery_time():
 
 # -- closed loop -----------------------------------------------------------------------------------
 class Loop:
-    """Plant + ECU in process; ``run(n, lost=...)`` steps n cycles, the ECU seeing the last valid sample
-    and its age while the inputs are lost."""
+    """Plant + ECU on the bench; ``run(n, lost=...)`` steps n cycles, the ECU seeing the last valid sample
+    and its age while the inputs are lost (:class:`hilbus.bench.HoldOnLoss`)."""
 
     def __init__(self, scenario: str = "default") -> None:
-        self.ecu, self.plant = Ecu.create(), Plant.create(clutch="new", scenario=scenario)
-        self.last, self.t_last = None, 0.0
+        self.plant = Plant.create(clutch="new", scenario=scenario)
+        self.inputs = HoldOnLoss()
         self.statuses = []
+        self.bench = Bench(self.plant, Ecu.create(), inputs=self.inputs,
+                           observers=[lambda step: self.statuses.append(step.status)])
+
+    @property
+    def ecu(self) -> Ecu:
+        return self.bench.controller
+
+    @ecu.setter
+    def ecu(self, ecu: Ecu) -> None:
+        self.bench.controller = ecu
 
     def run(self, n: int, lost: bool = False) -> None:
-        for _ in range(n):
-            t = self.plant.t
-            if not lost or self.last is None:
-                self.last, self.t_last = self.plant.measurements(), t
-            age = t - self.t_last
-            cmd, st = self.ecu.step(self.last, InputAges(age, age, age, age))
-            self.plant.step(cmd, DT)
-            self.statuses.append(st)
+        self.inputs.lost = lost
+        self.bench.run(n)
 
     def until(self, cond, limit_s: float) -> None:
-        for _ in range(round(limit_s / DT)):
-            self.run(1)
-            if cond(self.statuses[-1]):
-                return
-        raise AssertionError("condition not reached")
+        self.inputs.lost = False
+        last = self.bench.run(cycles(limit_s), until=lambda step: cond(step.status))
+        if last is None or not cond(last.status):
+            raise AssertionError("condition not reached")
 
 
 @pytest.fixture

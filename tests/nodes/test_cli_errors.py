@@ -7,7 +7,8 @@ import time
 from pathlib import Path
 
 import pytest
-from nodetools import cli, popen, read_candump
+
+from tests.nodes.nodetools import cli, popen, read_candump
 
 
 def _one_line_error(proc, *needles: str) -> str:

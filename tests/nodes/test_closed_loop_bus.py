@@ -12,13 +12,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from pairs import run_lockstep_pair
-from reference import run_reference
 
 from ecu import Ecu
 from hilbus.bus.interface import open_bus
 from plant_emulator import Plant
 from plant_emulator.node import shift_kpis
+from tests.nodes.pairs import run_lockstep_pair
+from tests.nodes.reference import run_reference
 
 pytestmark = pytest.mark.slow
 KPI_FIELDS = ("E_d", "dt_engagement", "dt_shift", "omega_e_min")   #: energies and times: the issue's 2 % budget
@@ -60,7 +60,7 @@ def test_bus_run_equals_in_process_with_the_contracts_effects(bus_run):
     assert len(rows) == len(ref.truth)
     for k in (0, 1, 2, len(rows) // 2, len(rows) - 1):
         assert {key: rows[k][key] for key in ref.truth[k]} == ref.truth[k], f"step {k}"
-    assert all(r["omega_e"] == t["omega_e"] and r["x_c"] == t["x_c"] for r, t in zip(rows, ref.truth))
+    assert all(r["omega_e"] == t["omega_e"] and r["x_c"] == t["x_c"] for r, t in zip(rows, ref.truth, strict=True))
     assert [(s.name, s.E_d, s.t_lockup) for s in kpis] == [(s.name, s.E_d, s.t_lockup) for s in ref.kpis]
 
 
@@ -73,7 +73,7 @@ def test_five_upshift_scenario_completes_over_the_bus(bus_run):
 def test_quantization_alone_costs_well_under_the_budget(plain):
     """The DBC resolutions (hilbus.contract.mapping quantization, every message every step) versus no bus."""
     quant = run_reference("default", quantize=True)
-    for q, p in zip(quant.kpis, plain.kpis):
+    for q, p in zip(quant.kpis, plain.kpis, strict=True):
         for field in KPI_FIELDS:
             a, b = getattr(q, field), getattr(p, field)
             if math.isfinite(b) and abs(b) > 1e-3:
@@ -82,7 +82,7 @@ def test_quantization_alone_costs_well_under_the_budget(plain):
 
 def _worst(kpis, ref, fields):
     out = []
-    for s, p in zip(kpis, ref):
+    for s, p in zip(kpis, ref, strict=True):
         for field in fields:
             a, b = getattr(s, field), getattr(p, field)
             if math.isfinite(b) and abs(b) > 1.0 if field == "E_d" else math.isfinite(b):

@@ -82,7 +82,7 @@ def test_single_lock_is_unchanged_and_the_table_keeps_its_format():
     relocked = format_table(shift_kpis(_recording(), EVENTS)).splitlines()
     assert relocked[0] == plain[0] + f"{'breaks':>8}"
     assert relocked[2].split()[-1] == "1" and relocked[3].split()[-1] == "0"
-    assert all(len(a) + 8 == len(b) for a, b in zip(plain, relocked))
+    assert all(len(a) + 8 == len(b) for a, b in zip(plain, relocked, strict=True))
 
 
 def test_no_lock_in_the_window_leaves_the_shift_incomplete():

@@ -9,13 +9,13 @@ import time
 
 import can
 import pytest
-from fakes import FakeEcu, FakePlant
-from pairs import run_lockstep_pair
-from reference import closed_loop
 
-from hilbus.contract import mapping
-from hilbus.bus.interface import open_bus
 from hilbus.bus.codec import Codec
+from hilbus.bus.interface import open_bus
+from hilbus.contract import mapping
+from tests.nodes.fakes import FakeEcu, FakePlant
+from tests.nodes.pairs import run_lockstep_pair
+from tests.nodes.reference import closed_loop
 
 N = 600  # steps (0.6 s simulated): every message period occurs many times
 
@@ -124,9 +124,8 @@ def test_udp_echoes_are_ignored_and_results_match_virtual(udp_bus):
 
 
 def _alone(who: str, bus, lines):
-    from pairs import ecu_node, plant_node
-
     from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
+    from tests.nodes.pairs import ecu_node, plant_node
 
     options = LockstepOptions(timeout_s=0.3, retransmit_s=0.02, bus_spec="virtual")
     if who == "ecu":
@@ -209,9 +208,8 @@ def test_a_restarted_follower_is_taken_at_the_next_complete_step(dies_after):
     """The ECU dies (mid-answer or between steps) and a fresh one (its alive counters from 0 again, its
     state new) joins: the master resends the open step until the new follower answers, and the run ends
     with every step done. Nothing waits on an alive counter the master has seen before."""
-    from pairs import ecu_node, plant_node
-
     from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
+    from tests.nodes.pairs import ecu_node, plant_node
 
     channel = f"virtual:restart-{dies_after}"
     pb, eb1 = open_bus(channel), open_bus(channel)

@@ -13,13 +13,13 @@ import threading
 
 import can
 import pytest
-from fakes import FakeEcu, FakePlant
-from pairs import COMMAND_LOSS_S, ecu_node, run_lockstep_pair, run_realtime_pair
 
 from ecu.node import E2E_SET_REJECTS, E2E_WINDOW_CYCLES
 from hilbus.bus.codec import Codec, Decoded
 from hilbus.bus.interface import open_bus
 from hilbus.runtime.transport_model import FaultRule, TransportSpec
+from tests.nodes.fakes import FakeEcu, FakePlant
+from tests.nodes.pairs import COMMAND_LOSS_S, ecu_node, run_lockstep_pair, run_realtime_pair
 
 
 @pytest.fixture(autouse=True)

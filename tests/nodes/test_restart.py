@@ -17,7 +17,8 @@ import time
 from pathlib import Path
 
 import pytest
-from nodetools import popen
+
+from tests.nodes.nodetools import popen
 
 pytestmark = pytest.mark.slow
 KILL_AT_STEP = 7000          #: 7 s into the default drive: engaged in 2nd (6.2 s .. the 2-3 request at ~9.7 s)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 
 import pytest
-from pairs import run_lockstep_pair
 
 from ecu import Ecu, load_calibration
 from ecu.node import EcuApp
@@ -23,6 +22,7 @@ from hilbus.contract.signals import Fault, Phase
 from hilbus.runtime.transport_model import FaultRule, TransportSpec
 from plant_emulator import Plant, load_scenario
 from plant_emulator.node import shift_kpis
+from tests.nodes.pairs import run_lockstep_pair
 
 pytestmark = pytest.mark.slow
 DT = 1e-3
@@ -80,7 +80,7 @@ def test_a_10_ms_speed_burst_in_mid_slip_holds_and_the_shift_completes(nominal_1
     # 10 frames lost: ages 1..10 ms, of which those above the hold limit (1.5 ms) hold the outputs
     assert len(held) == round(length / DT) - math.floor(RX.hold_after / DT)
     assert [s.name for s in kpis] == [s.name for s in ref] and all(s.complete and not s.stall for s in kpis)
-    for s, r in zip(kpis, ref):
+    for s, r in zip(kpis, ref, strict=True):
         for field in KPI_FIELDS:
             a, b = getattr(s, field), getattr(r, field)
             assert _rel(a, b) <= 0.15, f"{s.name} {field}: {a:.4g} with the burst vs {b:.4g} nominal"

@@ -16,13 +16,13 @@ from collections import defaultdict
 
 import cantools
 import pytest
-from e2e_oracle import p11_crc
-from nodetools import REPO, cli, popen, read_candump
-from pairs import run_lockstep_pair
 
 from ecu import Ecu
 from hilbus.bus.interface import open_bus
 from plant_emulator import Plant
+from tests.e2e_oracle import p11_crc
+from tests.nodes.nodetools import REPO, cli, popen, read_candump
+from tests.nodes.pairs import run_lockstep_pair
 
 DBC = REPO / "dbc" / "amt.dbc"
 SCENARIO = "launch_1_2"

@@ -6,8 +6,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from plant_helpers import drive, make_plant
 from scipy.optimize import brentq
+
+from tests.plant.plant_helpers import drive, make_plant
 
 
 def _g(dp, dp_tr):

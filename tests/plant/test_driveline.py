@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plant_helpers import drive, make_plant
 
 from hilbus.contract.signals import Synchro
 from plant_emulator.driveline import simplified_rhs
 from plant_emulator.vehicle import road_load
+from tests.plant.plant_helpers import drive, make_plant
 
 
 @pytest.mark.parametrize("gear", [1, 2, 3, 4, 5])

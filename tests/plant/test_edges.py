@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plant_helpers import as_array, drive, make_plant, make_scenario
 
 from hilbus.contract.signals import Commands
 from plant_emulator import Plant
 from plant_emulator import layout as L
+from tests.plant.plant_helpers import as_array, drive, make_plant, make_scenario
 
 
 def test_fully_open_clutch_transmits_nothing(params):

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plant_helpers import as_array, drive, kinetic_energy, make_plant
+
+from tests.plant.plant_helpers import as_array, drive, kinetic_energy, make_plant
 
 
 def _launch(params, record):

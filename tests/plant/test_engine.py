@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
-from plant_helpers import drive, make_plant
 
 from plant_emulator.engine import drag_torque, full_load_torque
+from tests.plant.plant_helpers import drive, make_plant
 
 RPM = math.pi / 30.0
 

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from plant_helpers import make_plant
 from scipy.integrate import solve_ivp
 
 from hilbus.contract.signals import Commands
 from plant_emulator import layout as L
 from plant_emulator.kernel import evaluate
+from tests.plant.plant_helpers import make_plant
 
 # piecewise-constant valve current (closing, hold, opening, closing) with fixed torque, 1st gear, slipping
 SEGMENTS = [(0.0, 0.20, 0.80), (0.20, 0.80, 0.76), (0.80, 1.20, 0.80), (1.20, 1.50, 0.84), (1.50, 2.00, 0.76)]

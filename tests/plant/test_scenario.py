@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
-from plant_helpers import make_scenario
 
 from plant_emulator import Plant
 from plant_emulator.scenario import Driver, ShiftRule, available_scenarios, load_scenario, scenarios_dir
+from tests.plant.plant_helpers import make_scenario
 
 
 def test_shipped_scenarios():
@@ -87,8 +87,8 @@ def test_speed_burst_scenario_is_launch_1_2_plus_a_transport_burst():
 def test_speed_burst_lies_mid_slip_of_the_1_2_engagement():
     """The burst window is inside GEAR_IN .. LOCKUP of the 1-2 upshift, the ECU closing the slipping clutch
     (in-process closed loop, no bus: the timing the scenario comment was derived from)."""
+    from amt_hil.closed_loop import run_closed_loop
     from hilbus.contract.signals import Phase
-    from tools.closed_loop import run_closed_loop
 
     (start, duration), = load_scenario("launch_1_2_speed_burst").transport.rules[0].bursts
     res = run_closed_loop("launch_1_2", "new")

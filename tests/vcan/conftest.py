@@ -16,9 +16,7 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from vcan_helpers import CHANNEL, REPO, SCENARIO, SCENARIOS, VcanRun, bad_frames, vcan_problem, vcan_required
+from tests.vcan.vcan_helpers import CHANNEL, REPO, SCENARIO, SCENARIOS, VcanRun, bad_frames, vcan_problem, vcan_required
 
 BASE_CYCLE_S = 1e-3       #: lockstep base step = the fastest GenMsgCycleTime in dbc/amt.dbc
 NODE_TIMEOUT_S = 300      #: each node gives up when its peer is silent this long (start-up in a TCG VM is slow)
@@ -76,16 +74,16 @@ def vcan_run(vcan0: str, tmp_path_factory: pytest.TempPathFactory, request: pyte
         # -r: a large receive buffer (candump is one of four processes on two vCPUs); -d: report drops
         candump = subprocess.Popen(["candump", "-L", "-d", "-r", "8388608", vcan0], stdout=cap, stderr=cap_err)
     time.sleep(0.3)
-    reference = subprocess.Popen([sys.executable, str(Path(__file__).with_name("vcan_reference.py")),
-                                  str(folder / "virtual"), SCENARIO], cwd=REPO, env=env,
+    reference = subprocess.Popen([sys.executable, "-m", "tests.vcan.vcan_reference", str(folder / "virtual"), SCENARIO],
+                                 cwd=REPO, env=env,
                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     ecu = subprocess.Popen([_bin("ecu"), "run", "--bus", vcan0, "--mode", "lockstep", "--log", str(folder / "ecu.log"),
                             "--timeout", str(NODE_TIMEOUT_S)], cwd=folder, env=env,
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    plant = subprocess.Popen([_bin("plant-emulator"), "run", "--bus", vcan0, "--mode", "lockstep", "--scenario", SCENARIO,
-                              "--report", str(folder / "report"), "--log", str(folder / "plant.log"),
-                              "--timeout", str(NODE_TIMEOUT_S)], cwd=folder, env=env,
-                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    plant = subprocess.Popen([_bin("plant-emulator"), "run", "--bus", vcan0, "--mode", "lockstep",
+                              "--scenario", SCENARIO, "--report", str(folder / "report"),
+                              "--log", str(folder / "plant.log"), "--timeout", str(NODE_TIMEOUT_S)],
+                             cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     injected: list[str] = []
     injected_while_running = False
     try:

@@ -11,7 +11,8 @@ from collections import defaultdict
 import cantools
 import pytest
 from e2e.p11 import e2e_p11_check
-from vcan_helpers import (
+
+from tests.vcan.vcan_helpers import (
     CHANNEL,
     DBC,
     SCENARIO,

@@ -14,7 +14,7 @@ import socket
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from e2e_oracle import p11_crc
+from tests.e2e_oracle import p11_crc
 
 REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "dbc" / "amt.dbc"
@@ -106,7 +106,7 @@ def traffic_rows(node_output: str) -> dict[str, dict[str, int]]:
         if header is not None and len(words) >= 3 and words[2] == "rx":
             # an rx row leaves the "sent" column empty: name id dir recv lost jump tmo len crc rep jmp
             columns = [c for c in header if c != "sent"]
-            rows[words[0]] = {c: int(v) for c, v in zip(columns[3:], words[3:])}
+            rows[words[0]] = {c: int(v) for c, v in zip(columns[3:], words[3:], strict=False)}
     return rows
 
 

@@ -1,8 +1,8 @@
 """The virtual-bus run the vcan run is judged against: ECU and plant nodes in one process on python-can's
 ``virtual`` interface, lockstep, same scenario; writes truth.csv and kpi.csv into OUTDIR.
 
-Run as a script (``python tests/vcan/vcan_reference.py OUTDIR [SCENARIO]``) so the vcan test can compute
-it in parallel with the two-process vcan run inside the VM.
+Run as a module from the checkout (``python -m tests.vcan.vcan_reference OUTDIR [SCENARIO]``) so the vcan
+test can compute it in parallel with the two-process vcan run inside the VM.
 """
 
 from __future__ import annotations
@@ -11,21 +11,19 @@ import sys
 import uuid
 from pathlib import Path
 
+from ecu import Ecu
+from hilbus.bench import cycles
+from hilbus.bus.interface import open_bus
+from plant_emulator import Plant
+from plant_emulator.node import write_report
+from tests.nodes.pairs import run_lockstep_pair
+
 
 def run(out: Path, scenario: str = "launch_1_2") -> int:
     """Lockstep run of ``scenario`` on a private virtual channel; 0 when both nodes finished cleanly."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "nodes"))
-    from pairs import run_lockstep_pair
-
-    from ecu import Ecu
-    from hilbus.bus.interface import open_bus
-    from hilbus.runtime.schedule import BASE_PERIOD_S
-    from plant_emulator import Plant
-    from plant_emulator.node import write_report
-
     out.mkdir(parents=True, exist_ok=True)
     plant = Plant.create(clutch="new", scenario=scenario)
-    n_steps = round(plant.scenario.duration_s / BASE_PERIOD_S)
+    n_steps = cycles(plant.scenario.duration_s)
     channel = f"virtual:vcan-reference-{uuid.uuid4().hex[:8]}"
     plant_bus, ecu_bus = open_bus(channel), open_bus(channel)
     try:
@@ -42,5 +40,6 @@ def run(out: Path, scenario: str = "launch_1_2") -> int:
 
 if __name__ == "__main__":
     if len(sys.argv) not in (2, 3):
-        sys.exit("usage: python tests/vcan/vcan_reference.py OUTDIR [SCENARIO]")
+        print("usage: python -m tests.vcan.vcan_reference OUTDIR [SCENARIO]", file=sys.stderr)
+        sys.exit(2)
     sys.exit(run(Path(sys.argv[1]), *sys.argv[2:]))
