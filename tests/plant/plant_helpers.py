@@ -1,4 +1,5 @@
-"""Shared helpers for the plant tests (imported as a module, not a package: tests/ has no __init__): build plants in a chosen state and drive them with fixed commands."""
+"""Shared helpers for the plant tests (``tests.plant.plant_helpers``): build plants in a chosen state and drive
+them with fixed commands."""
 
 from __future__ import annotations
 

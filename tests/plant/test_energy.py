@@ -46,14 +46,14 @@ def test_energy_balance_over_slipping_interval(params):
 
 def test_energy_closes_across_lockup_and_gear_change(params):
     """With events (lock-up merge, gear out/in) the plant books the stored-energy jumps explicitly."""
+    from hilbus.bench import Bench
     from plant_emulator import Plant
     from plant_emulator.demo import OpenLoopSequence
 
     pl = Plant.create(scenario="launch_1_2")
     seq = OpenLoopSequence(pl)
     tr0 = pl.truth()
-    for _ in range(7000):
-        pl.step(seq(pl.measurements(), pl.t))
+    Bench(pl, seq).run(7000)
     tr1 = pl.truth()
     kinds = [e.kind for e in pl.events]
     assert "LOCKUP" in kinds and "GEAR_IN" in kinds

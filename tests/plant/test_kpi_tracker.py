@@ -17,6 +17,8 @@ from typing import Any
 import pytest
 
 from ecu import Ecu, load_calibration
+from hilbus.bench import Bench, Step, cycles
+from hilbus.contract.protocols import Controller
 from plant_emulator import Plant
 from plant_emulator.demo import OpenLoopSequence
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, ShiftKpiTracker, format_table, shift_kpis
@@ -145,18 +147,21 @@ class Drive:
         return _reference_shift_kpis(self.rec, self.events)
 
 
-def _drive(plant: Plant, command, n: int) -> Drive:
-    """Step ``plant`` n times with ``command(plant) -> Commands`` (tools/closed_loop.py's ordering); after
-    each step feed the tracker the step's new events then the truth, and record the KpiRecorder."""
+def _drive(plant: Plant, controller: Controller, n: int) -> Drive:
+    """Step ``plant`` and ``controller`` n times on the bench (hilbus.bench); after each step feed the
+    tracker the step's new events then the truth, and record the KpiRecorder."""
     tracker, rec = ShiftKpiTracker(), KpiRecorder()
     seen = 0
-    for _ in range(n):
-        plant.step(command(plant), DT)
-        truth = plant.truth()
+
+    def feed(step: Step) -> None:
+        nonlocal seen
+        truth = step.truth()
         tracker.on_events(plant.events[seen:])
         seen = len(plant.events)
         tracker.on_sample(truth)
         rec.record(truth)
+
+    Bench(plant, controller, observers=[feed]).run(n)
     return Drive(tracker.finish(), rec, list(plant.events))
 
 
@@ -169,8 +174,7 @@ def closed_loop_drive(scenario: str, clutch: str = "new", nominal_offset_mm: flo
         cal = cal.with_kiss_initial(kiss_initial_mm * 1e-3)
     ecu = Ecu.create(cal)
     plant = Plant.create(clutch=clutch, scenario=scenario)
-    n = round((duration if duration is not None else plant.scenario.duration_s) / DT)
-    return _drive(plant, lambda p: ecu.step(p.measurements())[0], n)
+    return _drive(plant, ecu, cycles(duration if duration is not None else plant.scenario.duration_s))
 
 
 CLOSED_LOOP = [
@@ -209,7 +213,7 @@ def test_tracker_equals_the_batch_reference_on_open_loop_drives(scenario, clutch
     plant = Plant.create(clutch=clutch, scenario=scenario)
     plant.x[0] = 150.0   # engine above idle, as tests/plant/jit_probe.py starts it
     seq = OpenLoopSequence(plant, launch_s=launch_s, close_s=close_s)
-    d = _drive(plant, lambda p: seq(p.measurements(), p.t), round(plant.scenario.duration_s / DT))
+    d = _drive(plant, seq, cycles(plant.scenario.duration_s))
     ref = d.reference
     assert ref and ref[0].name == "N-1"
     assert_same_rows(d.live, ref)

@@ -23,7 +23,8 @@ from typing import Any
 
 from ecu import CalibrationError, Ecu, load_calibration
 from ecu.calibration import Calibration
-from hilbus.bench import Bench, Step, cycles
+from hilbus.bench import Bench, DbcLink, Step, cycles
+from hilbus.bus.codec import Codec, DbcError
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, shift_kpis
 
@@ -84,13 +85,18 @@ def _calibration(calibration: Calibration | str | Path | None, nominal_offset_mm
 
 def run_closed_loop(scenario: str = "default", clutch: str = "new", nominal_offset_mm: float = 0.0,
                     duration: float | None = None, calibration: Calibration | str | Path | None = None,
-                    kiss_initial_mm: float | None = None, trace: bool = False) -> ClosedLoopResult:
+                    kiss_initial_mm: float | None = None, trace: bool = False,
+                    dbc_effects: bool = False) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
-    what the ECU did. Bad input (scenario, clutch wear, calibration) raises ValueError or CalibrationError."""
+    what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
+    (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
+    calibration) raises ValueError or CalibrationError."""
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
     plant = Plant.create(clutch=clutch, scenario=scenario)
     rec = EcuRecorder(trace)
-    Bench(plant, ecu, observers=[rec]).run(cycles(duration if duration is not None else plant.scenario.duration_s))
+    link = DbcLink(Codec("PLANT")) if dbc_effects else None
+    bench = Bench(plant, ecu, link=link, observers=[rec])
+    bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
     true_kiss = float(plant.params.clutch.curve(clutch).x_kiss_m)
     return ClosedLoopResult(shift_kpis(rec.kpi, plant.events), list(plant.events), rec.phases, rec.kiss, true_kiss,
                             rec.faults, rec.rows)
@@ -116,11 +122,14 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     ap.add_argument("--calibration", default=None, help="ECU calibration TOML (default: the packaged one)")
     ap.add_argument("--csv", default=None, help="write true states + ECU signals to this CSV file")
+    ap.add_argument("--dbc-effects", action="store_true",
+                    help="quantise and hold the exchanged values as dbc/amt.dbc does (what a bus run sees)")
     return ap
 
 
 def _print_result(res: ClosedLoopResult, args: argparse.Namespace) -> None:
     title = f"scenario={args.scenario} clutch={args.clutch} nominal_offset={args.nominal_offset_mm:g} mm"
+    title += " (DBC quantisation and hold)" if args.dbc_effects else ""
     print(format_table(res.kpis, title))
     kiss = ", ".join(f"{e * 1e3:.2f}" for _, e, _ in res.kiss)
     print(f"kiss point: true {res.true_kiss * 1e3:.2f} mm, ECU estimate after each engagement [mm]: {kiss}")
@@ -136,8 +145,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         res = run_closed_loop(args.scenario, args.clutch, args.nominal_offset_mm, args.duration, args.calibration,
-                              args.kiss_initial_mm, trace=args.csv is not None)
-    except (CalibrationError, ValueError) as exc:
+                              args.kiss_initial_mm, trace=args.csv is not None, dbc_effects=args.dbc_effects)
+    except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)
         return 2
     _print_result(res, args)
