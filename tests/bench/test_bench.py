@@ -4,7 +4,10 @@ the DBC's fastest message period."""
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -31,15 +34,24 @@ def test_the_base_cycle_is_the_fastest_message_period_of_the_dbc():
 
 
 def test_measurements_at_t_k_commands_over_the_cycle_truth_after_the_step():
-    plant, ecu, rec = FakePlant(), FakeEcu(), Recorder()
-    twin = FakePlant()                                     # the same loop written out by hand
-    Bench(plant, ecu, observers=[rec]).run(50)
-    for k in range(50):
-        assert ecu.inputs[k] == twin.measurements() and ecu.ages[k] == FRESH
-        cmd, _ = FakeEcu().step(twin.measurements())
-        twin.step(cmd, BASE_PERIOD_S)
-        assert rec.steps[k][:3] == (k, pytest.approx(k * BASE_PERIOD_S, abs=1e-12), twin.truth())
-    assert plant.last_commands == twin.last_commands and plant.t == twin.t
+    plant, ecu = FakePlant(), FakeEcu()
+    sent: list[tuple[float, Measurements]] = []
+    seen: list[tuple[int, float, float, bool]] = []
+
+    def tap(t: float, m: Measurements) -> Measurements:
+        sent.append((t, m))
+        return m
+
+    def observe(step: Step) -> None:
+        seen.append((step.k, step.t, step.truth()["omega_e"], plant.last_commands is step.commands))
+
+    Bench(plant, ecu, sensors=tap, observers=[observe]).run(50)
+    assert [t for t, _ in sent] == [plant_t for _, plant_t, _, _ in seen] == [k * BASE_PERIOD_S for k in range(50)]
+    assert ecu.inputs == [m for _, m in sent] and ecu.ages == [FRESH] * 50   # what the plant published at t_k
+    assert all(applied for *_, applied in seen)                              # the commands of cycle k, applied
+    # the truth after step k is the state the next cycle's measurements come from
+    assert [w for _, _, w, _ in seen[:-1]] == [m.omega_e for _, m in sent[1:]]
+    assert seen[-1][2] == plant.omega_e and plant.t == pytest.approx(50 * BASE_PERIOD_S)
 
 
 def test_the_sensor_model_acts_before_the_link_and_the_controller():
@@ -109,3 +121,15 @@ def test_run_stops_when_until_holds_and_a_stale_step_refuses_its_truth():
 def test_a_non_positive_cycle_is_refused():
     with pytest.raises(ValueError, match="must be positive"):
         Bench(FakePlant(), FakeEcu(), dt=0.0)
+
+
+def test_the_bench_imports_only_the_contract():
+    """hilbus.bench is typed on the Protocols: it imports the standard library, itself and hilbus.contract."""
+    allowed = ("hilbus.bench", "hilbus.contract", "__future__")
+    for path in (Path(__file__).resolve().parents[2] / "hilbus" / "bench").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
+                [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            for name in names:
+                ok = name.split(".")[0] in sys.stdlib_module_names or name.startswith(allowed)
+                assert ok, f"{path.name} imports {name}"

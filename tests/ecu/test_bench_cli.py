@@ -43,4 +43,4 @@ def test_ecu_never_imports_the_plant():
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
-            assert not any(n.split(".")[0] in ("plant_emulator", "tools") for n in names), (path, names)
+            assert not any(n.split(".")[0] in ("plant_emulator", "tools", "amt_hil") for n in names), (path, names)

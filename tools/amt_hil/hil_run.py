@@ -25,9 +25,14 @@ import time
 from pathlib import Path
 from typing import IO
 
+from ecu import CalibrationError, load_calibration
+from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
+from hilbus.runtime.host import Cyclictest
+from plant_emulator.params import default_params_path
+from plant_emulator.scenario import load_scenario, scenarios_dir
 
 EXIT_USAGE = 2
 
@@ -129,17 +134,12 @@ def _stop(proc: subprocess.Popen, grace_s: float = 10.0) -> int:
 
 def _scenario_transport_file(scenario: str) -> str | None:
     """The scenario file itself when it has a [transport] table (so the ECU applies the same model)."""
-    from plant_emulator.scenario import load_scenario, scenarios_dir
-
     path = Path(scenario) if Path(scenario).suffix else scenarios_dir() / f"{scenario}.toml"
     return str(path) if load_scenario(scenario).transport is not None else None
 
 
 def _check_inputs(args: argparse.Namespace) -> str:
     """One-line reason why the scenario or calibration cannot be used, or "" (before any process starts)."""
-    from ecu import CalibrationError, load_calibration
-    from plant_emulator.scenario import load_scenario
-
     try:
         load_scenario(args.scenario)
         if args.calibration:
@@ -150,18 +150,12 @@ def _check_inputs(args: argparse.Namespace) -> str:
 
 
 def _scenario_duration(scenario: str) -> float:
-    from plant_emulator.scenario import load_scenario
-
     return float(load_scenario(scenario).duration_s)
 
 
 def _packaged_files(args: argparse.Namespace, scenario: str) -> tuple[FileRef, FileRef, FileRef]:
     """The run info's references to the scenario, the calibration and the plant parameters (the packaged
     files where no other was given), wherever the packages are installed."""
-    from ecu.calibration import DEFAULT_PATH as CALIBRATION
-    from plant_emulator.params import default_params_path
-    from plant_emulator.scenario import scenarios_dir
-
     scenario_file = scenario if Path(scenario).suffix else scenarios_dir() / f"{args.scenario}.toml"
     return (FileRef.of(args.scenario, scenario_file),
             FileRef.of(args.calibration or "packaged", args.calibration or CALIBRATION),
@@ -268,8 +262,6 @@ def main(argv: list[str] | None = None) -> int:
     print(f"hil_run: {args.mode} on {bus} (udp_multicast, hop_limit=0), scenario {args.scenario}, run folder {run_dir}")
     cyclictest = None
     if args.mode == "realtime":
-        from hilbus.runtime.host import Cyclictest
-
         cyclictest = Cyclictest(args.duration or _scenario_duration(args.scenario))
     plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir)
     ecu_lines = (run_dir / "ecu-console.txt").read_text().strip().splitlines()
