@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from typing import IO, Any
 
 from hilbus.bench import Bench, Step, cycles
+from hilbus.cli.common import make_parser
 from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase
 
@@ -194,7 +195,7 @@ def _positive_seconds(text: str) -> float:
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     """``python -m plant_emulator.demo`` (and ``plant-emulator demo``) ``[--scenario NAME] [--clutch WEAR]
     [--duration S]``: bad input is one line on stderr, exit 2."""
-    ap = argparse.ArgumentParser(prog=prog, description=(__doc__ or "").splitlines()[0])
+    ap = make_parser(prog or "python -m plant_emulator.demo", (__doc__ or "").splitlines()[0])
     ap.add_argument("--scenario", default="default", metavar="FILE|NAME",
                     help="scenario TOML file or packaged name (default: default)")
     ap.add_argument("--clutch", default="new", choices=["new", "medium", "high"], help="clutch wear (default: new)")
