@@ -19,7 +19,16 @@ from cantools.database import Database, Message, Signal
 
 from hilbus.contract.messages import CONTRACT_MESSAGES, MARKER_SIGNALS
 
-DEFAULT_DBC: Path = Path(__file__).resolve().parents[2] / "dbc" / "amt.dbc"
+
+def _contract_file() -> Path:
+    """The bus contract: ``hilbus/dbc/amt.dbc`` inside an installed wheel (setup.py's build step copies the
+    checkout's dbc/amt.dbc there), else the checkout's own dbc/amt.dbc (an editable install, a source tree)."""
+    package = Path(__file__).resolve().parents[1]
+    shipped = package / "dbc" / "amt.dbc"
+    return shipped if shipped.is_file() else package.parent / "dbc" / "amt.dbc"
+
+
+DEFAULT_DBC: Path = _contract_file()
 
 E2E_HEADER = {"MessageChecksum": (0, 8), "MessageCounter": (8, 4)}  #: E2E P11 CRC at 0|8, counter at 8|4
 

@@ -6,13 +6,13 @@ from __future__ import annotations
 import math
 
 import pytest
-from plant_helpers import drive, make_plant
 from scipy.optimize import brentq
 
 from hilbus.contract.signals import Commands
 from plant_emulator import clutch
 from plant_emulator.actuator import end_stop_force
 from plant_emulator.param_array import pack
+from tests.plant.plant_helpers import drive, make_plant
 
 
 def _g(dp, dp_tr):

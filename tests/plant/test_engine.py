@@ -5,10 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from plant_helpers import drive, make_plant
 
 from plant_emulator.engine import drag_torque, full_load_torque
 from plant_emulator.param_array import pack
+from tests.plant.plant_helpers import drive, make_plant
 
 RPM = math.pi / 30.0
 
