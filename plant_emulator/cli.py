@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from hilbus.cli import common
 from hilbus.cli.common import UserError, fail
+from hilbus.contract.messages import BASE_PERIOD_S
 from plant_emulator.param_file import default_params_path
 
 # The plant, the node runtime and the demo are imported inside the commands that use them, on purpose:
@@ -90,7 +91,6 @@ def run(args: argparse.Namespace) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
     from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
-    from hilbus.runtime.schedule import BASE_PERIOD_S
     from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, write_report, write_summary
 
     codec = common.load_codec("PLANT", args.dbc)
@@ -143,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
         print(line)
     if app.skipped:
         print(f"plant: {app.skipped} base cycles left out after its own overruns: simulated time "
-              f"{app.steps * 1e-3:.3f} s is {app.skipped * 1e-3:.3f} s behind the wall clock (--catch-up keeps up)")
+              f"{app.steps * BASE_PERIOD_S:.3f} s is {app.skipped * BASE_PERIOD_S:.3f} s behind the wall clock "
+              "(--catch-up keeps up)")
     seen = ecu_seen(node.supervisor)
     if seen["status_received"]:
         print(f"ECU as it reported itself at the end: phase {seen['phase']}, receive fault episodes "

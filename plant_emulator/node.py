@@ -13,16 +13,18 @@ import csv
 import json
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from enum import Enum
 from pathlib import Path
-from typing import IO, Any, Protocol
+from typing import IO, Any
 
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract import mapping
-from hilbus.contract.signals import Commands, Measurements
+from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.contract.protocols import PlantModel
+from hilbus.contract.signals import Commands
 from hilbus.runtime.app import Outputs
-from hilbus.runtime.schedule import BASE_PERIOD_S
 from plant_emulator.command_watchdog import CommandWatchdog
 from plant_emulator.kpi import ShiftKpi, ShiftKpiTracker, format_table
 
@@ -88,11 +90,11 @@ class TruthRecorder:
         self.flush_every = max(1, flush_every)
         self.n_rows = 0
 
-    def record(self, step: int, t_s: float, truth: dict[str, Any], bus_time_s: float | None = None) -> None:
+    def record(self, step: int, t_s: float, truth: Mapping[str, Any], bus_time_s: float | None = None) -> None:
         """Add one row: write it, keep it only if asked to."""
         head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
         if self._kept is not None:
-            self._kept.append(dict(zip(self._head_names, head, strict=True)) | truth)
+            self._kept.append({**dict(zip(self._head_names, head, strict=True)), **truth})
         if self._file is not None:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
@@ -130,21 +132,6 @@ class TruthRecorder:
             self._file = None
 
 
-class PlantModel(Protocol):
-    """What the node needs of a plant (``plant_emulator.Plant``; tests use stand-ins)."""
-
-    events: list[Any]
-
-    @property
-    def t(self) -> float: ...
-
-    def measurements(self) -> Measurements: ...
-
-    def step(self, commands: Commands, dt: float = BASE_PERIOD_S) -> None: ...
-
-    def truth(self) -> dict[str, Any]: ...
-
-
 def warm_up(plant: Any) -> None:
     """Compile the plant's JIT kernel before the run loop, not while the peer waits: a plant that offers
     ``warm_up`` (the real one steps a throwaway twin) does it; a stand-in needs nothing."""
@@ -175,12 +162,13 @@ class PlantApp:
         #: Table I KPIs online from the true state after each step (None for a stand-in without those signals)
         self.kpi: ShiftKpiTracker | None = None
         self._events_seen = 0
-        self._rows: list[tuple[int, dict[str, Any], float | None]] = []     #: truth rows not yet written
-        self._kpi_feed: list[tuple[list[Any], dict[str, Any]]] = []        #: (events, state after) not yet fed
+        self._rows: list[tuple[int, Mapping[str, Any], float | None]] = []     #: truth rows not yet written
+        self._kpi_feed: list[tuple[Sequence[Any], Mapping[str, Any]]] = []        #: (events, state after) not yet fed
         warm_up(plant)
         #: the state the next step starts from (row `steps` of truth.csv); None until taken after a step
-        self._truth: dict[str, Any] | None = plant.truth()
-        if all(f in self._truth for f in ShiftKpiTracker.FIELDS):
+        first = plant.truth()
+        self._truth: Mapping[str, Any] | None = first
+        if all(f in first for f in ShiftKpiTracker.FIELDS):
             self.kpi = ShiftKpiTracker()
 
     @property
@@ -228,11 +216,12 @@ class PlantApp:
             self._done = True
         return self._publish()
 
-    def _after_step(self) -> dict[str, Any]:
+    def _after_step(self) -> Mapping[str, Any]:
         """The true state after the last step (taken once, with its KPI sample and that step's events)."""
         truth = self._truth
         if truth is None:
-            truth = self._truth = self.plant.truth()
+            truth = self.plant.truth()
+            self._truth = truth
             if self.kpi is not None:
                 events = self.plant.events
                 self._kpi_feed.append((events[self._events_seen:], truth))
