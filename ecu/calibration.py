@@ -11,7 +11,7 @@ import itertools
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 DEFAULT_PATH = Path(__file__).parent / "data" / "calibration.toml"
 N_GEARS = 5
@@ -32,8 +32,8 @@ class Model:
     """Nominal design model, eqs. (8)-(11) and (12)-(15)."""
 
     J_e: float                          #: kg*m^2, engine inertia (eq. 8, 24)
-    gear_ratios: tuple[float, ...]      #: i_g for gears 1..5
-    final_drive: float                  #: i_d
+    gear_ratios: tuple[float, ...]      #: -, i_g for gears 1..5
+    final_drive: float                  #: -, i_d
     J_clutch_side: tuple[float, ...]    #: kg*m^2, J_c + J_eq + J_w/(i_g i_d)^2 per gear (eq. 9-10)
     J_sync: tuple[float, ...]           #: kg*m^2, J_c + J_eq per gear (eqs. 13-14)
     road_load_c0: float                 #: N*m at the wheels
@@ -50,8 +50,8 @@ class Engine:
     decoupling_lead: float              #: s, look-ahead of the planned clutch torque in the decoupling
     full_load_omega: tuple[float, ...]  #: rad/s
     full_load_torque: tuple[float, ...]  #: N*m
-    pedal_breakpoints: tuple[float, ...]
-    pedal_fraction: tuple[float, ...]
+    pedal_breakpoints: tuple[float, ...]  #: -, pedal position 0..1
+    pedal_fraction: tuple[float, ...]   #: -, share of the span drag..full load asked for at each breakpoint
     engaged_torque_rate: tuple[float, ...]  #: N*m/s per gear
     handover_time: float                #: s, ENGAGED: smoothstep hand-over of T_e^ref from lock-up to the pedal map
 
@@ -60,11 +60,11 @@ class Engine:
 class Clutch:
     x: tuple[float, ...]                #: m, ascending (increasing = opening)
     torque: tuple[float, ...]           #: N*m, non-increasing in x
-    kiss_initial: float                 #: m
-    engaged_travel: float               #: m
-    open_margin: float                  #: m
-    open_detect: float                  #: m
-    torque_ref_max: float               #: N*m
+    kiss_initial: float                 #: m, kiss-point estimate x_c bar before any learning
+    engaged_travel: float               #: m, engaged position = kiss point - engaged_travel
+    open_margin: float                  #: m, open position = kiss point + open_margin
+    open_detect: float                  #: m, the clutch counts as open this far past the kiss point
+    torque_ref_max: float               #: N*m, largest T_c^ref
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,9 +74,9 @@ class Estimator:
 
 @dataclass(frozen=True, slots=True)
 class KissPoint:
-    threshold: float                    #: N*m
-    debounce: int                       #: cycles
-    bias_tau: float                     #: s
+    threshold: float                    #: N*m, T_c hat - bias above which torque counts as seen (eq. 24)
+    debounce: int                       #: cycles above the threshold for one observation
+    bias_tau: float                     #: s, filter of the T_c hat bias measured with the clutch open
     gain: float                         #: -
     max_step: float                     #: m
     x_min: float                        #: m
@@ -104,7 +104,7 @@ class EngineSpeedLoop:
 class ClutchSpeedLoop:
     kp: tuple[float, ...]               #: N*m*s/rad per gear (K_P3, eq. 23)
     ki: tuple[float, ...]               #: N*m/rad per gear (K_I3)
-    t_f: float                          #: s
+    t_f: float                          #: s, filter 1/(1 + t_f s) of C3 (eq. 23)
     correction_max: float               #: N*m
     speed_filter_tau: float             #: s, low-pass on the measured clutch speed
     reference_tracking: float           #: 1/s, pull of omega_c^ref towards the measured clutch speed
@@ -112,9 +112,9 @@ class ClutchSpeedLoop:
 
 @dataclass(frozen=True, slots=True)
 class TorqueLoop:
-    kp: float                           #: m/(N*m) (C4)
+    kp: float                           #: m/(N*m) (C4, on T_c hat of eq. 24)
     ki: float                           #: m/(N*m*s)
-    limit: float                        #: m
+    limit: float                        #: m, saturation of the C4 correction (eq. 24)
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,7 +127,7 @@ class SynchroLoop:
 
 @dataclass(frozen=True, slots=True)
 class References:
-    a_end: float                        #: rad/s^2
+    a_end: float                        #: rad/s^2, slip slope designed at lock-up (no-lurch, eq. 21)
     engagement_time: tuple[float, ...]  #: s per gear
     torque_ramp_time: tuple[float, ...]  #: s per gear
     torque_ramp_rate: float             #: N*m/s, steepest clutch-torque feedforward ramp (upshifts)
@@ -137,18 +137,18 @@ class References:
     engine_rate: float                  #: rad/s^2
     drag_use: float                     #: -, share of the drag torque a falling engine-speed ramp may use
     launch_speed: float                 #: rad/s
-    launch_pedal: tuple[float, ...]
+    launch_pedal: tuple[float, ...]     #: -, pedal breakpoints of the launch tables
     launch_lock_speed: tuple[float, ...]  #: rad/s
     launch_time: tuple[float, ...]      #: s, launch slipping-closing design time
     launch_blend_time: float            #: s, launch: time over which T_c,ff blends to the lock-up torque ...
     launch_blend_margin: float          #: s, ... ending this long before the design time T
-    nokill_gain: float                  #: N*m*s/rad
+    nokill_gain: float                  #: N*m*s/rad, T_c^ref cut below omega_ref_floor (no-kill, eq. 20)
 
 
 @dataclass(frozen=True, slots=True)
 class Phases:
-    pedal_on: float
-    pedal_off: float
+    pedal_on: float                     #: -, pedal that starts a launch
+    pedal_off: float                    #: -, pedal below which a launch is abandoned
     slip_lock: float                    #: rad/s
     lock_dwell: float                   #: s
     slip_breakaway: float               #: rad/s
@@ -252,30 +252,38 @@ def _build(section: str, cls: type, raw: dict[str, Any]) -> Any:
     return cls(**values)
 
 
-def _check(cal: Calibration) -> None:
-    def ascending(name: str, xs: tuple[float, ...]) -> None:
-        if len(xs) < 2 or any(b <= a for a, b in itertools.pairwise(xs)):
-            raise CalibrationError(f"calibration {name} must be strictly ascending with at least 2 values")
+def _ascending(name: str, xs: tuple[float, ...]) -> None:
+    if len(xs) < 2 or any(b <= a for a, b in itertools.pairwise(xs)):
+        raise CalibrationError(f"calibration {name} must be strictly ascending with at least 2 values")
 
-    c = cal.clutch
-    ascending("[clutch].x", c.x)
-    if len(c.torque) != len(c.x) or any(b > a for a, b in zip(c.torque, c.torque[1:])):
+
+def _check_clutch(c: Clutch) -> None:
+    """The characteristic: x ascending, torque non-increasing in x and strictly falling inside (invertible)."""
+    _ascending("[clutch].x", c.x)
+    if len(c.torque) != len(c.x) or any(b > a for a, b in itertools.pairwise(c.torque)):
         raise CalibrationError("calibration [clutch].torque must match [clutch].x and be non-increasing in x")
     inner = [t for t in c.torque if 0.0 < t < max(c.torque)]
     if any(b >= a for a, b in itertools.pairwise(inner)):
         raise CalibrationError("calibration [clutch].torque must fall strictly between full torque and the kiss point")
-    e = cal.engine
-    ascending("[engine].full_load_omega", e.full_load_omega)
-    ascending("[engine].pedal_breakpoints", e.pedal_breakpoints)
-    ascending("[engine].drag_omega", e.drag_omega)
+
+
+def _check_tables(e: Engine, r: References) -> None:
+    """Engine maps and launch tables: breakpoints ascending, values matching them."""
+    _ascending("[engine].full_load_omega", e.full_load_omega)
+    _ascending("[engine].pedal_breakpoints", e.pedal_breakpoints)
+    _ascending("[engine].drag_omega", e.drag_omega)
     if len(e.drag_torque) != len(e.drag_omega):
         raise CalibrationError("calibration [engine].drag_torque must match [engine].drag_omega")
     if len(e.full_load_torque) != len(e.full_load_omega) or len(e.pedal_fraction) != len(e.pedal_breakpoints):
         raise CalibrationError("calibration [engine] table lengths do not match their breakpoints")
-    r = cal.references
-    ascending("[references].launch_pedal", r.launch_pedal)
+    _ascending("[references].launch_pedal", r.launch_pedal)
     if not (len(r.launch_lock_speed) == len(r.launch_time) == len(r.launch_pedal)):
         raise CalibrationError("calibration [references] launch tables must match launch_pedal")
+
+
+def _check_times_and_limits(cal: Calibration) -> None:
+    """Time constants positive, the valve's null current inside its range, the [rx] levels in order."""
+    e, r = cal.engine, cal.references
     if cal.cycle.dt <= 0 or cal.estimator.tau <= 0 or cal.clutch_speed_loop.t_f < 0:
         raise CalibrationError("calibration dt, [estimator].tau must be > 0 and t_f >= 0")
     if e.handover_time <= 0 or r.launch_blend_time < 0 or r.launch_blend_margin < 0:
@@ -290,6 +298,13 @@ def _check(cal: Calibration) -> None:
         raise CalibrationError("calibration [rx] needs 0 < slow_fresh < fault_time_slow and recovery_time > 0")
     if not p.i_null < rx.open_current <= p.i_max:
         raise CalibrationError("calibration [rx].open_current must open the valve: i_null < open_current <= i_max")
+
+
+def _check(cal: Calibration) -> None:
+    """Consistency the loader's types cannot express; the first violation raises (in this order)."""
+    _check_clutch(cal.clutch)
+    _check_tables(cal.engine, cal.references)
+    _check_times_and_limits(cal)
 
 
 def calibration_from_dict(raw: dict[str, Any]) -> Calibration:
@@ -315,6 +330,9 @@ def load_calibration(path: str | Path | None = None) -> Calibration:
     return calibration_from_dict(raw)
 
 
-def per_gear(table: tuple[float, ...], gear: int) -> float:
+_T = TypeVar("_T")
+
+
+def per_gear(table: tuple[_T, ...], gear: int) -> _T:
     """Value of a per-gear table for gear 1..5 (clamped into range; gear 0 reads gear 1)."""
     return table[min(max(gear, 1), N_GEARS) - 1]

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from ecu.calibration import CalibrationError
+from ecu.controller import Ecu
 from hilbus.cli import common
 from hilbus.cli.common import UserError, fail
 
@@ -39,9 +41,8 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _create_ecu(calibration: str | None):
-    from ecu import CalibrationError, Ecu
-
+def _create_ecu(calibration: str | None) -> Ecu:
+    """The ECU with the calibration given (default: the packaged one); a bad file is the user's error."""
     if calibration is not None and not Path(calibration).is_file():
         raise UserError(
             f"calibration file {calibration} not found: pass an existing TOML file "

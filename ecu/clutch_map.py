@@ -14,7 +14,7 @@ from ecu.lookup import interp
 
 def table_kiss(c: Clutch) -> float:
     """Bearing position of the table where the torque first reaches zero coming from the closed side (m)."""
-    for x, t in zip(c.x, c.torque):
+    for x, t in zip(c.x, c.torque, strict=True):
         if t <= 0.0:
             return x
     return c.x[-1]
@@ -27,7 +27,7 @@ def nominal_torque(c: Clutch, x_c: float, shift: float) -> float:
 
 def _inverse_table(c: Clutch) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """Engaging range of the table as (torque ascending, x): the flat ends are cut to their inner points."""
-    pts = list(zip(c.x, c.torque))
+    pts = list(zip(c.x, c.torque, strict=True))
     while len(pts) > 2 and pts[1][1] == pts[0][1]:
         pts.pop(0)
     while len(pts) > 2 and pts[-2][1] == pts[-1][1]:

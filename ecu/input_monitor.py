@@ -18,11 +18,13 @@ then resumes in is chosen from what it measures (``phases.recovery_phase``).
 
 from __future__ import annotations
 
+import dataclasses
 from enum import Enum
 from typing import NamedTuple
 
-from ecu.calibration import RxCalibration
-from hilbus.contract.signals import InputAges
+from ecu.calibration import PositionLoop, RxCalibration
+from ecu.lookup import clamp
+from hilbus.contract.signals import Commands, EcuStatus, InputAges
 
 
 class Verdict(Enum):
@@ -59,3 +61,24 @@ def monitor_step(s: MonitorState, ages: InputAges, cal: RxCalibration, dt: float
     if ages.fast > cal.hold_after + EPS:
         return s._replace(held_cycles=s.held_cycles + 1), Verdict.HELD
     return s, Verdict.FRESH
+
+
+def held_outputs(p: PositionLoop, i_pos: float, cmd: Commands, status: EcuStatus) -> tuple[Commands, EcuStatus]:
+    """Outputs of a held cycle: the last ones, except the valve current. The position loop's proportional
+    part acts on a stale error, so only its integral part i_pos (A; what holds the bearing where it is
+    against the release load) stays: the bearing stops instead of running on at its last speed. Engine and
+    synchronizer torque requests are held."""
+    return (dataclasses.replace(cmd, solenoid_current=clamp(p.i_null + i_pos, p.i_min, p.i_max)),
+            dataclasses.replace(status, inputs_held=True))
+
+
+def safe_state_outputs(cal: RxCalibration, ages: InputAges, current: float, i_pos: float, sat_time: float,
+                       te_ref: float) -> tuple[float, float, float, float]:
+    """The safe state on lost inputs, (current A, i_pos A, sat_time s, te_ref N*m): without fresh feedback a
+    loop would integrate on stale values, so the clutch is opened open-loop (its position stale) and the
+    engine left to its own idle governor (its speed stale)."""
+    if ages.clutch_loop > cal.hold_after:
+        current, i_pos, sat_time = cal.open_current, 0.0, 0.0
+    if ages.speeds > cal.hold_after:
+        te_ref = 0.0
+    return current, i_pos, sat_time, te_ref

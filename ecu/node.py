@@ -15,12 +15,13 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterator, Mapping
-from typing import Protocol
+from typing import TYPE_CHECKING
 
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract import mapping
-from hilbus.contract.signals import Commands, EcuStatus, InputAges, Measurements
-from hilbus.runtime.app import Outputs
+from hilbus.contract.protocols import Controller
+from hilbus.contract.signals import Commands, EcuStatus
+from hilbus.runtime.app import NodeApp, Outputs
 
 E2E_SET_REJECTS = 3  #: Fault.E2E_ERROR is set at this many rejected plant measurement frames ...
 E2E_WINDOW_CYCLES = 10  #: ... within this many computed cycles, and cleared after as many clean cycles
@@ -28,14 +29,9 @@ E2E_WINDOW_CYCLES = 10  #: ... within this many computed cycles, and cleared aft
 E2E_REASONS = ("crc", "length")
 
 
-class Controller(Protocol):
-    """What the node needs of a controller (``ecu.Ecu``; tests use stand-ins)."""
-
-    def step(self, m: Measurements, ages: InputAges = ..., e2e_error: bool = ...) -> tuple[Commands, EcuStatus]: ...
-
-
 class EcuApp:
-    """The ECU as a node of the runtime; it runs until stopped."""
+    """The ECU as a node of the runtime (a :class:`hilbus.runtime.app.NodeApp`) driving a
+    :class:`hilbus.contract.protocols.Controller` (``ecu.Ecu``; tests use stand-ins); it runs until stopped."""
 
     name = "ecu"
     start_messages = mapping.MEASUREMENT_MESSAGES
@@ -106,3 +102,9 @@ class _Outputs(Mapping[str, Mapping[str, float]]):
 
     def __len__(self) -> int:
         return len(mapping.COMMAND_MESSAGES) + 1
+
+
+if TYPE_CHECKING:
+    def _ecu_app_is_a_node_app(app: EcuApp) -> NodeApp:
+        """Static check only: mypy fails here if ``EcuApp`` drifts from the runtime's NodeApp Protocol."""
+        return app

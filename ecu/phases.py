@@ -13,9 +13,11 @@ The same choice puts an ECU that starts (or restarts) with the car already movin
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple, TypedDict, Unpack
 
 from ecu.calibration import N_GEARS, Calibration
+from ecu.nominal_model import omega_sync
 from hilbus.contract.signals import Fault, Measurements, Phase, Synchro
 
 
@@ -47,9 +49,8 @@ STANDSTILL_SPEED = 1.0  #: rad/s, wheel speed below which the car counts as stan
 def _recovery_gear(m: Measurements, cal: Calibration) -> int:
     """Gear to engage when the car is found moving in neutral: the highest whose synchronous engine speed
     is above the lowest planned engine speed + 50 %, else 1st."""
-    model = cal.model
     for gear in range(N_GEARS, 0, -1):
-        if m.omega_w * model.gear_ratios[gear - 1] * model.final_drive >= 1.5 * cal.engine.omega_ref_floor:
+        if omega_sync(cal.model, m.omega_w, gear) >= 1.5 * cal.engine.omega_ref_floor:
             return gear
     return 1
 
@@ -74,7 +75,17 @@ def phase_init(gear_at_rest: int = 1) -> PhaseState:
     return PhaseState(Phase.STANDBY, 0.0, gear_at_rest, gear_at_rest, 0.0, True, True, Fault.NONE)
 
 
-def _enter(s: PhaseState, phase: Phase, t: float, **kw: object) -> PhaseState:
+class _EntryChanges(TypedDict, total=False):
+    """What entering a phase may change besides the phase, its entry time and the dwell."""
+
+    target_gear: int
+    from_gear: int
+    shift_armed: bool
+    launch: bool
+    timeout: Fault
+
+
+def _enter(s: PhaseState, phase: Phase, t: float, **kw: Unpack[_EntryChanges]) -> PhaseState:
     return s._replace(phase=phase, t_entry=t, dwell=0.0, **kw)
 
 
@@ -86,62 +97,93 @@ def _timeout(cal: Calibration, phase: Phase) -> float:
 
 
 def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
-    """Phase for this cycle from the previous one and this cycle's measurements."""
-    p = cal.phases
-    dt = cal.cycle.dt
+    """Phase for this cycle from the previous one and this cycle's measurements: lost inputs and phase
+    timeouts first (to FAULT), then the transitions out of the current phase."""
     t = u.t
     if m.shift_request == 0 and not s.shift_armed:
         s = s._replace(shift_armed=True)
     ph = s.phase
-    slip = m.omega_e - m.omega_c
     if u.inputs_lost and ph != Phase.FAULT:
         return _enter(s, Phase.FAULT, t)   # inputs stale: safe state until they are valid again
     limit = _timeout(cal, ph)
     if limit > 0.0 and t - s.t_entry > limit:
         return _enter(s, Phase.FAULT, t, timeout=Fault.PHASE_TIMEOUT)
-    open_now = m.x_c >= u.kiss + cal.clutch.open_detect and abs(u.t_c_hat) < p.torque_open
+    return _TRANSITIONS[ph](s, m, u, cal)
 
-    if ph == Phase.STANDBY:
-        if m.pedal >= p.pedal_on and m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
-            return _enter(s, Phase.GO_TO_SLIPPING, t, from_gear=m.gear, launch=True)
-        return s
-    if ph == Phase.GO_TO_SLIPPING:
-        if s.launch and m.pedal < p.pedal_off:
-            return _enter(s, Phase.STANDBY, t)
-        if u.torque_started:
-            return _enter(s, Phase.SLIPPING_CLOSING, t)
-        return s
-    if ph == Phase.SLIPPING_CLOSING:
-        if s.launch and m.pedal < p.pedal_off:
-            return _enter(s, Phase.STANDBY, t)
-        dwell = s.dwell + dt if abs(slip) < p.slip_lock else 0.0
-        if dwell >= p.lock_dwell:
-            return _enter(s, Phase.ENGAGED, t, launch=False)
-        return s._replace(dwell=dwell)
-    if ph == Phase.ENGAGED:
-        req = m.shift_request
-        if req != 0 and s.shift_armed and 1 <= m.gear + req <= N_GEARS:
-            return _enter(s, Phase.SLIPPING_OPENING, t, target_gear=m.gear + req, from_gear=m.gear,
-                          shift_armed=False)
-        if m.omega_e < p.omega_engaged_min:
-            return _enter(s, Phase.STANDBY, t, target_gear=1)
-        dwell = s.dwell + dt if abs(slip) > p.slip_breakaway else 0.0
-        if dwell >= p.breakaway_dwell:
-            return _enter(s, Phase.SLIPPING_CLOSING, t)
-        return s._replace(dwell=dwell)
-    if ph == Phase.SLIPPING_OPENING:
-        dwell = s.dwell + dt if open_now else 0.0
-        if dwell >= p.open_dwell:
-            return _enter(s, Phase.SYNCHRONIZATION, t)
-        return s._replace(dwell=dwell)
-    if ph == Phase.SYNCHRONIZATION:
-        if m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
-            return _enter(s, Phase.GO_TO_SLIPPING, t, launch=False)
-        return s
-    # FAULT: after missing inputs, resume from the measurements once they are back; after a phase
-    # timeout, once the clutch is open and the driver has lifted off
+
+def _from_standby(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """Launch: the driver presses the pedal with the target gear (1st) in."""
+    if m.pedal >= cal.phases.pedal_on and m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
+        return _enter(s, Phase.GO_TO_SLIPPING, u.t, from_gear=m.gear, launch=True)
+    return s
+
+
+def _from_go_to_slipping(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """The clutch starts to transmit torque (or the driver lifts off during a launch)."""
+    if s.launch and m.pedal < cal.phases.pedal_off:
+        return _enter(s, Phase.STANDBY, u.t)
+    if u.torque_started:
+        return _enter(s, Phase.SLIPPING_CLOSING, u.t)
+    return s
+
+
+def _from_slipping_closing(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """Lock-up: slip below slip_lock for lock_dwell (or the driver lifts off during a launch)."""
+    p = cal.phases
+    if s.launch and m.pedal < p.pedal_off:
+        return _enter(s, Phase.STANDBY, u.t)
+    dwell = s.dwell + cal.cycle.dt if abs(m.omega_e - m.omega_c) < p.slip_lock else 0.0
+    if dwell >= p.lock_dwell:
+        return _enter(s, Phase.ENGAGED, u.t, launch=False)
+    return s._replace(dwell=dwell)
+
+
+def _from_engaged(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """The driver's shift request opens the clutch; too low an engine speed ends in STANDBY; a slip that
+    lasts (breakaway) re-enters slipping-closing."""
+    p = cal.phases
+    req = m.shift_request
+    if req != 0 and s.shift_armed and 1 <= m.gear + req <= N_GEARS:
+        return _enter(s, Phase.SLIPPING_OPENING, u.t, target_gear=m.gear + req, from_gear=m.gear, shift_armed=False)
+    if m.omega_e < p.omega_engaged_min:
+        return _enter(s, Phase.STANDBY, u.t, target_gear=1)
+    dwell = s.dwell + cal.cycle.dt if abs(m.omega_e - m.omega_c) > p.slip_breakaway else 0.0
+    if dwell >= p.breakaway_dwell:
+        return _enter(s, Phase.SLIPPING_CLOSING, u.t)
+    return s._replace(dwell=dwell)
+
+
+def _from_slipping_opening(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """The clutch is seen open (position past the kiss point, no torque) for open_dwell."""
+    p = cal.phases
+    open_now = m.x_c >= u.kiss + cal.clutch.open_detect and abs(u.t_c_hat) < p.torque_open
+    dwell = s.dwell + cal.cycle.dt if open_now else 0.0
+    if dwell >= p.open_dwell:
+        return _enter(s, Phase.SYNCHRONIZATION, u.t)
+    return s._replace(dwell=dwell)
+
+
+def _from_synchronization(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """The gearbox reports the new gear in."""
+    if m.gear == s.target_gear and m.synchro == Synchro.IN_GEAR:
+        return _enter(s, Phase.GO_TO_SLIPPING, u.t, launch=False)
+    return s
+
+
+def _from_fault(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
+    """After missing inputs, resume from the measurements once they are back; after a phase timeout, once
+    the clutch is open and the driver has lifted off."""
     if u.recovered:
         return recovery_phase(s, m, u, cal)
-    if not u.inputs_lost and m.pedal < p.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
-        return _enter(s, Phase.STANDBY, t, target_gear=1, launch=True)
+    if not u.inputs_lost and m.pedal < cal.phases.pedal_off and m.x_c >= u.kiss + cal.clutch.open_detect:
+        return _enter(s, Phase.STANDBY, u.t, target_gear=1, launch=True)
     return s
+
+
+_Transition = Callable[[PhaseState, Measurements, PhaseInputs, Calibration], PhaseState]
+_TRANSITIONS: dict[Phase, _Transition] = {
+    Phase.STANDBY: _from_standby, Phase.GO_TO_SLIPPING: _from_go_to_slipping,
+    Phase.SLIPPING_CLOSING: _from_slipping_closing, Phase.ENGAGED: _from_engaged,
+    Phase.SLIPPING_OPENING: _from_slipping_opening, Phase.SYNCHRONIZATION: _from_synchronization,
+    Phase.FAULT: _from_fault,
+}

@@ -1,0 +1,221 @@
+"""The per-phase laws (Fig. 5): what each phase does with the bearing, engine-speed, clutch-speed and
+synchronizer references, and the loops that run only in one phase (C3, C4, the synchronizer PI).
+
+- STANDBY / FAULT: clutch open, engine-speed reference at idle; STANDBY requests gear 1 (launch waits for
+  the pedal) and synchronizes towards it.
+- GO_TO_SLIPPING (5): bearing to the learned kiss point x_c bar (held just outside it until the engine is
+  near the new synchronous speed), engine-speed reference towards that speed.
+- SLIPPING_CLOSING (1): Fig. 6 - clutch-speed loop C3 (eq. 23) giving T_c^ref, torque loop C4 on T_c hat
+  (eq. 24) and the inverse nominal characteristic giving x_c^ref; engine-speed reference from the plan.
+- ENGAGED (2): bearing to the engaged position (the engine torque hand-over is :mod:`ecu.engine_torque`).
+- SLIPPING_OPENING (3): omega_e^ref held, x_c^ref ramps open.
+- SYNCHRONIZATION (4): clutch open, new gear requested, PI on the clutch speed along a ramp reference giving
+  the synchronizer torque; engine-speed reference towards the new synchronous speed.
+
+Each law maps (constants, this cycle's inputs, the carried :class:`LawState`) to the new LawState;
+:func:`on_entry` runs first on the cycle a phase is entered.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+from ecu.calibration import Calibration, per_gear
+from ecu.derived import Derived
+from ecu.driver_demand import drag, full_load
+from ecu.estimator import lowpass
+from ecu.kiss_point import KissState
+from ecu.lookup import clamp, ramp_toward
+from ecu.nominal_model import omega_sync
+from ecu.phases import PhaseState
+from ecu.planning import follow_launch, plan_at_entry
+from ecu.references import EngagementPlan, clutch_accel_ff, clutch_torque_ff, engine_speed_ref
+from ecu.speed_loops import C3State, clutch_speed_loop, synchro_loop
+from ecu.torque_loop import torque_loop
+from hilbus.contract.signals import Measurements, Phase
+
+
+class LawState(NamedTuple):
+    """References and loop states the phase laws carry from cycle to cycle."""
+
+    x_ref: float                 #: m, bearing position reference x_c^ref
+    omega_e_ref: float           #: rad/s, engine-speed reference
+    d_omega_e_ref: float         #: rad/s^2, its slope (C1 feedforward)
+    omega_c_ref: float           #: rad/s, clutch-speed reference (C3; the synchronizer's ramp)
+    omega_c_f: float             #: rad/s, measured clutch speed low-pass filtered (C3 input)
+    tc_ref: float                #: N*m, T_c^ref of this cycle (0 outside slipping-closing)
+    tc_ref_f: float              #: N*m, T_c^ref through the estimator filter (C4, eq. 24)
+    ts: float                    #: N*m, synchronizer torque of this cycle
+    plan: EngagementPlan | None  #: the engagement being closed (slipping-closing only)
+    c3: C3State                  #: C3 integrator and filter (eq. 23)
+    i_torque: float              #: m, C4 integrator
+    shift: float                 #: m, shift of the nominal curve in use (engagement-local kiss information)
+    i_sync: float                #: N*m, synchronizer-loop integrator
+    sync_dir: float              #: +1 / -1, direction the clutch side must go in synchronization
+    gear_request: int            #: gear the gearbox shall be in (sent by the slow task)
+
+
+class CycleInputs(NamedTuple):
+    """What the laws see this cycle besides their own state."""
+
+    t: float            #: s, time of this cycle
+    m: Measurements     #: measurements, the 10 ms ones as the slow task sampled them
+    ph: PhaseState      #: this cycle's phase
+    entered: bool       #: the phase was entered this cycle
+    tc_hat: float       #: N*m, T_c hat (eq. 24)
+    kiss: KissState     #: learned kiss point x_c bar and the estimator bias
+
+
+def follow_observation(r: LawState, new_shift: float) -> LawState:
+    """A new kiss observation: the curve shift (m) uses it at once and the C4 integrator takes the step, so
+    x_c^ref stays continuous."""
+    return r._replace(shift=new_shift, i_torque=r.i_torque - (new_shift - r.shift))
+
+
+def on_entry(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Initialisation of the references on the cycle a phase is entered; the plan lives in SLIPPING_CLOSING only."""
+    phase, m = c.ph.phase, c.m
+    if phase == Phase.SLIPPING_CLOSING:
+        return _enter_slipping_closing(d, c, r)
+    if phase == Phase.SLIPPING_OPENING:
+        return r._replace(x_ref=max(m.x_c, r.x_ref), omega_e_ref=m.omega_e, d_omega_e_ref=0.0, plan=None)
+    if phase == Phase.SYNCHRONIZATION:
+        sync_dir = 1.0 if omega_sync(d.cal.model, m.omega_w, c.ph.target_gear) > m.omega_c else -1.0
+        return r._replace(omega_c_ref=m.omega_c, sync_dir=sync_dir, i_sync=0.0, plan=None)
+    if phase == Phase.GO_TO_SLIPPING:
+        return r._replace(shift=c.kiss.estimate - d.inverse.kiss, plan=None)
+    return r._replace(plan=None)
+
+
+def _enter_slipping_closing(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Plan the engagement from the torque already transmitted; C3 and C4 start bumpless."""
+    m, kiss = c.m, c.kiss
+    tc0 = max(c.tc_hat - kiss.bias, 0.0)
+    # the disc speed jumps when the damper takes up torque: start from the wheel-side speed instead
+    omega_c0 = omega_sync(d.cal.model, m.omega_w, m.gear) if m.gear >= 1 else m.omega_c
+    plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0)
+    return r._replace(plan=plan, omega_c_ref=omega_c0, omega_c_f=omega_c0, c3=C3State(0.0, 0.0),
+                      tc_ref_f=c.tc_hat - kiss.bias, i_torque=r.x_ref - d.inverse.position(tc0, r.shift))
+
+
+def phase_law(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """The law of this cycle's phase."""
+    return _LAWS[c.ph.phase](d, c, r)
+
+
+def _standby_or_fault(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Clutch open, engine towards idle; STANDBY requests (and synchronizes towards) the launch gear."""
+    cal, m, phase, g_new = d.cal, c.m, c.ph.phase, c.ph.target_gear
+    dt = cal.cycle.dt
+    x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, dt)
+    omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, cal.engine.omega_idle)
+    gear_request = g_new if phase == Phase.STANDBY else m.gear
+    sync_dir, ts, i_sync = r.sync_dir, r.ts, r.i_sync
+    if phase == Phase.STANDBY and m.gear != g_new:
+        target_c = omega_sync(cal.model, m.omega_w, g_new)
+        sync_dir = 1.0 if target_c > m.omega_c else -1.0
+        ts, i_sync = synchro_loop(d.synchro_gains, i_sync, target_c, 0.0, m.omega_c, per_gear(cal.model.J_sync, g_new),
+                                  sync_dir, cal.synchro_loop.torque_max, dt)
+    return r._replace(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, gear_request=gear_request,
+                      sync_dir=sync_dir, ts=ts, i_sync=i_sync)
+
+
+def _go_to_slipping(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Bearing to just outside x_c bar, then (engine near the new synchronous speed) on until torque is seen."""
+    cal, m, kiss, g_new = d.cal, c.m, c.kiss, c.ph.target_gear
+    en, pr, dt = cal.engine, cal.phases, cal.cycle.dt
+    if c.ph.launch:
+        target_e, ready = en.omega_idle, True
+    else:
+        omega_c_sync = omega_sync(cal.model, m.omega_w, g_new)  # smooth, unlike the disc speed under first torque
+        target_e = max(omega_c_sync + per_gear(cal.references.slip_pre, g_new), en.omega_ref_floor)
+        slip = m.omega_e - omega_c_sync
+        ready = 0.0 < slip <= per_gear(cal.references.slip_ready, g_new) or (
+            m.omega_e <= en.omega_ref_floor + 2.0 and slip > 0.0)
+    omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, target_e)
+    hold = kiss.estimate + pr.hold_margin
+    if not ready or r.x_ref > hold:
+        x_ref = ramp_toward(r.x_ref, hold, pr.approach_rate, dt)
+    else:
+        # creep on past the estimate until the torque is seen: x_c bar may be wrong
+        x_ref = ramp_toward(r.x_ref, kiss.estimate - cal.clutch.engaged_travel, pr.final_rate, dt)
+    return r._replace(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, gear_request=g_new)
+
+
+def _slipping_closing(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Fig. 6: plan feedforward + C3 (eq. 23) -> T_c^ref, C4 (eq. 24) + inverse characteristic -> x_c^ref."""
+    plan = r.plan
+    if plan is None:  # the plan is made on entry; without one the clutch is held open
+        return _standby_or_fault(d, c, r)
+    cal, m, kiss = d.cal, c.m, c.kiss
+    cl, csl, en, dt = cal.clutch, cal.clutch_speed_loop, cal.engine, cal.cycle.dt
+    tp = c.t - c.ph.t_entry
+    plan = follow_launch(cal, plan, tp, m.pedal, r.omega_c_ref)
+    tc_ff = clutch_torque_ff(plan, tp)
+    a_ff = clutch_accel_ff(plan, tp)
+    # filtered clutch speed, lead-compensated for the filter lag with the model's slope
+    omega_c_est = r.omega_c_f + csl.speed_filter_tau * a_ff
+    omega_c_ref = r.omega_c_ref + dt * (a_ff + csl.reference_tracking * (omega_c_est - r.omega_c_ref))
+    corr, c3 = clutch_speed_loop(per_gear(d.clutch_gains, c.ph.target_gear), r.c3, omega_c_ref, omega_c_est,
+                                 -csl.correction_max, csl.correction_max, csl.t_f, dt)
+    # no-kill (eq. 20): no more clutch torque than the engine can give, less as it nears the floor
+    tc_lim = max(0.0, full_load(en, m.omega_e) - cal.references.nokill_gain * max(0.0, en.omega_ref_floor - m.omega_e))
+    tc_ref = clamp(tc_ff + corr, 0.0, min(cl.torque_ref_max, tc_lim))
+    omega_e_ref, d_omega_e_ref = engine_speed_ref(plan, tp, omega_c_ref, a_ff)
+    tc_ref_f = lowpass(r.tc_ref_f, tc_ref, cal.estimator.tau, dt)
+    x_ref, i_torque = torque_loop(d.torque_gains, r.i_torque, tc_ref, tc_ref_f, c.tc_hat - kiss.bias, d.inverse,
+                                  r.shift, cal.torque_loop.limit, dt)
+    x_ref = clamp(x_ref, kiss.estimate - cl.engaged_travel, kiss.estimate + cl.open_margin)
+    return r._replace(plan=plan, omega_c_ref=omega_c_ref, c3=c3, tc_ref=tc_ref, omega_e_ref=omega_e_ref,
+                      d_omega_e_ref=d_omega_e_ref, tc_ref_f=tc_ref_f, x_ref=x_ref, i_torque=i_torque,
+                      gear_request=c.ph.target_gear)
+
+
+def _engaged(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Bearing closed to the engaged position; the engine-speed reference follows the engine."""
+    cal, m = d.cal, c.m
+    x_ref = ramp_toward(r.x_ref, c.kiss.estimate - cal.clutch.engaged_travel, cal.phases.close_rate, cal.cycle.dt)
+    return r._replace(x_ref=x_ref, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, gear_request=m.gear)
+
+
+def _slipping_opening(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """x_c^ref ramps open, omega_e^ref held; the old gear stays requested."""
+    cal = d.cal
+    x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, cal.cycle.dt)
+    return r._replace(x_ref=x_ref, d_omega_e_ref=0.0, gear_request=c.ph.from_gear)
+
+
+def _synchronization(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+    """Clutch open, new gear requested; the synchronizer PI follows a ramp to the new synchronous speed."""
+    cal, m, g_new = d.cal, c.m, c.ph.target_gear
+    sl, dt = cal.synchro_loop, cal.cycle.dt
+    x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, dt)
+    target_c = omega_sync(cal.model, m.omega_w, g_new)
+    prev = r.omega_c_ref
+    omega_c_ref = ramp_toward(prev, target_c, sl.ramp_rate, dt)
+    ts, i_sync = synchro_loop(d.synchro_gains, r.i_sync, omega_c_ref, (omega_c_ref - prev) / dt, m.omega_c,
+                              per_gear(cal.model.J_sync, g_new), r.sync_dir, sl.torque_max, dt)
+    target_e = max(target_c + per_gear(cal.references.slip_pre, g_new), cal.engine.omega_ref_floor)
+    omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, target_e)
+    return r._replace(x_ref=x_ref, omega_c_ref=omega_c_ref, ts=ts, i_sync=i_sync, omega_e_ref=omega_e_ref,
+                      d_omega_e_ref=d_omega_e_ref, gear_request=g_new)
+
+
+def _engine_ramp(cal: Calibration, omega_ref: float, target: float) -> tuple[float, float]:
+    """Engine-speed reference moved towards target at the calibrated rate, and downwards no faster than
+    a margin of the engine's own drag allows (clutch open: J_e domega = T_drag): (reference, derivative)."""
+    dt = cal.cycle.dt
+    rate = cal.references.engine_rate
+    if target < omega_ref:
+        rate = min(rate, -cal.references.drag_use * drag(cal.engine, omega_ref) / cal.model.J_e)
+    w = ramp_toward(omega_ref, target, rate, dt)
+    return w, (w - omega_ref) / dt
+
+
+_Law = Callable[[Derived, CycleInputs, LawState], LawState]
+_LAWS: dict[Phase, _Law] = {
+    Phase.STANDBY: _standby_or_fault, Phase.FAULT: _standby_or_fault, Phase.GO_TO_SLIPPING: _go_to_slipping,
+    Phase.SLIPPING_CLOSING: _slipping_closing, Phase.ENGAGED: _engaged, Phase.SLIPPING_OPENING: _slipping_opening,
+    Phase.SYNCHRONIZATION: _synchronization,
+}
