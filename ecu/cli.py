@@ -8,8 +8,9 @@ from pathlib import Path
 
 from ecu.calibration import CalibrationError
 from ecu.controller import Ecu
-from hilbus.cli import common
+from hilbus.cli import common, doctor
 from hilbus.cli.common import UserError, fail
+from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 
 PROG = "ecu"
 
@@ -59,9 +60,10 @@ def _create_ecu(calibration: str | None) -> Ecu:
 
 def run(args: argparse.Namespace) -> int:
     """``ecu run``: validate inputs, open bus and log, run the node, print the summary."""
+    # Imported here, for `run` only: the bus stack (python-can, cantools, the node runtime) more than doubles
+    # the start-up time of `ecu --help`, `ecu doctor` and argument errors (measured 0.3 s -> 0.7 s).
     from ecu.node import EcuApp
     from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
-    from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 
     codec = common.load_codec("ECU", args.dbc)
     ecu = _create_ecu(args.calibration)
@@ -110,8 +112,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ecu`` command."""
     args = _parser().parse_args(argv)
     if args.command == "doctor":
-        from hilbus.cli import doctor
-
         return doctor.main()
     try:
         return run(args)

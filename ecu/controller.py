@@ -18,11 +18,11 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from ecu.calibration import N_GEARS, Calibration, load_calibration
 from ecu.derived import Derived, derive
 from ecu.engine_torque import EngineTorqueState, engine_torque
-from ecu.estimator import EstimatorState, estimator_init, estimator_step, lowpass
+from ecu.estimator import EstimatorState, estimator_init, estimator_step
 from ecu.faults import fault_word
 from ecu.input_monitor import MonitorState, Verdict, held_outputs, monitor_step, safe_state_outputs
 from ecu.kiss_point import KissState, kiss_init, kiss_step
-from ecu.phase_laws import CycleInputs, LawState, follow_observation, on_entry, phase_law
+from ecu.phase_laws import CycleInputs, LawState, Refs, SlipLoops, SyncLoop, follow_observation, on_entry, phase_law
 from ecu.phases import STANDSTILL_SPEED, PhaseInputs, PhaseState, next_phase, phase_init, recovery_phase
 from ecu.position_loop import position_loop
 from ecu.speed_loops import C3State
@@ -62,9 +62,11 @@ def ecu_init(d: Derived, m: Measurements) -> EcuState:
     ph = phase_init(1)
     if abs(m.omega_w) >= STANDSTILL_SPEED:  # started (or restarted) with the car moving: resume from what it measures
         ph = recovery_phase(ph, m, PhaseInputs(0.0, m.engine_torque, cal.clutch.kiss_initial, False), cal)
-    law = LawState(x_ref=m.x_c, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, omega_c_ref=m.omega_c, omega_c_f=m.omega_c,
-                   tc_ref=0.0, tc_ref_f=0.0, ts=0.0, plan=None, c3=C3State(0.0, 0.0), i_torque=0.0,
-                   shift=cal.clutch.kiss_initial - d.inverse.kiss, i_sync=0.0, sync_dir=-1.0, gear_request=gear)
+    law = LawState(Refs(x_ref=m.x_c, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, omega_c_ref=m.omega_c, tc_ref=0.0,
+                        ts=0.0, gear_request=gear),
+                   SlipLoops(plan=None, omega_c_f=m.omega_c, c3=C3State(0.0, 0.0), tc_ref_f=0.0, i_torque=0.0,
+                             shift=cal.clutch.kiss_initial - d.inverse.kiss),
+                   SyncLoop(i_sync=0.0, sync_dir=-1.0))
     return EcuState(0, ph, estimator_init(m.omega_e, m.engine_torque), kiss_init(cal.clutch.kiss_initial, m.x_c),
                     0.0, law, EngineTorqueState(m.engine_torque, 0.0, 0.0), 0.0, 0.0,
                     (m.gear, m.synchro, m.pedal, m.shift_request))  # cycle 0 runs the slow task: sampled again
@@ -90,22 +92,21 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
     ph = next_phase(s.ph, m, PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED), cal)
     c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, tc_hat, kiss)
 
-    # references: carried over (this cycle's clutch-speed sample filtered in), then the phase's law
-    law = s.law._replace(omega_c_f=lowpass(s.law.omega_c_f, m.omega_c, cal.clutch_speed_loop.speed_filter_tau, dt),
-                         tc_ref=0.0, ts=0.0)
+    # references: the phase's law (after its entry actions), then the engine torque and the position loop
+    law = s.law
     if observed:  # use this engagement's own observation for the curve shift at once
         law = follow_observation(law, kiss.last_obs - d.inverse.kiss)
     if c.entered:
         law = on_entry(d, c, law)
     law = phase_law(d, c, law)
     engine = engine_torque(d, c, law, s.engine, s.ph.phase)
-    cur, i_pos, sat_time = _bearing(d, s, c, law.x_ref)
+    cur, i_pos, sat_time = _bearing(d, s, c, law.refs.x_ref)
     if ph.phase == Phase.FAULT and lost:
         cur, i_pos, sat_time, te_ref = safe_state_outputs(cal.rx, ages, cur, i_pos, sat_time, engine.te_ref)
         engine = engine._replace(te_ref=te_ref)
 
     faults = fault_word(cal, m, ph.timeout, lost, e2e_error, sat_time)
-    slow_out = (law.ts, law.gear_request) if slow_tick else s.slow_out
+    slow_out = (law.refs.ts, law.refs.gear_request) if slow_tick else s.slow_out
     cmd = Commands(cur, engine.te_ref, slow_out[0], slow_out[1])
     status = EcuStatus(ph.phase, ph.target_gear, tc_hat, kiss.estimate, faults, mon.episodes, False)
     new = EcuState(k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status)
@@ -153,7 +154,7 @@ def _bearing(d: Derived, s: EcuState, c: CycleInputs, x_ref: float) -> tuple[flo
     dt = d.cal.cycle.dt
     phase = c.ph.phase
     i_pos = 0.0 if c.entered and phase == Phase.SLIPPING_OPENING else s.i_pos
-    cur, i_pos, sat = position_loop(d.cal.position_loop, i_pos, x_ref, (x_ref - s.law.x_ref) / dt, c.m.x_c, dt)
+    cur, i_pos, sat = position_loop(d.cal.position_loop, i_pos, x_ref, (x_ref - s.law.refs.x_ref) / dt, c.m.x_c, dt)
     sat_time = s.sat_time + dt if sat and phase != Phase.ENGAGED else 0.0
     return cur, i_pos, sat_time
 
@@ -191,29 +192,29 @@ class Ecu:
         s = self._s
         if s is None:
             return {}
-        law = s.law
+        r, slip = s.law.refs, s.law.slip
         return {
             "t": s.k * self.calibration.cycle.dt,
             "phase": int(s.ph.phase),
             "target_gear": s.ph.target_gear,
-            "omega_e_ref": law.omega_e_ref,
-            "d_omega_e_ref": law.d_omega_e_ref,
-            "omega_c_ref": law.omega_c_ref,
-            "T_c_ref": law.tc_ref,
-            "x_c_ref": law.x_ref,
+            "omega_e_ref": r.omega_e_ref,
+            "d_omega_e_ref": r.d_omega_e_ref,
+            "omega_c_ref": r.omega_c_ref,
+            "T_c_ref": r.tc_ref,
+            "x_c_ref": r.x_ref,
             "T_e_ref": s.engine.te_ref,
-            "T_s": law.ts,
+            "T_s": r.ts,
             "T_c_hat": s.t_c_hat,
             "T_c_bias": s.kiss.bias,
             "kiss_estimate": s.kiss.estimate,
             "kiss_observations": s.kiss.n_obs,
             "kiss_last_observation": s.kiss.last_obs,
-            "curve_shift": law.shift,
+            "curve_shift": slip.shift,
             "i_engine": s.engine.i_engine,
-            "i_clutch": law.c3.integ,
-            "i_torque": law.i_torque,
+            "i_clutch": slip.c3.integ,
+            "i_torque": slip.i_torque,
             "i_position": s.i_pos,
-            "i_synchro": law.i_sync,
+            "i_synchro": s.law.sync.i_sync,
             "faults": int(s.status.faults) if s.status is not None else 0,
             "fault_episodes": s.mon.episodes,
             "held_cycles": s.mon.held_cycles,

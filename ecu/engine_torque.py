@@ -26,12 +26,12 @@ class EngineTorqueState(NamedTuple):
     i_engine: float  #: N*m, C2 integrator
 
 
-def engine_torque(d: Derived, c: CycleInputs, r: LawState, e: EngineTorqueState,
+def engine_torque(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState,
                   prev_phase: Phase) -> EngineTorqueState:
-    """This cycle's request from the phase laws' references ``r``; prev_phase: the phase of the last cycle."""
+    """This cycle's request from the phase law's result ``law``; prev_phase: the phase of the last cycle."""
     if c.ph.phase == Phase.ENGAGED:
         return _handover(d, c, e, prev_phase)
-    return _speed_loop(d, c, r, e)
+    return _speed_loop(d, c, law, e)
 
 
 def _handover(d: Derived, c: CycleInputs, e: EngineTorqueState, prev_phase: Phase) -> EngineTorqueState:
@@ -51,12 +51,12 @@ def _handover(d: Derived, c: CycleInputs, e: EngineTorqueState, prev_phase: Phas
     return EngineTorqueState(te_ref, te_lock, e.i_engine)
 
 
-def _speed_loop(d: Derived, c: CycleInputs, r: LawState, e: EngineTorqueState) -> EngineTorqueState:
+def _speed_loop(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState) -> EngineTorqueState:
     """C1 + C2 + decoupling on omega_e^ref, within the engine's drag and full-load torque."""
-    cal, m = d.cal, c.m
+    cal, m, r = d.cal, c.m, law.refs
     en, md = cal.engine, cal.model
     g_e = per_gear(d.engine_gains, c.ph.target_gear)
-    decouple, d_ff = _decoupling(en.decoupling_lead, c, r)
+    decouple, d_ff = _decoupling(en.decoupling_lead, c, law)
     i_engine = e.i_engine
     if c.entered:
         i_engine = pi_bumpless(g_e, e.te_ref, r.omega_e_ref - m.omega_e, decouple + md.J_e * d_ff)
@@ -65,19 +65,20 @@ def _speed_loop(d: Derived, c: CycleInputs, r: LawState, e: EngineTorqueState) -
     return EngineTorqueState(te_ref, e.te_lock, i_engine)
 
 
-def _decoupling(lead: float, c: CycleInputs, r: LawState) -> tuple[float, float]:
+def _decoupling(lead: float, c: CycleInputs, law: LawState) -> tuple[float, float]:
     """Decoupling torque (N*m) and C1's feedforward acceleration (rad/s^2): T_c hat and the reference slope.
 
     In slipping-closing T_c hat lags the clutch torque (estimator filter) and the engine lags its request:
     add the part of the planned torque rise that the estimate does not show yet, and feed the planned engine
     acceleration forward ``lead`` s ahead.
     """
+    r = law.refs
     decouple = c.tc_hat
     d_ff = r.d_omega_e_ref
-    plan = r.plan
+    plan = law.slip.plan
     if c.ph.phase == Phase.SLIPPING_CLOSING and plan is not None:
         tp = c.t - c.ph.t_entry
-        decouple += r.tc_ref + clutch_torque_ff(plan, tp + lead) - clutch_torque_ff(plan, tp) - r.tc_ref_f
+        decouple += r.tc_ref + clutch_torque_ff(plan, tp + lead) - clutch_torque_ff(plan, tp) - law.slip.tc_ref_f
         if r.d_omega_e_ref != 0.0 or r.omega_e_ref > plan.omega_floor:
             d_ff = clutch_accel_ff(plan, tp + lead) + slip_ref(plan, tp + lead)[1]
     return decouple, d_ff

@@ -12,8 +12,9 @@ synchronizer references, and the loops that run only in one phase (C3, C4, the s
 - SYNCHRONIZATION (4): clutch open, new gear requested, PI on the clutch speed along a ramp reference giving
   the synchronizer torque; engine-speed reference towards the new synchronous speed.
 
-Each law maps (constants, this cycle's inputs, the carried :class:`LawState`) to the new LawState;
-:func:`on_entry` runs first on the cycle a phase is entered.
+Each law maps (constants, this cycle's inputs, the carried :class:`LawState`) to the new LawState: the
+references (:class:`Refs`, built anew by every law) and the states of the loops only some phases move
+(:class:`SlipLoops`, :class:`SyncLoop`). :func:`on_entry` runs first on the cycle a phase is entered.
 """
 
 from __future__ import annotations
@@ -36,24 +37,43 @@ from ecu.torque_loop import torque_loop
 from hilbus.contract.signals import Measurements, Phase
 
 
-class LawState(NamedTuple):
-    """References and loop states the phase laws carry from cycle to cycle."""
+class Refs(NamedTuple):
+    """What the phase's law asks of the inner loops and the gearbox this cycle (the next cycle's law starts
+    from it)."""
 
-    x_ref: float                 #: m, bearing position reference x_c^ref
-    omega_e_ref: float           #: rad/s, engine-speed reference
-    d_omega_e_ref: float         #: rad/s^2, its slope (C1 feedforward)
-    omega_c_ref: float           #: rad/s, clutch-speed reference (C3; the synchronizer's ramp)
-    omega_c_f: float             #: rad/s, measured clutch speed low-pass filtered (C3 input)
-    tc_ref: float                #: N*m, T_c^ref of this cycle (0 outside slipping-closing)
-    tc_ref_f: float              #: N*m, T_c^ref through the estimator filter (C4, eq. 24)
-    ts: float                    #: N*m, synchronizer torque of this cycle
+    x_ref: float             #: m, bearing position reference x_c^ref (position loop)
+    omega_e_ref: float       #: rad/s, engine-speed reference (C2)
+    d_omega_e_ref: float     #: rad/s^2, its slope (C1 feedforward)
+    omega_c_ref: float       #: rad/s, clutch-speed reference (C3; the synchronizer's ramp)
+    tc_ref: float            #: N*m, T_c^ref (0 outside slipping-closing)
+    ts: float                #: N*m, synchronizer torque (0 unless synchronizing)
+    gear_request: int        #: gear the gearbox shall be in (sent by the slow task)
+
+
+class SlipLoops(NamedTuple):
+    """Slipping-closing's plan and loop states (C3, eq. 23; C4, eq. 24), and the curve shift C4 uses."""
+
     plan: EngagementPlan | None  #: the engagement being closed (slipping-closing only)
-    c3: C3State                  #: C3 integrator and filter (eq. 23)
+    omega_c_f: float             #: rad/s, measured clutch speed low-pass filtered (C3 input, slipping-closing)
+    c3: C3State                  #: C3 integrator and filter
+    tc_ref_f: float              #: N*m, T_c^ref through the estimator filter (C4 error)
     i_torque: float              #: m, C4 integrator
     shift: float                 #: m, shift of the nominal curve in use (engagement-local kiss information)
-    i_sync: float                #: N*m, synchronizer-loop integrator
-    sync_dir: float              #: +1 / -1, direction the clutch side must go in synchronization
-    gear_request: int            #: gear the gearbox shall be in (sent by the slow task)
+
+
+class SyncLoop(NamedTuple):
+    """The synchronizer PI's state."""
+
+    i_sync: float    #: N*m, integrator
+    sync_dir: float  #: +1 / -1, direction the clutch side must go in synchronization
+
+
+class LawState(NamedTuple):
+    """What the phase laws carry from cycle to cycle."""
+
+    refs: Refs
+    slip: SlipLoops
+    sync: SyncLoop
 
 
 class CycleInputs(NamedTuple):
@@ -67,63 +87,70 @@ class CycleInputs(NamedTuple):
     kiss: KissState     #: learned kiss point x_c bar and the estimator bias
 
 
-def follow_observation(r: LawState, new_shift: float) -> LawState:
+def follow_observation(s: LawState, new_shift: float) -> LawState:
     """A new kiss observation: the curve shift (m) uses it at once and the C4 integrator takes the step, so
     x_c^ref stays continuous."""
-    return r._replace(shift=new_shift, i_torque=r.i_torque - (new_shift - r.shift))
+    sl = s.slip
+    return s._replace(slip=sl._replace(shift=new_shift, i_torque=sl.i_torque - (new_shift - sl.shift)))
 
 
-def on_entry(d: Derived, c: CycleInputs, r: LawState) -> LawState:
-    """Initialisation of the references on the cycle a phase is entered; the plan lives in SLIPPING_CLOSING only."""
-    phase, m = c.ph.phase, c.m
+def on_entry(d: Derived, c: CycleInputs, s: LawState) -> LawState:
+    """Initialisation on the cycle a phase is entered; the plan lives in SLIPPING_CLOSING only."""
+    phase, m, r = c.ph.phase, c.m, s.refs
     if phase == Phase.SLIPPING_CLOSING:
-        return _enter_slipping_closing(d, c, r)
+        return _enter_slipping_closing(d, c, s)
+    slip = s.slip._replace(plan=None)
     if phase == Phase.SLIPPING_OPENING:
-        return r._replace(x_ref=max(m.x_c, r.x_ref), omega_e_ref=m.omega_e, d_omega_e_ref=0.0, plan=None)
+        refs = r._replace(x_ref=max(m.x_c, r.x_ref), omega_e_ref=m.omega_e, d_omega_e_ref=0.0)
+        return LawState(refs, slip, s.sync)
     if phase == Phase.SYNCHRONIZATION:
         sync_dir = 1.0 if omega_sync(d.cal.model, m.omega_w, c.ph.target_gear) > m.omega_c else -1.0
-        return r._replace(omega_c_ref=m.omega_c, sync_dir=sync_dir, i_sync=0.0, plan=None)
+        return LawState(r._replace(omega_c_ref=m.omega_c), slip, SyncLoop(0.0, sync_dir))
     if phase == Phase.GO_TO_SLIPPING:
-        return r._replace(shift=c.kiss.estimate - d.inverse.kiss, plan=None)
-    return r._replace(plan=None)
+        slip = slip._replace(shift=c.kiss.estimate - d.inverse.kiss)
+    return LawState(r, slip, s.sync)
 
 
-def _enter_slipping_closing(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _enter_slipping_closing(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Plan the engagement from the torque already transmitted; C3 and C4 start bumpless."""
-    m, kiss = c.m, c.kiss
+    m, kiss, r = c.m, c.kiss, s.refs
     tc0 = max(c.tc_hat - kiss.bias, 0.0)
     # the disc speed jumps when the damper takes up torque: start from the wheel-side speed instead
     omega_c0 = omega_sync(d.cal.model, m.omega_w, m.gear) if m.gear >= 1 else m.omega_c
     plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0)
-    return r._replace(plan=plan, omega_c_ref=omega_c0, omega_c_f=omega_c0, c3=C3State(0.0, 0.0),
-                      tc_ref_f=c.tc_hat - kiss.bias, i_torque=r.x_ref - d.inverse.position(tc0, r.shift))
+    shift = s.slip.shift
+    slip = SlipLoops(plan, omega_c0, C3State(0.0, 0.0), c.tc_hat - kiss.bias,
+                     r.x_ref - d.inverse.position(tc0, shift), shift)
+    return LawState(r._replace(omega_c_ref=omega_c0), slip, s.sync)
 
 
-def phase_law(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def phase_law(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """The law of this cycle's phase."""
-    return _LAWS[c.ph.phase](d, c, r)
+    return _LAWS[c.ph.phase](d, c, s)
 
 
-def _standby_or_fault(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _standby_or_fault(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Clutch open, engine towards idle; STANDBY requests (and synchronizes towards) the launch gear."""
-    cal, m, phase, g_new = d.cal, c.m, c.ph.phase, c.ph.target_gear
+    cal, m, r, phase, g_new = d.cal, c.m, s.refs, c.ph.phase, c.ph.target_gear
     dt = cal.cycle.dt
     x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, dt)
     omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, cal.engine.omega_idle)
     gear_request = g_new if phase == Phase.STANDBY else m.gear
-    sync_dir, ts, i_sync = r.sync_dir, r.ts, r.i_sync
+    ts, sync = 0.0, s.sync
     if phase == Phase.STANDBY and m.gear != g_new:
         target_c = omega_sync(cal.model, m.omega_w, g_new)
         sync_dir = 1.0 if target_c > m.omega_c else -1.0
-        ts, i_sync = synchro_loop(d.synchro_gains, i_sync, target_c, 0.0, m.omega_c, per_gear(cal.model.J_sync, g_new),
-                                  sync_dir, cal.synchro_loop.torque_max, dt)
-    return r._replace(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, gear_request=gear_request,
-                      sync_dir=sync_dir, ts=ts, i_sync=i_sync)
+        ts, i_sync = synchro_loop(d.synchro_gains, sync.i_sync, target_c, 0.0, m.omega_c,
+                                  per_gear(cal.model.J_sync, g_new), sync_dir, cal.synchro_loop.torque_max, dt)
+        sync = SyncLoop(i_sync, sync_dir)
+    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=r.omega_c_ref,
+                tc_ref=0.0, ts=ts, gear_request=gear_request)
+    return LawState(refs, s.slip, sync)
 
 
-def _go_to_slipping(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Bearing to just outside x_c bar, then (engine near the new synchronous speed) on until torque is seen."""
-    cal, m, kiss, g_new = d.cal, c.m, c.kiss, c.ph.target_gear
+    cal, m, kiss, r, g_new = d.cal, c.m, c.kiss, s.refs, c.ph.target_gear
     en, pr, dt = cal.engine, cal.phases, cal.cycle.dt
     if c.ph.launch:
         target_e, ready = en.omega_idle, True
@@ -140,66 +167,74 @@ def _go_to_slipping(d: Derived, c: CycleInputs, r: LawState) -> LawState:
     else:
         # creep on past the estimate until the torque is seen: x_c bar may be wrong
         x_ref = ramp_toward(r.x_ref, kiss.estimate - cal.clutch.engaged_travel, pr.final_rate, dt)
-    return r._replace(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, gear_request=g_new)
+    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=r.omega_c_ref,
+                tc_ref=0.0, ts=0.0, gear_request=g_new)
+    return LawState(refs, s.slip, s.sync)
 
 
-def _slipping_closing(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _slipping_closing(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Fig. 6: plan feedforward + C3 (eq. 23) -> T_c^ref, C4 (eq. 24) + inverse characteristic -> x_c^ref."""
-    plan = r.plan
-    if plan is None:  # the plan is made on entry; without one the clutch is held open
-        return _standby_or_fault(d, c, r)
+    r, sl = s.refs, s.slip
+    if sl.plan is None:  # the plan is made on entry; without one the clutch is held open
+        return _standby_or_fault(d, c, s)
     cal, m, kiss = d.cal, c.m, c.kiss
     cl, csl, en, dt = cal.clutch, cal.clutch_speed_loop, cal.engine, cal.cycle.dt
     tp = c.t - c.ph.t_entry
-    plan = follow_launch(cal, plan, tp, m.pedal, r.omega_c_ref)
+    plan = follow_launch(cal, sl.plan, tp, m.pedal, r.omega_c_ref)
     tc_ff = clutch_torque_ff(plan, tp)
     a_ff = clutch_accel_ff(plan, tp)
-    # filtered clutch speed, lead-compensated for the filter lag with the model's slope
-    omega_c_est = r.omega_c_f + csl.speed_filter_tau * a_ff
+    # filtered clutch speed (started on entry from omega_c0), lead-compensated for the filter lag with the model's slope
+    omega_c_f = sl.omega_c_f if c.entered else lowpass(sl.omega_c_f, m.omega_c, csl.speed_filter_tau, dt)
+    omega_c_est = omega_c_f + csl.speed_filter_tau * a_ff
     omega_c_ref = r.omega_c_ref + dt * (a_ff + csl.reference_tracking * (omega_c_est - r.omega_c_ref))
-    corr, c3 = clutch_speed_loop(per_gear(d.clutch_gains, c.ph.target_gear), r.c3, omega_c_ref, omega_c_est,
+    corr, c3 = clutch_speed_loop(per_gear(d.clutch_gains, c.ph.target_gear), sl.c3, omega_c_ref, omega_c_est,
                                  -csl.correction_max, csl.correction_max, csl.t_f, dt)
     # no-kill (eq. 20): no more clutch torque than the engine can give, less as it nears the floor
     tc_lim = max(0.0, full_load(en, m.omega_e) - cal.references.nokill_gain * max(0.0, en.omega_ref_floor - m.omega_e))
     tc_ref = clamp(tc_ff + corr, 0.0, min(cl.torque_ref_max, tc_lim))
     omega_e_ref, d_omega_e_ref = engine_speed_ref(plan, tp, omega_c_ref, a_ff)
-    tc_ref_f = lowpass(r.tc_ref_f, tc_ref, cal.estimator.tau, dt)
-    x_ref, i_torque = torque_loop(d.torque_gains, r.i_torque, tc_ref, tc_ref_f, c.tc_hat - kiss.bias, d.inverse,
-                                  r.shift, cal.torque_loop.limit, dt)
+    tc_ref_f = lowpass(sl.tc_ref_f, tc_ref, cal.estimator.tau, dt)
+    x_ref, i_torque = torque_loop(d.torque_gains, sl.i_torque, tc_ref, tc_ref_f, c.tc_hat - kiss.bias, d.inverse,
+                                  sl.shift, cal.torque_loop.limit, dt)
     x_ref = clamp(x_ref, kiss.estimate - cl.engaged_travel, kiss.estimate + cl.open_margin)
-    return r._replace(plan=plan, omega_c_ref=omega_c_ref, c3=c3, tc_ref=tc_ref, omega_e_ref=omega_e_ref,
-                      d_omega_e_ref=d_omega_e_ref, tc_ref_f=tc_ref_f, x_ref=x_ref, i_torque=i_torque,
-                      gear_request=c.ph.target_gear)
+    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=omega_c_ref,
+                tc_ref=tc_ref, ts=0.0, gear_request=c.ph.target_gear)
+    return LawState(refs, SlipLoops(plan, omega_c_f, c3, tc_ref_f, i_torque, sl.shift), s.sync)
 
 
-def _engaged(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _engaged(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Bearing closed to the engaged position; the engine-speed reference follows the engine."""
-    cal, m = d.cal, c.m
+    cal, m, r = d.cal, c.m, s.refs
     x_ref = ramp_toward(r.x_ref, c.kiss.estimate - cal.clutch.engaged_travel, cal.phases.close_rate, cal.cycle.dt)
-    return r._replace(x_ref=x_ref, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, gear_request=m.gear)
+    refs = Refs(x_ref=x_ref, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, omega_c_ref=r.omega_c_ref, tc_ref=0.0,
+                ts=0.0, gear_request=m.gear)
+    return LawState(refs, s.slip, s.sync)
 
 
-def _slipping_opening(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _slipping_opening(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """x_c^ref ramps open, omega_e^ref held; the old gear stays requested."""
-    cal = d.cal
+    cal, r = d.cal, s.refs
     x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, cal.cycle.dt)
-    return r._replace(x_ref=x_ref, d_omega_e_ref=0.0, gear_request=c.ph.from_gear)
+    refs = Refs(x_ref=x_ref, omega_e_ref=r.omega_e_ref, d_omega_e_ref=0.0, omega_c_ref=r.omega_c_ref, tc_ref=0.0,
+                ts=0.0, gear_request=c.ph.from_gear)
+    return LawState(refs, s.slip, s.sync)
 
 
-def _synchronization(d: Derived, c: CycleInputs, r: LawState) -> LawState:
+def _synchronization(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Clutch open, new gear requested; the synchronizer PI follows a ramp to the new synchronous speed."""
-    cal, m, g_new = d.cal, c.m, c.ph.target_gear
+    cal, m, r, g_new = d.cal, c.m, s.refs, c.ph.target_gear
     sl, dt = cal.synchro_loop, cal.cycle.dt
     x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, dt)
     target_c = omega_sync(cal.model, m.omega_w, g_new)
     prev = r.omega_c_ref
     omega_c_ref = ramp_toward(prev, target_c, sl.ramp_rate, dt)
-    ts, i_sync = synchro_loop(d.synchro_gains, r.i_sync, omega_c_ref, (omega_c_ref - prev) / dt, m.omega_c,
-                              per_gear(cal.model.J_sync, g_new), r.sync_dir, sl.torque_max, dt)
+    ts, i_sync = synchro_loop(d.synchro_gains, s.sync.i_sync, omega_c_ref, (omega_c_ref - prev) / dt, m.omega_c,
+                              per_gear(cal.model.J_sync, g_new), s.sync.sync_dir, sl.torque_max, dt)
     target_e = max(target_c + per_gear(cal.references.slip_pre, g_new), cal.engine.omega_ref_floor)
     omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, target_e)
-    return r._replace(x_ref=x_ref, omega_c_ref=omega_c_ref, ts=ts, i_sync=i_sync, omega_e_ref=omega_e_ref,
-                      d_omega_e_ref=d_omega_e_ref, gear_request=g_new)
+    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=omega_c_ref,
+                tc_ref=0.0, ts=ts, gear_request=g_new)
+    return LawState(refs, s.slip, SyncLoop(i_sync, s.sync.sync_dir))
 
 
 def _engine_ramp(cal: Calibration, omega_ref: float, target: float) -> tuple[float, float]:
