@@ -18,12 +18,12 @@ class Derived:
     """The calibration and what is derived from it."""
 
     cal: Calibration
-    inverse: InverseMap                    #: inverse nominal characteristic x_c(T_c) (C4, eq. 24)
-    offset_thr: float                      #: m, nominal (kiss - x) at the kiss-detection threshold
-    engine_gains: tuple[PiGains, ...]      #: C2 per gear (N*m*s/rad, N*m/rad)
-    clutch_gains: tuple[PiGains, ...]      #: C3 per gear (K_P3, K_I3 of eq. 23)
-    torque_gains: PiGains                  #: C4 (m/(N*m), m/(N*m*s))
-    synchro_gains: PiGains                 #: synchronizer PI (N*m*s/rad, N*m/rad)
+    inverse: InverseMap  #: inverse nominal characteristic x_c(T_c) (C4, eq. 24)
+    offset_thr: float  #: m, nominal (kiss - x) at the kiss-detection threshold
+    engine_gains: tuple[PiGains, ...]  #: C2 per gear (N*m*s/rad, N*m/rad)
+    clutch_gains: tuple[PiGains, ...]  #: C3 per gear (K_P3, K_I3 of eq. 23)
+    torque_gains: PiGains  #: C4 (m/(N*m), m/(N*m*s))
+    synchro_gains: PiGains  #: synchronizer PI (N*m*s/rad, N*m/rad)
 
 
 def derive(cal: Calibration) -> Derived:
@@ -31,7 +31,9 @@ def derive(cal: Calibration) -> Derived:
     inv = InverseMap.from_clutch(cal.clutch)
     es, cs = cal.engine_speed_loop, cal.clutch_speed_loop
     return Derived(
-        cal, inv, inv.offset_at(cal.kiss_point.threshold),
+        cal,
+        inv,
+        inv.offset_at(cal.kiss_point.threshold),
         tuple(PiGains(es.kp[i], es.ki[i]) for i in range(N_GEARS)),
         tuple(PiGains(cs.kp[i], cs.ki[i]) for i in range(N_GEARS)),
         PiGains(cal.torque_loop.kp, cal.torque_loop.ki),

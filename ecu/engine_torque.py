@@ -21,13 +21,14 @@ from hilbus.contract.signals import Phase
 
 
 class EngineTorqueState(NamedTuple):
-    te_ref: float    #: N*m, engine torque request (the command)
-    te_lock: float   #: N*m, request at lock-up (start of the ENGAGED hand-over)
+    te_ref: float  #: N*m, engine torque request (the command)
+    te_lock: float  #: N*m, request at lock-up (start of the ENGAGED hand-over)
     i_engine: float  #: N*m, C2 integrator
 
 
-def engine_torque(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState,
-                  prev_phase: Phase) -> EngineTorqueState:
+def engine_torque(
+    d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState, prev_phase: Phase
+) -> EngineTorqueState:
     """This cycle's request from the phase law's result ``law``; prev_phase: the phase of the last cycle."""
     if c.ph.phase == Phase.ENGAGED:
         return _handover(d, c, e, prev_phase)
@@ -60,8 +61,18 @@ def _speed_loop(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState)
     i_engine = e.i_engine
     if c.entered:
         i_engine = pi_bumpless(g_e, e.te_ref, r.omega_e_ref - m.omega_e, decouple + md.J_e * d_ff)
-    te_ref, i_engine = engine_speed_loop(g_e, i_engine, r.omega_e_ref, d_ff, m.omega_e, decouple, md.J_e,
-                                         drag(en, m.omega_e), full_load(en, m.omega_e), cal.cycle.dt)
+    te_ref, i_engine = engine_speed_loop(
+        g_e,
+        i_engine,
+        r.omega_e_ref,
+        d_ff,
+        m.omega_e,
+        decouple,
+        md.J_e,
+        drag(en, m.omega_e),
+        full_load(en, m.omega_e),
+        cal.cycle.dt,
+    )
     return EngineTorqueState(te_ref, e.te_lock, i_engine)
 
 

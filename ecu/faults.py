@@ -12,15 +12,20 @@ from ecu.calibration import Calibration
 from hilbus.contract.signals import Fault, Measurements
 
 _RX_TIMEOUT, _E2E_ERROR, _STALL_RISK, _ACTUATOR_SATURATED, _SENSOR_RANGE = (
-    int(Fault.RX_TIMEOUT), int(Fault.E2E_ERROR), int(Fault.STALL_RISK), int(Fault.ACTUATOR_SATURATED),
-    int(Fault.SENSOR_RANGE))
+    int(Fault.RX_TIMEOUT),
+    int(Fault.E2E_ERROR),
+    int(Fault.STALL_RISK),
+    int(Fault.ACTUATOR_SATURATED),
+    int(Fault.SENSOR_RANGE),
+)
 _FAULTS = tuple(Fault(b) for b in range(2 * max(Fault)))  #: every combination, built once
 
 SENSOR_X_MIN = -0.01  #: m, a bearing position below this is out of the sensor's range
 
 
-def fault_word(cal: Calibration, m: Measurements, phase_timeout: Fault, inputs_lost: bool, e2e_error: bool,
-               sat_time: float) -> Fault:
+def fault_word(
+    cal: Calibration, m: Measurements, phase_timeout: Fault, inputs_lost: bool, e2e_error: bool, sat_time: float
+) -> Fault:
     """Faults of this cycle: the phase timeout (latched by the phase machine), lost inputs (RX_TIMEOUT), the
     node's E2E fault, stall risk (engine below the no-kill limit omega_min, eq. 20), a position loop saturated
     for saturation_time s, and measurements out of range."""

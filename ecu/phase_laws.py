@@ -41,30 +41,30 @@ class Refs(NamedTuple):
     """What the phase's law asks of the inner loops and the gearbox this cycle (the next cycle's law starts
     from it)."""
 
-    x_ref: float             #: m, bearing position reference x_c^ref (position loop)
-    omega_e_ref: float       #: rad/s, engine-speed reference (C2)
-    d_omega_e_ref: float     #: rad/s^2, its slope (C1 feedforward)
-    omega_c_ref: float       #: rad/s, clutch-speed reference (C3; the synchronizer's ramp)
-    tc_ref: float            #: N*m, T_c^ref (0 outside slipping-closing)
-    ts: float                #: N*m, synchronizer torque (0 unless synchronizing)
-    gear_request: int        #: gear the gearbox shall be in (sent by the slow task)
+    x_ref: float  #: m, bearing position reference x_c^ref (position loop)
+    omega_e_ref: float  #: rad/s, engine-speed reference (C2)
+    d_omega_e_ref: float  #: rad/s^2, its slope (C1 feedforward)
+    omega_c_ref: float  #: rad/s, clutch-speed reference (C3; the synchronizer's ramp)
+    tc_ref: float  #: N*m, T_c^ref (0 outside slipping-closing)
+    ts: float  #: N*m, synchronizer torque (0 unless synchronizing)
+    gear_request: int  #: gear the gearbox shall be in (sent by the slow task)
 
 
 class SlipLoops(NamedTuple):
     """Slipping-closing's plan and loop states (C3, eq. 23; C4, eq. 24), and the curve shift C4 uses."""
 
     plan: EngagementPlan | None  #: the engagement being closed (slipping-closing only)
-    omega_c_f: float             #: rad/s, measured clutch speed low-pass filtered (C3 input, slipping-closing)
-    c3: C3State                  #: C3 integrator and filter
-    tc_ref_f: float              #: N*m, T_c^ref through the estimator filter (C4 error)
-    i_torque: float              #: m, C4 integrator
-    shift: float                 #: m, shift of the nominal curve in use (engagement-local kiss information)
+    omega_c_f: float  #: rad/s, measured clutch speed low-pass filtered (C3 input, slipping-closing)
+    c3: C3State  #: C3 integrator and filter
+    tc_ref_f: float  #: N*m, T_c^ref through the estimator filter (C4 error)
+    i_torque: float  #: m, C4 integrator
+    shift: float  #: m, shift of the nominal curve in use (engagement-local kiss information)
 
 
 class SyncLoop(NamedTuple):
     """The synchronizer PI's state."""
 
-    i_sync: float    #: N*m, integrator
+    i_sync: float  #: N*m, integrator
     sync_dir: float  #: +1 / -1, direction the clutch side must go in synchronization
 
 
@@ -79,12 +79,12 @@ class LawState(NamedTuple):
 class CycleInputs(NamedTuple):
     """What the laws see this cycle besides their own state."""
 
-    t: float            #: s, time of this cycle
-    m: Measurements     #: measurements, the 10 ms ones as the slow task sampled them
-    ph: PhaseState      #: this cycle's phase
-    entered: bool       #: the phase was entered this cycle
-    tc_hat: float       #: N*m, T_c hat (eq. 24)
-    kiss: KissState     #: learned kiss point x_c bar and the estimator bias
+    t: float  #: s, time of this cycle
+    m: Measurements  #: measurements, the 10 ms ones as the slow task sampled them
+    ph: PhaseState  #: this cycle's phase
+    entered: bool  #: the phase was entered this cycle
+    tc_hat: float  #: N*m, T_c hat (eq. 24)
+    kiss: KissState  #: learned kiss point x_c bar and the estimator bias
 
 
 def follow_observation(s: LawState, new_shift: float) -> LawState:
@@ -119,8 +119,9 @@ def _enter_slipping_closing(d: Derived, c: CycleInputs, s: LawState) -> LawState
     omega_c0 = omega_sync(d.cal.model, m.omega_w, m.gear) if m.gear >= 1 else m.omega_c
     plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0)
     shift = s.slip.shift
-    slip = SlipLoops(plan, omega_c0, C3State(0.0, 0.0), c.tc_hat - kiss.bias,
-                     r.x_ref - d.inverse.position(tc0, shift), shift)
+    slip = SlipLoops(
+        plan, omega_c0, C3State(0.0, 0.0), c.tc_hat - kiss.bias, r.x_ref - d.inverse.position(tc0, shift), shift
+    )
     return LawState(r._replace(omega_c_ref=omega_c0), slip, s.sync)
 
 
@@ -140,11 +141,27 @@ def _standby_or_fault(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     if phase == Phase.STANDBY and m.gear != g_new:
         target_c = omega_sync(cal.model, m.omega_w, g_new)
         sync_dir = 1.0 if target_c > m.omega_c else -1.0
-        ts, i_sync = synchro_loop(d.synchro_gains, sync.i_sync, target_c, 0.0, m.omega_c,
-                                  per_gear(cal.model.J_sync, g_new), sync_dir, cal.synchro_loop.torque_max, dt)
+        ts, i_sync = synchro_loop(
+            d.synchro_gains,
+            sync.i_sync,
+            target_c,
+            0.0,
+            m.omega_c,
+            per_gear(cal.model.J_sync, g_new),
+            sync_dir,
+            cal.synchro_loop.torque_max,
+            dt,
+        )
         sync = SyncLoop(i_sync, sync_dir)
-    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=r.omega_c_ref,
-                tc_ref=0.0, ts=ts, gear_request=gear_request)
+    refs = Refs(
+        x_ref=x_ref,
+        omega_e_ref=omega_e_ref,
+        d_omega_e_ref=d_omega_e_ref,
+        omega_c_ref=r.omega_c_ref,
+        tc_ref=0.0,
+        ts=ts,
+        gear_request=gear_request,
+    )
     return LawState(refs, s.slip, sync)
 
 
@@ -159,7 +176,8 @@ def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
         target_e = max(omega_c_sync + per_gear(cal.references.slip_pre, g_new), en.omega_ref_floor)
         slip = m.omega_e - omega_c_sync
         ready = 0.0 < slip <= per_gear(cal.references.slip_ready, g_new) or (
-            m.omega_e <= en.omega_ref_floor + 2.0 and slip > 0.0)
+            m.omega_e <= en.omega_ref_floor + 2.0 and slip > 0.0
+        )
     omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, target_e)
     hold = kiss.estimate + pr.hold_margin
     if not ready or r.x_ref > hold:
@@ -167,8 +185,15 @@ def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     else:
         # creep on past the estimate until the torque is seen: x_c bar may be wrong
         x_ref = ramp_toward(r.x_ref, kiss.estimate - cal.clutch.engaged_travel, pr.final_rate, dt)
-    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=r.omega_c_ref,
-                tc_ref=0.0, ts=0.0, gear_request=g_new)
+    refs = Refs(
+        x_ref=x_ref,
+        omega_e_ref=omega_e_ref,
+        d_omega_e_ref=d_omega_e_ref,
+        omega_c_ref=r.omega_c_ref,
+        tc_ref=0.0,
+        ts=0.0,
+        gear_request=g_new,
+    )
     return LawState(refs, s.slip, s.sync)
 
 
@@ -178,36 +203,70 @@ def _slipping_closing(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     if sl.plan is None:  # the plan is made on entry; without one the clutch is held open
         return _standby_or_fault(d, c, s)
     cal, m, kiss = d.cal, c.m, c.kiss
-    cl, csl, en, dt = cal.clutch, cal.clutch_speed_loop, cal.engine, cal.cycle.dt
+    cl, en, dt = cal.clutch, cal.engine, cal.cycle.dt
     tp = c.t - c.ph.t_entry
     plan = follow_launch(cal, sl.plan, tp, m.pedal, r.omega_c_ref)
     tc_ff = clutch_torque_ff(plan, tp)
     a_ff = clutch_accel_ff(plan, tp)
-    # filtered clutch speed (started on entry from omega_c0), lead-compensated for the filter lag with the model's slope
-    omega_c_f = sl.omega_c_f if c.entered else lowpass(sl.omega_c_f, m.omega_c, csl.speed_filter_tau, dt)
-    omega_c_est = omega_c_f + csl.speed_filter_tau * a_ff
-    omega_c_ref = r.omega_c_ref + dt * (a_ff + csl.reference_tracking * (omega_c_est - r.omega_c_ref))
-    corr, c3 = clutch_speed_loop(per_gear(d.clutch_gains, c.ph.target_gear), sl.c3, omega_c_ref, omega_c_est,
-                                 -csl.correction_max, csl.correction_max, csl.t_f, dt)
+    omega_c_f, omega_c_ref, c3, corr = _clutch_speed_loop(d, c, sl, r.omega_c_ref, a_ff)
     # no-kill (eq. 20): no more clutch torque than the engine can give, less as it nears the floor
     tc_lim = max(0.0, full_load(en, m.omega_e) - cal.references.nokill_gain * max(0.0, en.omega_ref_floor - m.omega_e))
     tc_ref = clamp(tc_ff + corr, 0.0, min(cl.torque_ref_max, tc_lim))
     omega_e_ref, d_omega_e_ref = engine_speed_ref(plan, tp, omega_c_ref, a_ff)
     tc_ref_f = lowpass(sl.tc_ref_f, tc_ref, cal.estimator.tau, dt)
-    x_ref, i_torque = torque_loop(d.torque_gains, sl.i_torque, tc_ref, tc_ref_f, c.tc_hat - kiss.bias, d.inverse,
-                                  sl.shift, cal.torque_loop.limit, dt)
+    x_ref, i_torque = torque_loop(
+        d.torque_gains,
+        sl.i_torque,
+        tc_ref,
+        tc_ref_f,
+        c.tc_hat - kiss.bias,
+        d.inverse,
+        sl.shift,
+        cal.torque_loop.limit,
+        dt,
+    )
     x_ref = clamp(x_ref, kiss.estimate - cl.engaged_travel, kiss.estimate + cl.open_margin)
-    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=omega_c_ref,
-                tc_ref=tc_ref, ts=0.0, gear_request=c.ph.target_gear)
+    refs = Refs(
+        x_ref=x_ref,
+        omega_e_ref=omega_e_ref,
+        d_omega_e_ref=d_omega_e_ref,
+        omega_c_ref=omega_c_ref,
+        tc_ref=tc_ref,
+        ts=0.0,
+        gear_request=c.ph.target_gear,
+    )
     return LawState(refs, SlipLoops(plan, omega_c_f, c3, tc_ref_f, i_torque, sl.shift), s.sync)
+
+
+def _clutch_speed_loop(
+    d: Derived, c: CycleInputs, sl: SlipLoops, omega_c_ref: float, a_ff: float
+) -> tuple[float, float, C3State, float]:
+    """C3 (eq. 23) on the filtered clutch speed, its reference moved along the plan's slope a_ff (rad/s^2) and
+    pulled gently towards the estimate: (omega_c_f, omega_c_ref, C3 state, T_c^ref correction N*m)."""
+    csl, dt = d.cal.clutch_speed_loop, d.cal.cycle.dt
+    # filtered clutch speed (started on entry from omega_c0), lead-compensated for the filter lag with the model's slope
+    omega_c_f = sl.omega_c_f if c.entered else lowpass(sl.omega_c_f, c.m.omega_c, csl.speed_filter_tau, dt)
+    omega_c_est = omega_c_f + csl.speed_filter_tau * a_ff
+    omega_c_ref = omega_c_ref + dt * (a_ff + csl.reference_tracking * (omega_c_est - omega_c_ref))
+    gains = per_gear(d.clutch_gains, c.ph.target_gear)
+    lim = csl.correction_max
+    corr, c3 = clutch_speed_loop(gains, sl.c3, omega_c_ref, omega_c_est, -lim, lim, csl.t_f, dt)
+    return omega_c_f, omega_c_ref, c3, corr
 
 
 def _engaged(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """Bearing closed to the engaged position; the engine-speed reference follows the engine."""
     cal, m, r = d.cal, c.m, s.refs
     x_ref = ramp_toward(r.x_ref, c.kiss.estimate - cal.clutch.engaged_travel, cal.phases.close_rate, cal.cycle.dt)
-    refs = Refs(x_ref=x_ref, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, omega_c_ref=r.omega_c_ref, tc_ref=0.0,
-                ts=0.0, gear_request=m.gear)
+    refs = Refs(
+        x_ref=x_ref,
+        omega_e_ref=m.omega_e,
+        d_omega_e_ref=0.0,
+        omega_c_ref=r.omega_c_ref,
+        tc_ref=0.0,
+        ts=0.0,
+        gear_request=m.gear,
+    )
     return LawState(refs, s.slip, s.sync)
 
 
@@ -215,8 +274,15 @@ def _slipping_opening(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     """x_c^ref ramps open, omega_e^ref held; the old gear stays requested."""
     cal, r = d.cal, s.refs
     x_ref = ramp_toward(r.x_ref, c.kiss.estimate + cal.clutch.open_margin, cal.phases.open_rate, cal.cycle.dt)
-    refs = Refs(x_ref=x_ref, omega_e_ref=r.omega_e_ref, d_omega_e_ref=0.0, omega_c_ref=r.omega_c_ref, tc_ref=0.0,
-                ts=0.0, gear_request=c.ph.from_gear)
+    refs = Refs(
+        x_ref=x_ref,
+        omega_e_ref=r.omega_e_ref,
+        d_omega_e_ref=0.0,
+        omega_c_ref=r.omega_c_ref,
+        tc_ref=0.0,
+        ts=0.0,
+        gear_request=c.ph.from_gear,
+    )
     return LawState(refs, s.slip, s.sync)
 
 
@@ -228,12 +294,28 @@ def _synchronization(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     target_c = omega_sync(cal.model, m.omega_w, g_new)
     prev = r.omega_c_ref
     omega_c_ref = ramp_toward(prev, target_c, sl.ramp_rate, dt)
-    ts, i_sync = synchro_loop(d.synchro_gains, s.sync.i_sync, omega_c_ref, (omega_c_ref - prev) / dt, m.omega_c,
-                              per_gear(cal.model.J_sync, g_new), s.sync.sync_dir, sl.torque_max, dt)
+    ts, i_sync = synchro_loop(
+        d.synchro_gains,
+        s.sync.i_sync,
+        omega_c_ref,
+        (omega_c_ref - prev) / dt,
+        m.omega_c,
+        per_gear(cal.model.J_sync, g_new),
+        s.sync.sync_dir,
+        sl.torque_max,
+        dt,
+    )
     target_e = max(target_c + per_gear(cal.references.slip_pre, g_new), cal.engine.omega_ref_floor)
     omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, target_e)
-    refs = Refs(x_ref=x_ref, omega_e_ref=omega_e_ref, d_omega_e_ref=d_omega_e_ref, omega_c_ref=omega_c_ref,
-                tc_ref=0.0, ts=ts, gear_request=g_new)
+    refs = Refs(
+        x_ref=x_ref,
+        omega_e_ref=omega_e_ref,
+        d_omega_e_ref=d_omega_e_ref,
+        omega_c_ref=omega_c_ref,
+        tc_ref=0.0,
+        ts=ts,
+        gear_request=g_new,
+    )
     return LawState(refs, s.slip, SyncLoop(i_sync, s.sync.sync_dir))
 
 
@@ -250,7 +332,11 @@ def _engine_ramp(cal: Calibration, omega_ref: float, target: float) -> tuple[flo
 
 _Law = Callable[[Derived, CycleInputs, LawState], LawState]
 _LAWS: dict[Phase, _Law] = {
-    Phase.STANDBY: _standby_or_fault, Phase.FAULT: _standby_or_fault, Phase.GO_TO_SLIPPING: _go_to_slipping,
-    Phase.SLIPPING_CLOSING: _slipping_closing, Phase.ENGAGED: _engaged, Phase.SLIPPING_OPENING: _slipping_opening,
+    Phase.STANDBY: _standby_or_fault,
+    Phase.FAULT: _standby_or_fault,
+    Phase.GO_TO_SLIPPING: _go_to_slipping,
+    Phase.SLIPPING_CLOSING: _slipping_closing,
+    Phase.ENGAGED: _engaged,
+    Phase.SLIPPING_OPENING: _slipping_opening,
     Phase.SYNCHRONIZATION: _synchronization,
 }

@@ -16,8 +16,9 @@ from ecu.references import EngagementPlan, clutch_accel_ff, lockup_torque, plan_
 from hilbus.contract.signals import Measurements
 
 
-def plan_at_entry(cal: Calibration, m: Measurements, gear: int, d_omega_e: float, tc_start: float,
-                  omega_c0: float) -> EngagementPlan:
+def plan_at_entry(
+    cal: Calibration, m: Measurements, gear: int, d_omega_e: float, tc_start: float, omega_c0: float
+) -> EngagementPlan:
     """The plan made on entering slipping-closing into ``gear``: a launch (gear 1 below launch_speed, rad/s)
     or a shift. d_omega_e: engine-speed reference slope (rad/s^2), tc_start: torque already transmitted
     (N*m), omega_c0: clutch speed to start from (rad/s)."""
@@ -25,22 +26,42 @@ def plan_at_entry(cal: Calibration, m: Measurements, gear: int, d_omega_e: float
     J = per_gear(cal.model.J_clutch_side, gear)
     load = road_load_at_clutch(cal.model, m.omega_w, gear)
     launch = gear == 1 and omega_c0 < r.launch_speed
-    common = {"omega_e": m.omega_e, "d_omega_e": d_omega_e, "omega_c": omega_c0, "tc_start": tc_start, "J": J,
-              "J_e": cal.model.J_e, "load": load, "a_end": r.a_end, "omega_floor": cal.engine.omega_ref_floor,
-              "tc_max": cal.clutch.torque_ref_max}
+    common = {
+        "omega_e": m.omega_e,
+        "d_omega_e": d_omega_e,
+        "omega_c": omega_c0,
+        "tc_start": tc_start,
+        "J": J,
+        "J_e": cal.model.J_e,
+        "load": load,
+        "a_end": r.a_end,
+        "omega_floor": cal.engine.omega_ref_floor,
+        "tc_max": cal.clutch.torque_ref_max,
+    }
     te_drv = pedal_torque(cal.engine, m.pedal, max(omega_c0, cal.engine.omega_idle))
     if launch:
-        return plan_engagement(duration=interp(m.pedal, r.launch_pedal, r.launch_time),
-                               ramp_time=per_gear(r.torque_ramp_time, gear), driver_torque=te_drv,
-                               lock_speed=interp(m.pedal, r.launch_pedal, r.launch_lock_speed),
-                               blend_time=r.launch_blend_time, blend_margin=r.launch_blend_margin, **common)
-    return plan_engagement(duration=per_gear(r.engagement_time, gear), ramp_time=per_gear(r.torque_ramp_time, gear),
-                           ramp_rate=r.torque_ramp_rate, ramp_margin=r.ramp_margin, driver_torque=te_drv,
-                           **common)
+        return plan_engagement(
+            duration=interp(m.pedal, r.launch_pedal, r.launch_time),
+            ramp_time=per_gear(r.torque_ramp_time, gear),
+            driver_torque=te_drv,
+            lock_speed=interp(m.pedal, r.launch_pedal, r.launch_lock_speed),
+            blend_time=r.launch_blend_time,
+            blend_margin=r.launch_blend_margin,
+            **common,
+        )
+    return plan_engagement(
+        duration=per_gear(r.engagement_time, gear),
+        ramp_time=per_gear(r.torque_ramp_time, gear),
+        ramp_rate=r.torque_ramp_rate,
+        ramp_margin=r.ramp_margin,
+        driver_torque=te_drv,
+        **common,
+    )
 
 
-def follow_launch(cal: Calibration, plan: EngagementPlan, tp: float, pedal: float,
-                  omega_c_ref: float) -> EngagementPlan:
+def follow_launch(
+    cal: Calibration, plan: EngagementPlan, tp: float, pedal: float, omega_c_ref: float
+) -> EngagementPlan:
     """A launch plan at tp s into slipping-closing, updated for the pedal (0..1); other plans unchanged.
 
     While the torque is still rising the design time and lock-up speed follow the pedal (the clutch may have
@@ -52,9 +73,14 @@ def follow_launch(cal: Calibration, plan: EngagementPlan, tp: float, pedal: floa
         return plan
     r, cl, en = cal.references, cal.clutch, cal.engine
     if tp <= plan.ramp_time:
-        plan = replan_launch(plan, interp(pedal, r.launch_pedal, r.launch_time),
-                             interp(pedal, r.launch_pedal, r.launch_lock_speed), cl.torque_ref_max)
+        plan = replan_launch(
+            plan,
+            interp(pedal, r.launch_pedal, r.launch_time),
+            interp(pedal, r.launch_pedal, r.launch_lock_speed),
+            cl.torque_ref_max,
+        )
     w_lock = omega_c_ref + max(plan.duration - tp, 0.0) * clutch_accel_ff(plan, tp)
     te_drv = pedal_torque(en, pedal, max(w_lock, en.omega_idle))
-    return plan._replace(tc_end=clamp(lockup_torque(te_drv, plan.J, cal.model.J_e, plan.load, plan.a_end), 0.0,
-                                      cl.torque_ref_max))
+    return plan._replace(
+        tc_end=clamp(lockup_torque(te_drv, plan.J, cal.model.J_e, plan.load, plan.a_end), 0.0, cl.torque_ref_max)
+    )
