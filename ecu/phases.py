@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple, TypedDict, Unpack
 
-from ecu.calibration import N_GEARS, Calibration
+from ecu.calibration import N_GEARS, Calibration, Phases
 from ecu.nominal_model import omega_sync
 from hilbus.contract.signals import Fault, Measurements, Phase, Synchro
 
@@ -89,11 +89,19 @@ def _enter(s: PhaseState, phase: Phase, t: float, **kw: Unpack[_EntryChanges]) -
     return s._replace(phase=phase, t_entry=t, dwell=0.0, **kw)
 
 
+#: the phases with a bounded time, and the [phases] field that bounds it (s)
+_TIMEOUTS: dict[Phase, Callable[[Phases], float]] = {
+    Phase.SLIPPING_CLOSING: lambda p: p.timeout_slipping_closing,
+    Phase.SLIPPING_OPENING: lambda p: p.timeout_slipping_opening,
+    Phase.SYNCHRONIZATION: lambda p: p.timeout_synchronization,
+    Phase.GO_TO_SLIPPING: lambda p: p.timeout_go_to_slipping,
+}
+
+
 def _timeout(cal: Calibration, phase: Phase) -> float:
-    p = cal.phases
-    return {Phase.SLIPPING_CLOSING: p.timeout_slipping_closing, Phase.SLIPPING_OPENING: p.timeout_slipping_opening,
-            Phase.SYNCHRONIZATION: p.timeout_synchronization,
-            Phase.GO_TO_SLIPPING: p.timeout_go_to_slipping}.get(phase, 0.0)
+    """Bounded time of the phase (s); 0 for a phase that may last."""
+    field = _TIMEOUTS.get(phase)
+    return field(cal.phases) if field is not None else 0.0
 
 
 def next_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
