@@ -31,152 +31,152 @@ class Cycle:
 class Model:
     """Nominal design model, eqs. (8)-(11) and (12)-(15)."""
 
-    J_e: float                          #: kg*m^2, engine inertia (eq. 8, 24)
-    gear_ratios: tuple[float, ...]      #: -, i_g for gears 1..5
-    final_drive: float                  #: -, i_d
-    J_clutch_side: tuple[float, ...]    #: kg*m^2, J_c + J_eq + J_w/(i_g i_d)^2 per gear (eq. 9-10)
-    J_sync: tuple[float, ...]           #: kg*m^2, J_c + J_eq per gear (eqs. 13-14)
-    road_load_c0: float                 #: N*m at the wheels
-    road_load_c2: float                 #: N*m*s^2/rad^2 at the wheels
+    J_e: float  #: kg*m^2, engine inertia (eq. 8, 24)
+    gear_ratios: tuple[float, ...]  #: -, i_g for gears 1..5
+    final_drive: float  #: -, i_d
+    J_clutch_side: tuple[float, ...]  #: kg*m^2, J_c + J_eq + J_w/(i_g i_d)^2 per gear (eq. 9-10)
+    J_sync: tuple[float, ...]  #: kg*m^2, J_c + J_eq per gear (eqs. 13-14)
+    road_load_c0: float  #: N*m at the wheels
+    road_load_c2: float  #: N*m*s^2/rad^2 at the wheels
 
 
 @dataclass(frozen=True, slots=True)
 class Engine:
-    omega_idle: float                   #: rad/s
-    omega_min: float                    #: rad/s, no-kill limit (eq. 20)
-    omega_ref_floor: float              #: rad/s, lowest planned engine-speed reference
-    drag_omega: tuple[float, ...]       #: rad/s, closed-throttle (drag) torque table
-    drag_torque: tuple[float, ...]      #: N*m (negative)
-    decoupling_lead: float              #: s, look-ahead of the planned clutch torque in the decoupling
+    omega_idle: float  #: rad/s
+    omega_min: float  #: rad/s, no-kill limit (eq. 20)
+    omega_ref_floor: float  #: rad/s, lowest planned engine-speed reference
+    drag_omega: tuple[float, ...]  #: rad/s, closed-throttle (drag) torque table
+    drag_torque: tuple[float, ...]  #: N*m (negative)
+    decoupling_lead: float  #: s, look-ahead of the planned clutch torque in the decoupling
     full_load_omega: tuple[float, ...]  #: rad/s
     full_load_torque: tuple[float, ...]  #: N*m
     pedal_breakpoints: tuple[float, ...]  #: -, pedal position 0..1
-    pedal_fraction: tuple[float, ...]   #: -, share of the span drag..full load asked for at each breakpoint
+    pedal_fraction: tuple[float, ...]  #: -, share of the span drag..full load asked for at each breakpoint
     engaged_torque_rate: tuple[float, ...]  #: N*m/s per gear
-    handover_time: float                #: s, ENGAGED: smoothstep hand-over of T_e^ref from lock-up to the pedal map
+    handover_time: float  #: s, ENGAGED: smoothstep hand-over of T_e^ref from lock-up to the pedal map
 
 
 @dataclass(frozen=True, slots=True)
 class Clutch:
-    x: tuple[float, ...]                #: m, ascending (increasing = opening)
-    torque: tuple[float, ...]           #: N*m, non-increasing in x
-    kiss_initial: float                 #: m, kiss-point estimate x_c bar before any learning
-    engaged_travel: float               #: m, engaged position = kiss point - engaged_travel
-    open_margin: float                  #: m, open position = kiss point + open_margin
-    open_detect: float                  #: m, the clutch counts as open this far past the kiss point
-    torque_ref_max: float               #: N*m, largest T_c^ref
+    x: tuple[float, ...]  #: m, ascending (increasing = opening)
+    torque: tuple[float, ...]  #: N*m, non-increasing in x
+    kiss_initial: float  #: m, kiss-point estimate x_c bar before any learning
+    engaged_travel: float  #: m, engaged position = kiss point - engaged_travel
+    open_margin: float  #: m, open position = kiss point + open_margin
+    open_detect: float  #: m, the clutch counts as open this far past the kiss point
+    torque_ref_max: float  #: N*m, largest T_c^ref
 
 
 @dataclass(frozen=True, slots=True)
 class Estimator:
-    tau: float                          #: s, dirty-derivative time constant (eq. 24)
+    tau: float  #: s, dirty-derivative time constant (eq. 24)
 
 
 @dataclass(frozen=True, slots=True)
 class KissPoint:
-    threshold: float                    #: N*m, T_c hat - bias above which torque counts as seen (eq. 24)
-    debounce: int                       #: cycles above the threshold for one observation
-    bias_tau: float                     #: s, filter of the T_c hat bias measured with the clutch open
-    gain: float                         #: -
-    max_step: float                     #: m
-    x_min: float                        #: m
-    x_max: float                        #: m
+    threshold: float  #: N*m, T_c hat - bias above which torque counts as seen (eq. 24)
+    debounce: int  #: cycles above the threshold for one observation
+    bias_tau: float  #: s, filter of the T_c hat bias measured with the clutch open
+    gain: float  #: -
+    max_step: float  #: m
+    x_min: float  #: m
+    x_max: float  #: m
 
 
 @dataclass(frozen=True, slots=True)
 class PositionLoop:
-    kp: float                           #: A/m
-    ki: float                           #: A/(m*s)
-    i_null: float                       #: A
-    i_min: float                        #: A
-    i_max: float                        #: A
-    v_ff: float                         #: A/(m/s)
-    saturation_time: float              #: s
+    kp: float  #: A/m
+    ki: float  #: A/(m*s)
+    i_null: float  #: A
+    i_min: float  #: A
+    i_max: float  #: A
+    v_ff: float  #: A/(m/s)
+    saturation_time: float  #: s
 
 
 @dataclass(frozen=True, slots=True)
 class EngineSpeedLoop:
-    kp: tuple[float, ...]               #: N*m*s/rad per gear (C2)
-    ki: tuple[float, ...]               #: N*m/rad per gear
+    kp: tuple[float, ...]  #: N*m*s/rad per gear (C2)
+    ki: tuple[float, ...]  #: N*m/rad per gear
 
 
 @dataclass(frozen=True, slots=True)
 class ClutchSpeedLoop:
-    kp: tuple[float, ...]               #: N*m*s/rad per gear (K_P3, eq. 23)
-    ki: tuple[float, ...]               #: N*m/rad per gear (K_I3)
-    t_f: float                          #: s, filter 1/(1 + t_f s) of C3 (eq. 23)
-    correction_max: float               #: N*m
-    speed_filter_tau: float             #: s, low-pass on the measured clutch speed
-    reference_tracking: float           #: 1/s, pull of omega_c^ref towards the measured clutch speed
+    kp: tuple[float, ...]  #: N*m*s/rad per gear (K_P3, eq. 23)
+    ki: tuple[float, ...]  #: N*m/rad per gear (K_I3)
+    t_f: float  #: s, filter 1/(1 + t_f s) of C3 (eq. 23)
+    correction_max: float  #: N*m
+    speed_filter_tau: float  #: s, low-pass on the measured clutch speed
+    reference_tracking: float  #: 1/s, pull of omega_c^ref towards the measured clutch speed
 
 
 @dataclass(frozen=True, slots=True)
 class TorqueLoop:
-    kp: float                           #: m/(N*m) (C4, on T_c hat of eq. 24)
-    ki: float                           #: m/(N*m*s)
-    limit: float                        #: m, saturation of the C4 correction (eq. 24)
+    kp: float  #: m/(N*m) (C4, on T_c hat of eq. 24)
+    ki: float  #: m/(N*m*s)
+    limit: float  #: m, saturation of the C4 correction (eq. 24)
 
 
 @dataclass(frozen=True, slots=True)
 class SynchroLoop:
-    kp: float                           #: N*m*s/rad
-    ki: float                           #: N*m/rad
-    ramp_rate: float                    #: rad/s^2
-    torque_max: float                   #: N*m
+    kp: float  #: N*m*s/rad
+    ki: float  #: N*m/rad
+    ramp_rate: float  #: rad/s^2
+    torque_max: float  #: N*m
 
 
 @dataclass(frozen=True, slots=True)
 class References:
-    a_end: float                        #: rad/s^2, slip slope designed at lock-up (no-lurch, eq. 21)
+    a_end: float  #: rad/s^2, slip slope designed at lock-up (no-lurch, eq. 21)
     engagement_time: tuple[float, ...]  #: s per gear
     torque_ramp_time: tuple[float, ...]  #: s per gear
-    torque_ramp_rate: float             #: N*m/s, steepest clutch-torque feedforward ramp (upshifts)
-    ramp_margin: float                  #: s, design time left after the ramp (upshifts)
-    slip_ready: tuple[float, ...]       #: rad/s per gear
-    slip_pre: tuple[float, ...]         #: rad/s per gear
-    engine_rate: float                  #: rad/s^2
-    drag_use: float                     #: -, share of the drag torque a falling engine-speed ramp may use
-    launch_speed: float                 #: rad/s
-    launch_pedal: tuple[float, ...]     #: -, pedal breakpoints of the launch tables
+    torque_ramp_rate: float  #: N*m/s, steepest clutch-torque feedforward ramp (upshifts)
+    ramp_margin: float  #: s, design time left after the ramp (upshifts)
+    slip_ready: tuple[float, ...]  #: rad/s per gear
+    slip_pre: tuple[float, ...]  #: rad/s per gear
+    engine_rate: float  #: rad/s^2
+    drag_use: float  #: -, share of the drag torque a falling engine-speed ramp may use
+    launch_speed: float  #: rad/s
+    launch_pedal: tuple[float, ...]  #: -, pedal breakpoints of the launch tables
     launch_lock_speed: tuple[float, ...]  #: rad/s
-    launch_time: tuple[float, ...]      #: s, launch slipping-closing design time
-    launch_blend_time: float            #: s, launch: time over which T_c,ff blends to the lock-up torque ...
-    launch_blend_margin: float          #: s, ... ending this long before the design time T
-    nokill_gain: float                  #: N*m*s/rad, T_c^ref cut below omega_ref_floor (no-kill, eq. 20)
+    launch_time: tuple[float, ...]  #: s, launch slipping-closing design time
+    launch_blend_time: float  #: s, launch: time over which T_c,ff blends to the lock-up torque ...
+    launch_blend_margin: float  #: s, ... ending this long before the design time T
+    nokill_gain: float  #: N*m*s/rad, T_c^ref cut below omega_ref_floor (no-kill, eq. 20)
 
 
 @dataclass(frozen=True, slots=True)
 class Phases:
-    pedal_on: float                     #: -, pedal that starts a launch
-    pedal_off: float                    #: -, pedal below which a launch is abandoned
-    slip_lock: float                    #: rad/s
-    lock_dwell: float                   #: s
-    slip_breakaway: float               #: rad/s
-    breakaway_dwell: float              #: s
-    torque_open: float                  #: N*m
-    open_dwell: float                   #: s
-    omega_engaged_min: float            #: rad/s
-    approach_rate: float                #: m/s
-    hold_margin: float                  #: m
-    final_rate: float                   #: m/s
-    open_rate: float                    #: m/s
-    close_rate: float                   #: m/s
-    timeout_slipping_closing: float     #: s
-    timeout_slipping_opening: float     #: s
-    timeout_synchronization: float      #: s
-    timeout_go_to_slipping: float       #: s
+    pedal_on: float  #: -, pedal that starts a launch
+    pedal_off: float  #: -, pedal below which a launch is abandoned
+    slip_lock: float  #: rad/s
+    lock_dwell: float  #: s
+    slip_breakaway: float  #: rad/s
+    breakaway_dwell: float  #: s
+    torque_open: float  #: N*m
+    open_dwell: float  #: s
+    omega_engaged_min: float  #: rad/s
+    approach_rate: float  #: m/s
+    hold_margin: float  #: m
+    final_rate: float  #: m/s
+    open_rate: float  #: m/s
+    close_rate: float  #: m/s
+    timeout_slipping_closing: float  #: s
+    timeout_slipping_opening: float  #: s
+    timeout_synchronization: float  #: s
+    timeout_go_to_slipping: float  #: s
 
 
 @dataclass(frozen=True, slots=True)
 class RxCalibration:
     """What the ECU does with late plant inputs (``ecu/input_monitor.py``; reasoning in docs/ecu.md)."""
 
-    hold_after: float                   #: s, fast inputs older than this: outputs held, loops paused
-    slow_fresh: float                   #: s, a 10 ms input counts as fresh up to this age (recovery debounce)
-    fault_time_fast: float              #: s, fault-tolerant time of the 1 ms inputs: safe state beyond it
-    fault_time_slow: float              #: s, fault-tolerant time of the 10 ms inputs
-    recovery_time: float                #: s, inputs fresh without a break this long: leave the safe state
-    open_current: float                 #: A, safe state without position feedback: open-loop opening current
+    hold_after: float  #: s, fast inputs older than this: outputs held, loops paused
+    slow_fresh: float  #: s, a 10 ms input counts as fresh up to this age (recovery debounce)
+    fault_time_fast: float  #: s, fault-tolerant time of the 1 ms inputs: safe state beyond it
+    fault_time_slow: float  #: s, fault-tolerant time of the 10 ms inputs
+    recovery_time: float  #: s, inputs fresh without a break this long: leave the safe state
+    open_current: float  #: A, safe state without position feedback: open-loop opening current
 
 
 @dataclass(frozen=True, slots=True)
@@ -210,16 +210,34 @@ class Calibration:
 
 
 _SECTIONS: dict[str, type] = {
-    "cycle": Cycle, "model": Model, "engine": Engine, "clutch": Clutch, "estimator": Estimator,
-    "kiss_point": KissPoint, "position_loop": PositionLoop, "engine_speed_loop": EngineSpeedLoop,
-    "clutch_speed_loop": ClutchSpeedLoop, "torque_loop": TorqueLoop, "synchro_loop": SynchroLoop,
-    "references": References, "phases": Phases, "rx": RxCalibration,
+    "cycle": Cycle,
+    "model": Model,
+    "engine": Engine,
+    "clutch": Clutch,
+    "estimator": Estimator,
+    "kiss_point": KissPoint,
+    "position_loop": PositionLoop,
+    "engine_speed_loop": EngineSpeedLoop,
+    "clutch_speed_loop": ClutchSpeedLoop,
+    "torque_loop": TorqueLoop,
+    "synchro_loop": SynchroLoop,
+    "references": References,
+    "phases": Phases,
+    "rx": RxCalibration,
 }
 _PER_GEAR = {
-    ("model", "gear_ratios"), ("model", "J_clutch_side"), ("model", "J_sync"),
-    ("engine", "engaged_torque_rate"), ("engine_speed_loop", "kp"), ("engine_speed_loop", "ki"),
-    ("clutch_speed_loop", "kp"), ("clutch_speed_loop", "ki"), ("references", "engagement_time"),
-    ("references", "torque_ramp_time"), ("references", "slip_ready"), ("references", "slip_pre"),
+    ("model", "gear_ratios"),
+    ("model", "J_clutch_side"),
+    ("model", "J_sync"),
+    ("engine", "engaged_torque_rate"),
+    ("engine_speed_loop", "kp"),
+    ("engine_speed_loop", "ki"),
+    ("clutch_speed_loop", "kp"),
+    ("clutch_speed_loop", "ki"),
+    ("references", "engagement_time"),
+    ("references", "torque_ramp_time"),
+    ("references", "slip_ready"),
+    ("references", "slip_pre"),
 }
 
 

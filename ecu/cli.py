@@ -81,16 +81,13 @@ def run(args: argparse.Namespace) -> int:
                     mode=args.mode,
                     bus=args.bus,
                     dbc=FileRef.of(str(codec.dbc_path)),
-                    calibration=FileRef.of(
-                        args.calibration or "packaged", args.calibration or _packaged_calibration()
-                    ),
+                    calibration=FileRef.of(args.calibration or "packaged", args.calibration or _packaged_calibration()),
                     extra={"transport": spec.to_mapping() if spec is not None else None},
                 ),
                 name="runinfo-ecu.json",
             )
         app = EcuApp(ecu, bus_spec=args.bus)
-        node = run_node(app, args, codec, bus, log, master=False, peer="plant", spec=spec,
-                        duration_s=args.duration)
+        node = run_node(app, args, codec, bus, log, master=False, peer="plant", spec=spec, duration_s=args.duration)
     finally:
         if log is not None:
             log.close()
@@ -99,8 +96,10 @@ def run(args: argparse.Namespace) -> int:
         print(line)
     st = app.last_status
     if st is not None:
-        print(f"ecu: {app.computed} control cycles, last phase {st.phase.name}, receive fault episodes "
-              f"{st.fault_episodes}, cycles with inputs held {ecu.signals().get('held_cycles', 0)}")
+        print(
+            f"ecu: {app.computed} control cycles, last phase {st.phase.name}, receive fault episodes "
+            f"{st.fault_episodes}, cycles with inputs held {ecu.signals().get('held_cycles', 0)}"
+        )
     return common.finish(PROG, node.result)
 
 

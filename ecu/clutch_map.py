@@ -41,8 +41,8 @@ class InverseMap:
     """Precomputed inverse of the nominal characteristic: position for a torque (pure lookups)."""
 
     torques: tuple[float, ...]  #: N*m, ascending
-    xs: tuple[float, ...]       #: m, matching positions (descending)
-    kiss: float                 #: m, kiss point of the table
+    xs: tuple[float, ...]  #: m, matching positions (descending)
+    kiss: float  #: m, kiss point of the table
 
     @classmethod
     def from_clutch(cls, c: Clutch) -> InverseMap:

@@ -39,19 +39,19 @@ _KISS_DETECT_PHASES = (Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING)  #: engagem
 class EcuState(NamedTuple):
     """Everything the ECU keeps from one cycle to the next."""
 
-    k: int                         #: cycle counter (t = k*dt)
+    k: int  #: cycle counter (t = k*dt)
     ph: PhaseState
     est: EstimatorState
     kiss: KissState
-    t_c_hat: float                 #: N*m, T_c hat of the last cycle (eq. 24)
-    law: LawState                  #: references and loop states of the phase laws
-    engine: EngineTorqueState      #: engine torque request, its lock-up value, C2 integrator
-    i_pos: float                   #: A, position-loop integrator
-    sat_time: float                #: s, time the position loop has been saturated
-    slow_in: SlowInputs            #: sampled by the last slow task
-    slow_out: tuple[float, int] = (0.0, 1)   #: (synchronizer torque N*m, gear request) issued by the last slow task
-    mon: MonitorState = MonitorState()       #: input monitor (late / lost inputs, recovery)
-    cmd: Commands | None = None              #: outputs of the last cycle (held while the inputs are late)
+    t_c_hat: float  #: N*m, T_c hat of the last cycle (eq. 24)
+    law: LawState  #: references and loop states of the phase laws
+    engine: EngineTorqueState  #: engine torque request, its lock-up value, C2 integrator
+    i_pos: float  #: A, position-loop integrator
+    sat_time: float  #: s, time the position loop has been saturated
+    slow_in: SlowInputs  #: sampled by the last slow task
+    slow_out: tuple[float, int] = (0.0, 1)  #: (synchronizer torque N*m, gear request) issued by the last slow task
+    mon: MonitorState = MonitorState()  #: input monitor (late / lost inputs, recovery)
+    cmd: Commands | None = None  #: outputs of the last cycle (held while the inputs are late)
     status: EcuStatus | None = None
 
 
@@ -62,18 +62,43 @@ def ecu_init(d: Derived, m: Measurements) -> EcuState:
     ph = phase_init(1)
     if abs(m.omega_w) >= STANDSTILL_SPEED:  # started (or restarted) with the car moving: resume from what it measures
         ph = recovery_phase(ph, m, PhaseInputs(0.0, m.engine_torque, cal.clutch.kiss_initial, False), cal)
-    law = LawState(Refs(x_ref=m.x_c, omega_e_ref=m.omega_e, d_omega_e_ref=0.0, omega_c_ref=m.omega_c, tc_ref=0.0,
-                        ts=0.0, gear_request=gear),
-                   SlipLoops(plan=None, omega_c_f=m.omega_c, c3=C3State(0.0, 0.0), tc_ref_f=0.0, i_torque=0.0,
-                             shift=cal.clutch.kiss_initial - d.inverse.kiss),
-                   SyncLoop(i_sync=0.0, sync_dir=-1.0))
-    return EcuState(0, ph, estimator_init(m.omega_e, m.engine_torque), kiss_init(cal.clutch.kiss_initial, m.x_c),
-                    0.0, law, EngineTorqueState(m.engine_torque, 0.0, 0.0), 0.0, 0.0,
-                    (m.gear, m.synchro, m.pedal, m.shift_request))  # cycle 0 runs the slow task: sampled again
+    law = LawState(
+        Refs(
+            x_ref=m.x_c,
+            omega_e_ref=m.omega_e,
+            d_omega_e_ref=0.0,
+            omega_c_ref=m.omega_c,
+            tc_ref=0.0,
+            ts=0.0,
+            gear_request=gear,
+        ),
+        SlipLoops(
+            plan=None,
+            omega_c_f=m.omega_c,
+            c3=C3State(0.0, 0.0),
+            tc_ref_f=0.0,
+            i_torque=0.0,
+            shift=cal.clutch.kiss_initial - d.inverse.kiss,
+        ),
+        SyncLoop(i_sync=0.0, sync_dir=-1.0),
+    )
+    return EcuState(
+        0,
+        ph,
+        estimator_init(m.omega_e, m.engine_torque),
+        kiss_init(cal.clutch.kiss_initial, m.x_c),
+        0.0,
+        law,
+        EngineTorqueState(m.engine_torque, 0.0, 0.0),
+        0.0,
+        0.0,
+        (m.gear, m.synchro, m.pedal, m.shift_request),
+    )  # cycle 0 runs the slow task: sampled again
 
 
-def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
-             e2e_error: bool = False) -> tuple[EcuState, Commands, EcuStatus]:
+def ecu_step(
+    d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False
+) -> tuple[EcuState, Commands, EcuStatus]:
     """Exactly one base cycle. ``ages``: how old each measurement message's latest value is (from the
     node's receive supervision): late fast inputs hold the outputs, lost ones lead to the safe state
     (Phase.FAULT) and their return to a recovery (``ecu/input_monitor.py``). ``e2e_error``: the node's
@@ -114,8 +139,9 @@ def ecu_step(d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH,
     return new, cmd, status
 
 
-def _hold(d: Derived, s: EcuState, mon: MonitorState, cmd: Commands,
-          status: EcuStatus) -> tuple[EcuState, Commands, EcuStatus]:
+def _hold(
+    d: Derived, s: EcuState, mon: MonitorState, cmd: Commands, status: EcuStatus
+) -> tuple[EcuState, Commands, EcuStatus]:
     """Inputs late but within the fault-tolerant time: every loop and phase clock paused (the phase entry
     time moves with the clock, so references and timeouts do not advance), the outputs held
     (:func:`ecu.input_monitor.held_outputs`)."""
@@ -141,10 +167,22 @@ def _learn_kiss(d: Derived, s: EcuState, m: Measurements, tc_hat: float) -> tupl
     the estimate, no torque seen)."""
     cal = d.cal
     phase = s.ph.phase
-    kiss_open = (phase in _KISS_OPEN_PHASES and m.x_c >= s.kiss.estimate + 0.5 * cal.clutch.open_margin
-                 and abs(tc_hat - s.kiss.bias) < cal.phases.torque_open)
-    kiss, observed = kiss_step(s.kiss, cal.kiss_point, m.x_c, tc_hat, kiss_open, phase in _KISS_DETECT_PHASES,
-                               d.offset_thr, cal.estimator.tau, cal.cycle.dt)
+    kiss_open = (
+        phase in _KISS_OPEN_PHASES
+        and m.x_c >= s.kiss.estimate + 0.5 * cal.clutch.open_margin
+        and abs(tc_hat - s.kiss.bias) < cal.phases.torque_open
+    )
+    kiss, observed = kiss_step(
+        s.kiss,
+        cal.kiss_point,
+        m.x_c,
+        tc_hat,
+        kiss_open,
+        phase in _KISS_DETECT_PHASES,
+        d.offset_thr,
+        cal.estimator.tau,
+        cal.cycle.dt,
+    )
     return kiss, observed, observed or (tc_hat - kiss.bias > 2.0 * cal.kiss_point.threshold)
 
 
@@ -223,6 +261,7 @@ class Ecu:
 
 
 if TYPE_CHECKING:
+
     def _ecu_is_a_controller(ecu: Ecu) -> Controller:
         """Static check only: mypy fails here if ``Ecu`` drifts from the Controller Protocol."""
         return ecu

@@ -12,9 +12,9 @@ from typing import NamedTuple
 
 
 class EstimatorState(NamedTuple):
-    omega_prev: float   #: rad/s, last engine speed sample
-    d_omega: float      #: rad/s^2, dirty derivative of omega_e
-    torque_f: float     #: N*m, filtered engine torque
+    omega_prev: float  #: rad/s, last engine speed sample
+    d_omega: float  #: rad/s^2, dirty derivative of omega_e
+    torque_f: float  #: N*m, filtered engine torque
 
 
 def estimator_init(omega_e: float, engine_torque: float) -> EstimatorState:
@@ -22,8 +22,9 @@ def estimator_init(omega_e: float, engine_torque: float) -> EstimatorState:
     return EstimatorState(omega_e, 0.0, engine_torque)
 
 
-def estimator_step(s: EstimatorState, omega_e: float, engine_torque: float, J_e: float, tau: float,
-                   dt: float) -> tuple[EstimatorState, float]:
+def estimator_step(
+    s: EstimatorState, omega_e: float, engine_torque: float, J_e: float, tau: float, dt: float
+) -> tuple[EstimatorState, float]:
     """Advance one cycle; returns (state, T_c hat [N*m])."""
     k = 1.0 / (tau + dt)
     d = (tau * s.d_omega + (omega_e - s.omega_prev)) * k
@@ -34,4 +35,3 @@ def estimator_step(s: EstimatorState, omega_e: float, engine_torque: float, J_e:
 def lowpass(y: float, u: float, tau: float, dt: float) -> float:
     """The same backward-Euler first-order filter 1/(tau*s+1), for signals filtered alongside T_c hat."""
     return (tau * y + dt * u) / (tau + dt)
-

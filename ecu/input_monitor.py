@@ -29,16 +29,16 @@ from hilbus.contract.signals import Commands, EcuStatus, InputAges
 
 class Verdict(Enum):
     FRESH = "fresh"
-    HELD = "held"            #: outputs held, loops paused
-    LOST = "lost"            #: fault-tolerant time exceeded: safe state
+    HELD = "held"  #: outputs held, loops paused
+    LOST = "lost"  #: fault-tolerant time exceeded: safe state
     RECOVERED = "recovered"  #: the cycle the fault clears (inputs fresh for the recovery time)
 
 
 class MonitorState(NamedTuple):
-    lost: bool = False          #: Fault.RX_TIMEOUT latched
-    fresh_for: float = 0.0      #: s, inputs fresh without a break (recovery debounce)
-    episodes: int = 0           #: safe-state episodes caused by missing inputs
-    held_cycles: int = 0        #: cycles run with outputs held (diagnostics)
+    lost: bool = False  #: Fault.RX_TIMEOUT latched
+    fresh_for: float = 0.0  #: s, inputs fresh without a break (recovery debounce)
+    episodes: int = 0  #: safe-state episodes caused by missing inputs
+    held_cycles: int = 0  #: cycles run with outputs held (diagnostics)
 
 
 EPS = 1e-9  #: s, ages are whole cycles in lockstep: a limit reached exactly counts as within it
@@ -68,13 +68,21 @@ def held_outputs(p: PositionLoop, i_pos: float, cmd: Commands, status: EcuStatus
     part acts on a stale error, so only its integral part i_pos (A; what holds the bearing where it is
     against the release load) stays: the bearing stops instead of running on at its last speed. Engine and
     synchronizer torque requests are held."""
-    return (dataclasses.replace(cmd, solenoid_current=clamp(p.i_null + i_pos, p.i_min, p.i_max)),
-            dataclasses.replace(status, inputs_held=True))
+    return (
+        dataclasses.replace(cmd, solenoid_current=clamp(p.i_null + i_pos, p.i_min, p.i_max)),
+        dataclasses.replace(status, inputs_held=True),
+    )
 
 
-def safe_state_outputs(cal: RxCalibration, ages: InputAges, current: float, i_pos: float, sat_time: float,
-                       te_ref: float, locked: tuple[PositionLoop, float] | None = None
-                       ) -> tuple[float, float, float, float]:
+def safe_state_outputs(
+    cal: RxCalibration,
+    ages: InputAges,
+    current: float,
+    i_pos: float,
+    sat_time: float,
+    te_ref: float,
+    locked: tuple[PositionLoop, float] | None = None,
+) -> tuple[float, float, float, float]:
     """The safe state on lost inputs, (current A, i_pos A, sat_time s, te_ref N*m): without fresh feedback a
     loop would integrate on stale values, so the clutch is opened open-loop (its position stale) and the
     engine left to its own idle governor (its speed stale). ``locked`` = (position loop, its integral i_pos

@@ -17,14 +17,14 @@ from ecu.estimator import lowpass
 
 
 class KissState(NamedTuple):
-    estimate: float     #: m, learned kiss point x_c bar (filtered over engagements)
-    armed: bool         #: clutch seen open since the last observation
-    bias: float         #: N*m, T_c hat measured with the clutch open
-    x_f: float          #: m, bearing position through the estimator's filter
-    run: int            #: consecutive cycles with T_c hat - bias above the threshold
-    x_run: float        #: m, x_f at the first cycle of that run
-    n_obs: int          #: number of observations so far
-    last_obs: float     #: m, last raw observation (nan before the first)
+    estimate: float  #: m, learned kiss point x_c bar (filtered over engagements)
+    armed: bool  #: clutch seen open since the last observation
+    bias: float  #: N*m, T_c hat measured with the clutch open
+    x_f: float  #: m, bearing position through the estimator's filter
+    run: int  #: consecutive cycles with T_c hat - bias above the threshold
+    x_run: float  #: m, x_f at the first cycle of that run
+    n_obs: int  #: number of observations so far
+    last_obs: float  #: m, last raw observation (nan before the first)
 
 
 def kiss_init(estimate: float, x_c: float) -> KissState:
@@ -32,8 +32,17 @@ def kiss_init(estimate: float, x_c: float) -> KissState:
     return KissState(estimate, False, 0.0, x_c, 0, x_c, 0, math.nan)
 
 
-def kiss_step(s: KissState, p: KissPoint, x_c: float, t_c_hat: float, clutch_open: bool, detect: bool,
-              offset_at_threshold: float, tau: float, dt: float) -> tuple[KissState, bool]:
+def kiss_step(
+    s: KissState,
+    p: KissPoint,
+    x_c: float,
+    t_c_hat: float,
+    clutch_open: bool,
+    detect: bool,
+    offset_at_threshold: float,
+    tau: float,
+    dt: float,
+) -> tuple[KissState, bool]:
     """Advance one cycle; returns (state, observed) where observed marks a new kiss observation.
 
     clutch_open: the clutch is known open (bias measurement, arming); detect: an engagement is

@@ -105,6 +105,7 @@ class _Outputs(Mapping[str, Mapping[str, float]]):
 
 
 if TYPE_CHECKING:
+
     def _ecu_app_is_a_node_app(app: EcuApp) -> NodeApp:
         """Static check only: mypy fails here if ``EcuApp`` drifts from the runtime's NodeApp Protocol."""
         return app

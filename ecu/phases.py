@@ -24,22 +24,22 @@ from hilbus.contract.signals import Fault, Measurements, Phase, Synchro
 
 class PhaseState(NamedTuple):
     phase: Phase
-    t_entry: float      #: s, time the phase was entered
-    target_gear: int    #: gear of the current/next engagement
-    from_gear: int      #: gear before the current shift
-    dwell: float        #: s, time the debounced exit condition has held
-    shift_armed: bool   #: the driver's request went back to 0 since the last shift
-    launch: bool        #: current engagement is a launch from rest (gear 1)
-    timeout: Fault      #: latched PHASE_TIMEOUT bit
+    t_entry: float  #: s, time the phase was entered
+    target_gear: int  #: gear of the current/next engagement
+    from_gear: int  #: gear before the current shift
+    dwell: float  #: s, time the debounced exit condition has held
+    shift_armed: bool  #: the driver's request went back to 0 since the last shift
+    launch: bool  #: current engagement is a launch from rest (gear 1)
+    timeout: Fault  #: latched PHASE_TIMEOUT bit
     closed: bool = False  #: FAULT entered with the clutch locked (from ENGAGED): it stays locked
 
 
 class PhaseInputs(NamedTuple):
     """ECU quantities the transitions need besides the measurements."""
 
-    t: float             #: s
-    t_c_hat: float       #: N*m, estimated clutch torque (eq. 24)
-    kiss: float          #: m, kiss-point estimate
+    t: float  #: s
+    t_c_hat: float  #: N*m, estimated clutch torque (eq. 24)
+    kiss: float  #: m, kiss-point estimate
     torque_started: bool  #: the clutch started to transmit torque (estimator / kiss learning)
     inputs_lost: bool = False  #: the input monitor's RX_TIMEOUT (inputs lost past the fault-tolerant time) -> FAULT
     recovered: bool = False  #: the input monitor cleared RX_TIMEOUT this cycle: resume from the measurements
@@ -69,8 +69,7 @@ def recovery_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibrat
         phase = Phase.ENGAGED if closed else Phase.GO_TO_SLIPPING
         return _enter(s, phase, t, target_gear=m.gear, from_gear=m.gear, launch=False, timeout=Fault.NONE)
     gear = _recovery_gear(m, cal)
-    return _enter(s, Phase.SYNCHRONIZATION, t, target_gear=gear, from_gear=m.gear, launch=False,
-                  timeout=Fault.NONE)
+    return _enter(s, Phase.SYNCHRONIZATION, t, target_gear=gear, from_gear=m.gear, launch=False, timeout=Fault.NONE)
 
 
 def phase_init(gear_at_rest: int = 1) -> PhaseState:
@@ -89,7 +88,7 @@ class _EntryChanges(TypedDict, total=False):
 
 
 def _enter(s: PhaseState, phase: Phase, t: float, **kw: Unpack[_EntryChanges]) -> PhaseState:
-    changes: _EntryChanges = {"closed": False}   # only a FAULT entered from ENGAGED says otherwise
+    changes: _EntryChanges = {"closed": False}  # only a FAULT entered from ENGAGED says otherwise
     changes.update(kw)
     return s._replace(phase=phase, t_entry=t, dwell=0.0, **changes)
 
@@ -197,8 +196,11 @@ def _from_fault(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration
 
 _Transition = Callable[[PhaseState, Measurements, PhaseInputs, Calibration], PhaseState]
 _TRANSITIONS: dict[Phase, _Transition] = {
-    Phase.STANDBY: _from_standby, Phase.GO_TO_SLIPPING: _from_go_to_slipping,
-    Phase.SLIPPING_CLOSING: _from_slipping_closing, Phase.ENGAGED: _from_engaged,
-    Phase.SLIPPING_OPENING: _from_slipping_opening, Phase.SYNCHRONIZATION: _from_synchronization,
+    Phase.STANDBY: _from_standby,
+    Phase.GO_TO_SLIPPING: _from_go_to_slipping,
+    Phase.SLIPPING_CLOSING: _from_slipping_closing,
+    Phase.ENGAGED: _from_engaged,
+    Phase.SLIPPING_OPENING: _from_slipping_opening,
+    Phase.SYNCHRONIZATION: _from_synchronization,
     Phase.FAULT: _from_fault,
 }

@@ -16,8 +16,9 @@ class PiGains:
     ki: float
 
 
-def pi_step(g: PiGains, integ: float, error: float, dt: float, u_ff: float, u_min: float,
-            u_max: float) -> tuple[float, float]:
+def pi_step(
+    g: PiGains, integ: float, error: float, dt: float, u_ff: float, u_min: float, u_max: float
+) -> tuple[float, float]:
     """One PI cycle: returns (output saturated to [u_min, u_max], new integrator).
 
     Anti-windup: while the output is saturated the integrator only moves back out of saturation,

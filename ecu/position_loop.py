@@ -10,8 +10,9 @@ from ecu.calibration import PositionLoop
 from ecu.pi import PiGains, pi_step
 
 
-def position_loop(p: PositionLoop, integ: float, x_ref: float, dx_ref: float, x_c: float,
-                  dt: float) -> tuple[float, float, bool]:
+def position_loop(
+    p: PositionLoop, integ: float, x_ref: float, dx_ref: float, x_c: float, dt: float
+) -> tuple[float, float, bool]:
     """Returns (solenoid current [A], integrator [A], saturated)."""
     i_ff = p.i_null + p.v_ff * dx_ref
     cur, integ = pi_step(PiGains(p.kp, p.ki), integ, x_ref - x_c, dt, i_ff, p.i_min, p.i_max)

@@ -28,20 +28,20 @@ from ecu.lookup import smoothstep
 
 
 class EngagementPlan(NamedTuple):
-    duration: float      #: s, design time T
-    slip0: float         #: rad/s, slip speed at the start
-    dslip0: float        #: rad/s^2, slip slope at the start
-    a_end: float         #: rad/s^2, slip slope magnitude at T (no-lurch)
-    omega_floor: float   #: rad/s, no-kill floor of the engine reference
-    tc_start: float      #: N*m, clutch-torque feedforward at the start
-    tc_target: float     #: N*m, clutch-torque feedforward after the ramp
-    ramp_time: float     #: s
-    load: float          #: N*m, nominal road load at the clutch
-    J: float             #: kg*m^2, clutch-side inertia of the gear
+    duration: float  #: s, design time T
+    slip0: float  #: rad/s, slip speed at the start
+    dslip0: float  #: rad/s^2, slip slope at the start
+    a_end: float  #: rad/s^2, slip slope magnitude at T (no-lurch)
+    omega_floor: float  #: rad/s, no-kill floor of the engine reference
+    tc_start: float  #: N*m, clutch-torque feedforward at the start
+    tc_target: float  #: N*m, clutch-torque feedforward after the ramp
+    ramp_time: float  #: s
+    load: float  #: N*m, nominal road load at the clutch
+    J: float  #: kg*m^2, clutch-side inertia of the gear
     tc_end: float = math.nan  #: N*m, feedforward at T (launch: consistent with the driver's torque); nan = tc_target
-    blend_time: float = 0.0   #: s, the feedforward blends from tc_target to tc_end over the last blend_time before T
+    blend_time: float = 0.0  #: s, the feedforward blends from tc_target to tc_end over the last blend_time before T
     omega_c0: float = math.nan  #: rad/s, clutch speed at the start (launch re-planning)
-    blend_margin: float = 0.0   #: s, the blend to tc_end is complete this long before T
+    blend_margin: float = 0.0  #: s, the blend to tc_end is complete this long before T
 
     @property
     def is_launch(self) -> bool:
@@ -58,11 +58,26 @@ def lockup_torque(driver_torque: float, J: float, J_e: float, load: float, a_end
     return (J * driver_torque + J_e * load + J_e * J * a_end) / (J + J_e)
 
 
-def plan_engagement(omega_e: float, d_omega_e: float, omega_c: float, tc_start: float, duration: float,
-                    ramp_time: float, J: float, J_e: float, load: float, a_end: float, omega_floor: float,
-                    driver_torque: float, lock_speed: float | None = None, tc_max: float = 1e9,
-                    ramp_rate: float = 0.0, ramp_margin: float = 0.0, blend_time: float = 0.0,
-                    blend_margin: float = 0.0) -> EngagementPlan:
+def plan_engagement(
+    omega_e: float,
+    d_omega_e: float,
+    omega_c: float,
+    tc_start: float,
+    duration: float,
+    ramp_time: float,
+    J: float,
+    J_e: float,
+    load: float,
+    a_end: float,
+    omega_floor: float,
+    driver_torque: float,
+    lock_speed: float | None = None,
+    tc_max: float = 1e9,
+    ramp_rate: float = 0.0,
+    ramp_margin: float = 0.0,
+    blend_time: float = 0.0,
+    blend_margin: float = 0.0,
+) -> EngagementPlan:
     """Plan one engagement over the design time `duration`.
 
     Upshift: the torque target is the driver's torque (N*m at the engine) made consistent with the
@@ -80,8 +95,9 @@ def plan_engagement(omega_e: float, d_omega_e: float, omega_c: float, tc_start: 
     if lock_speed is not None:
         blend_time = min(blend_time, max(duration - ramp_time - blend_margin, 0.0))
         tc_end = min(max(lockup_torque(driver_torque, J, J_e, load, a_end), 0.0), tc_max)
-        tc_target = _launch_target(tc_start, omega_c, lock_speed, duration, ramp_time, blend_time, blend_margin,
-                                   tc_end, J, load)
+        tc_target = _launch_target(
+            tc_start, omega_c, lock_speed, duration, ramp_time, blend_time, blend_margin, tc_end, J, load
+        )
     else:
         blend_time = blend_margin = 0.0
         tc_target = driver_torque - J_e * (driver_torque - load) / (J + J_e)
@@ -93,20 +109,45 @@ def plan_engagement(omega_e: float, d_omega_e: float, omega_c: float, tc_start: 
     dslip0 = d_omega_e - (tc_start - load) / J
     if slip0 > 0.0:  # keep the curve from undershooting zero before T
         dslip0 = min(max(dslip0, -1.5 * slip0 / duration), 0.0)
-    return EngagementPlan(duration, slip0, dslip0, a_end, omega_floor, tc_start, tc_target, ramp_time, load, J,
-                          tc_end, blend_time, omega_c, blend_margin)
+    return EngagementPlan(
+        duration,
+        slip0,
+        dslip0,
+        a_end,
+        omega_floor,
+        tc_start,
+        tc_target,
+        ramp_time,
+        load,
+        J,
+        tc_end,
+        blend_time,
+        omega_c,
+        blend_margin,
+    )
 
 
-def _launch_target(tc_start: float, omega_c0: float, lock_speed: float, T: float, ramp: float, blend: float,
-                   margin: float, tc_end: float, J: float, load: float) -> float:
+def _launch_target(
+    tc_start: float,
+    omega_c0: float,
+    lock_speed: float,
+    T: float,
+    ramp: float,
+    blend: float,
+    margin: float,
+    tc_end: float,
+    J: float,
+    load: float,
+) -> float:
     """Plateau torque (N*m) that brings the nominal clutch side (9)-(10) from omega_c0 to lock_speed at T.
 
     With smoothstep ramps: int_0^T T_ff dt = tc_start*T + (target - tc_start)*(T - ramp/2)
     + (tc_end - target)*(blend/2 + margin).
     """
     tail = 0.5 * blend + margin if blend > 0.0 else 0.0
-    return (J * (lock_speed - omega_c0) + load * T - tc_start * T + tc_start * (T - 0.5 * ramp)
-            - tail * tc_end) / (T - 0.5 * ramp - tail)
+    return (J * (lock_speed - omega_c0) + load * T - tc_start * T + tc_start * (T - 0.5 * ramp) - tail * tc_end) / (
+        T - 0.5 * ramp - tail
+    )
 
 
 def replan_launch(p: EngagementPlan, duration: float, lock_speed: float, tc_max: float = 1e9) -> EngagementPlan:
@@ -116,8 +157,9 @@ def replan_launch(p: EngagementPlan, duration: float, lock_speed: float, tc_max:
     nominal clutch speed still reaches lock_speed at the new design time.
     """
     blend = min(p.blend_time, max(duration - p.ramp_time - p.blend_margin, 0.0))
-    tc_target = _launch_target(p.tc_start, p.omega_c0, lock_speed, duration, p.ramp_time, blend, p.blend_margin,
-                               p.tc_end, p.J, p.load)
+    tc_target = _launch_target(
+        p.tc_start, p.omega_c0, lock_speed, duration, p.ramp_time, blend, p.blend_margin, p.tc_end, p.J, p.load
+    )
     tc_target = min(max(tc_target, 0.25 * abs(p.load) + 5.0), tc_max)
     return p._replace(duration=duration, tc_target=tc_target, blend_time=blend)
 

@@ -8,9 +8,18 @@ from ecu.estimator import lowpass
 from ecu.pi import PiGains, pi_step
 
 
-def engine_speed_loop(g: PiGains, integ: float, omega_ref: float, d_omega_ref: float, omega_e: float,
-                      t_c_hat: float, J_e: float, t_min: float, t_max: float,
-                      dt: float) -> tuple[float, float]:
+def engine_speed_loop(
+    g: PiGains,
+    integ: float,
+    omega_ref: float,
+    d_omega_ref: float,
+    omega_e: float,
+    t_c_hat: float,
+    J_e: float,
+    t_min: float,
+    t_max: float,
+    dt: float,
+) -> tuple[float, float]:
     """Engine torque request: decoupling T_c hat + C1 = J_e*domega_ref (inversion of eq. 8) + PI C2.
 
     d_omega_ref is the feedforward acceleration (it may look ahead of omega_ref by the engine's lag).
@@ -21,20 +30,30 @@ def engine_speed_loop(g: PiGains, integ: float, omega_ref: float, d_omega_ref: f
 
 
 class C3State(NamedTuple):
-    integ: float    #: N*m, PI integrator
-    filt: float     #: N*m, output of the 1/(1 + t_f s) filter
+    integ: float  #: N*m, PI integrator
+    filt: float  #: N*m, output of the 1/(1 + t_f s) filter
 
 
-def clutch_speed_loop(g: PiGains, s: C3State, omega_c_ref: float, omega_c: float, u_min: float, u_max: float,
-                      t_f: float, dt: float) -> tuple[float, C3State]:
+def clutch_speed_loop(
+    g: PiGains, s: C3State, omega_c_ref: float, omega_c: float, u_min: float, u_max: float, t_f: float, dt: float
+) -> tuple[float, C3State]:
     """C3 of eq. (23): (K_P3 + K_I3/s)/(1 + t_f s) on the clutch-speed error; T_c^ref correction (N*m)."""
     u, integ = pi_step(g, s.integ, omega_c_ref - omega_c, dt, 0.0, u_min, u_max)
     filt = lowpass(s.filt, u, t_f, dt) if t_f > 0.0 else u
     return filt, C3State(integ, filt)
 
 
-def synchro_loop(g: PiGains, integ: float, omega_ref: float, d_omega_ref: float, omega_c: float, J_sync: float,
-                 direction: float, t_max: float, dt: float) -> tuple[float, float]:
+def synchro_loop(
+    g: PiGains,
+    integ: float,
+    omega_ref: float,
+    d_omega_ref: float,
+    omega_c: float,
+    J_sync: float,
+    direction: float,
+    t_max: float,
+    dt: float,
+) -> tuple[float, float]:
     """Synchronizer torque magnitude from a PI on the clutch speed following a ramp reference.
 
     direction = +1 when the clutch side must speed up (downshift), -1 when it must slow down

@@ -7,8 +7,17 @@ from ecu.clutch_map import InverseMap
 from ecu.pi import PiGains, pi_step
 
 
-def torque_loop(g: PiGains, integ: float, tc_ref: float, tc_ref_filtered: float, t_c_hat: float,
-                inverse: InverseMap, shift: float, limit: float, dt: float) -> tuple[float, float]:
+def torque_loop(
+    g: PiGains,
+    integ: float,
+    tc_ref: float,
+    tc_ref_filtered: float,
+    t_c_hat: float,
+    inverse: InverseMap,
+    shift: float,
+    limit: float,
+    dt: float,
+) -> tuple[float, float]:
     """Bearing-position reference (m) and new integrator.
 
     The error compares T_c hat with the reference passed through the estimator's own filter, so a

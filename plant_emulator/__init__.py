@@ -11,8 +11,14 @@ from typing import TYPE_CHECKING, Any
 
 __all__ = ["Plant", "PlantEvent", "PlantParams", "load_params", "Scenario", "load_scenario"]
 
-_WHERE = {"Plant": ".plant", "PlantEvent": ".plant", "PlantParams": ".params", "load_params": ".param_file",
-          "Scenario": ".scenario", "load_scenario": ".scenario"}
+_WHERE = {
+    "Plant": ".plant",
+    "PlantEvent": ".plant",
+    "PlantParams": ".params",
+    "load_params": ".param_file",
+    "Scenario": ".scenario",
+    "load_scenario": ".scenario",
+}
 
 if TYPE_CHECKING:
     from .param_file import load_params

@@ -54,7 +54,7 @@ def bulk_modulus(p_gauge, p):
     E = El (1 + a (pa/P)^(1/n)) / (1 + a pa^(1/n) El / (n P^((n+1)/n))), P absolute."""
     pabs = max(p[P_PATM] + p_gauge, 0.05 * p[P_PATM])
     n = p[P_NPOLY]
-    r = math.exp(-math.log(pabs) / n)          # P^(-1/n)
+    r = math.exp(-math.log(pabs) / n)  # P^(-1/n)
     alpha_pan = p[P_ALPHA] * p[P_PATM_N]
     num = 1.0 + alpha_pan * r
     den = 1.0 + alpha_pan * r * p[P_EL] / (n * pabs)

@@ -32,8 +32,7 @@ def _parser():
     run = sub.add_parser(
         "run",
         help="run a scenario against an ECU on the bus",
-        description="Run the plant node. Start the ECU with the same --bus and --mode "
-        "(ecu run --bus ... --mode ...).",
+        description="Run the plant node. Start the ECU with the same --bus and --mode (ecu run --bus ... --mode ...).",
     )
     common.add_run_arguments(run)
     run.add_argument(
@@ -62,8 +61,7 @@ def _parser():
         "--report",
         default=None,
         metavar="DIR",
-        help="write truth.csv (true states on the bus time base), events.csv, kpi.csv/kpi.txt "
-        "and runinfo into DIR",
+        help="write truth.csv (true states on the bus time base), events.csv, kpi.csv/kpi.txt and runinfo into DIR",
     )
     sub.add_parser(  # its options are plant_emulator.demo's own: main() hands them over
         "demo",
@@ -130,8 +128,15 @@ def run(args: argparse.Namespace) -> int:
         recorder = TruthRecorder(  # streams rows to truth.csv; keeps none in memory (realtime runs are unbounded)
             report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime", keep_rows=False
         )
-        app = PlantApp(plant, recorder, n_steps, command_loss_s=plant.params.watchdog.command_loss_s,
-                       bus_spec=args.bus, realtime=args.mode == "realtime", catch_up=args.catch_up)
+        app = PlantApp(
+            plant,
+            recorder,
+            n_steps,
+            command_loss_s=plant.params.watchdog.command_loss_s,
+            bus_spec=args.bus,
+            realtime=args.mode == "realtime",
+            catch_up=args.catch_up,
+        )
         node = run_node(app, args, codec, bus, log, master=True, peer="ECU", spec=spec)
     finally:
         if recorder is not None:
@@ -142,26 +147,43 @@ def run(args: argparse.Namespace) -> int:
     for line in summary_lines(node, "plant"):
         print(line)
     if app.skipped:
-        print(f"plant: {app.skipped} base cycles left out after its own overruns: simulated time "
-              f"{app.steps * BASE_PERIOD_S:.3f} s is {app.skipped * BASE_PERIOD_S:.3f} s behind the wall clock "
-              "(--catch-up keeps up)")
+        print(
+            f"plant: {app.skipped} base cycles left out after its own overruns: simulated time "
+            f"{app.steps * BASE_PERIOD_S:.3f} s is {app.skipped * BASE_PERIOD_S:.3f} s behind the wall clock "
+            "(--catch-up keeps up)"
+        )
     seen = ecu_seen(node.supervisor)
     if seen["status_received"]:
-        print(f"ECU as it reported itself at the end: phase {seen['phase']}, receive fault episodes "
-              f"{seen['fault_episodes']}, fault bits {seen['faults']:#x}")
+        print(
+            f"ECU as it reported itself at the end: phase {seen['phase']}, receive fault episodes "
+            f"{seen['fault_episodes']}, fault bits {seen['faults']:#x}"
+        )
     table = write_report(app, report_dir)
     if table:
         print(table)
     if report_dir is not None:
         r = node.result
-        write_summary(app, report_dir, {
-            "exit_code": r.exit_code, "reason": r.reason, "mode": r.mode, "cycles": r.steps, "wall_s": r.wall_s,
-            "clock": dict(r.clock) if r.clock is not None else None, "protocol": r.protocol, "ecu": seen,
-            "plant_cycles_skipped": app.skipped,
-            "watchdog_events": dict(Counter(e.kind for e in app.watchdog.events)), "host": node.host_lines,
-            "rx": {n: {"received": c.received, "timeouts": c.timeouts, "longest_gap_s": c.longest_gap_s}
-                   for n, c in node.supervisor.counts.items()},
-        })
+        write_summary(
+            app,
+            report_dir,
+            {
+                "exit_code": r.exit_code,
+                "reason": r.reason,
+                "mode": r.mode,
+                "cycles": r.steps,
+                "wall_s": r.wall_s,
+                "clock": dict(r.clock) if r.clock is not None else None,
+                "protocol": r.protocol,
+                "ecu": seen,
+                "plant_cycles_skipped": app.skipped,
+                "watchdog_events": dict(Counter(e.kind for e in app.watchdog.events)),
+                "host": node.host_lines,
+                "rx": {
+                    n: {"received": c.received, "timeouts": c.timeouts, "longest_gap_s": c.longest_gap_s}
+                    for n, c in node.supervisor.counts.items()
+                },
+            },
+        )
     return common.finish(PROG, node.result)
 
 

@@ -33,8 +33,8 @@ class _Rx(Protocol):
 
 @dataclass(frozen=True, slots=True)
 class WatchdogEvent:
-    t: float        #: plant time [s]
-    kind: str       #: COMMANDS_LATE, COMMANDS_LOST, COMMANDS_BACK
+    t: float  #: plant time [s]
+    kind: str  #: COMMANDS_LATE, COMMANDS_LOST, COMMANDS_BACK
     detail: str
 
 
@@ -53,12 +53,18 @@ class CommandWatchdog:
         lost = age > self.command_loss_s + EPS_S
         if late and name not in self._late:
             self._late.add(name)
-            self.events.append(WatchdogEvent(plant_t, "COMMANDS_LATE", f"{name} past its DBC deadline: holding the "
-                                             f"last valid command"))
+            self.events.append(
+                WatchdogEvent(plant_t, "COMMANDS_LATE", f"{name} past its DBC deadline: holding the last valid command")
+            )
         if lost and name not in self._lost:
             self._lost.add(name)
-            self.events.append(WatchdogEvent(plant_t, "COMMANDS_LOST", f"{name}: no valid frame for "
-                                             f"{self.command_loss_s * 1e3:g} ms: de-energised"))
+            self.events.append(
+                WatchdogEvent(
+                    plant_t,
+                    "COMMANDS_LOST",
+                    f"{name}: no valid frame for {self.command_loss_s * 1e3:g} ms: de-energised",
+                )
+            )
         if not late and name in self._late:
             self._late.discard(name)
             self._lost.discard(name)
@@ -70,7 +76,8 @@ class CommandWatchdog:
         held = mapping.signals_to_commands(rx.view(now))
         if self._track(mapping.ACTUATION, rx.age(mapping.ACTUATION, now), rx.timeout_s[mapping.ACTUATION], plant_t):
             held = replace(held, solenoid_current=0.0, engine_torque_request=0.0)
-        if self._track(mapping.GEARBOX_CMD, rx.age(mapping.GEARBOX_CMD, now), rx.timeout_s[mapping.GEARBOX_CMD],
-                       plant_t):
+        if self._track(
+            mapping.GEARBOX_CMD, rx.age(mapping.GEARBOX_CMD, now), rx.timeout_s[mapping.GEARBOX_CMD], plant_t
+        ):
             held = replace(held, synchro_torque=0.0)
         return held

@@ -26,8 +26,14 @@ from .engine import full_load_torque
 from .plant import Plant, kmh, rpm
 
 #: the sequence's phases as the ECU's phases (for the status a bench observer sees)
-_PHASES = {"standby": Phase.STANDBY, "launch": Phase.SLIPPING_CLOSING, "engaged": Phase.ENGAGED,
-           "opening": Phase.SLIPPING_OPENING, "sync": Phase.SYNCHRONIZATION, "closing": Phase.SLIPPING_CLOSING}
+_PHASES = {
+    "standby": Phase.STANDBY,
+    "launch": Phase.SLIPPING_CLOSING,
+    "engaged": Phase.ENGAGED,
+    "opening": Phase.SLIPPING_OPENING,
+    "sync": Phase.SYNCHRONIZATION,
+    "closing": Phase.SLIPPING_CLOSING,
+}
 
 
 class OpenLoopSequence:
@@ -38,9 +44,17 @@ class OpenLoopSequence:
     advances by ``dt`` per cycle from 0 exactly as the plant's does.
     """
 
-    def __init__(self, plant: Plant, launch_s: float = 3.0, open_s: float = 0.2, close_s: float = 0.8,
-                 synchro_nm: float = 40.0, kp_a_m: float = 400.0, ki_a_ms: float = 2000.0,
-                 dt: float = BASE_PERIOD_S) -> None:
+    def __init__(
+        self,
+        plant: Plant,
+        launch_s: float = 3.0,
+        open_s: float = 0.2,
+        close_s: float = 0.8,
+        synchro_nm: float = 40.0,
+        kp_a_m: float = 400.0,
+        ki_a_ms: float = 2000.0,
+        dt: float = BASE_PERIOD_S,
+    ) -> None:
         self.plant = plant
         cur = plant.params.clutch.curve(plant.wear)
         self.x_kiss, self.x_full = cur.x_kiss_m, cur.x_full_m
@@ -59,7 +73,7 @@ class OpenLoopSequence:
         self.next_gear = self.gear
         self.log: list[tuple[float, str]] = []
         self.dt = dt
-        self.t = 0.0             #: the controller's clock [s] (bench use): t_k at the next step
+        self.t = 0.0  #: the controller's clock [s] (bench use): t_k at the next step
         self._x_ref = self.x_open
 
     def _enter(self, phase: str, t: float, x_c: float) -> None:
@@ -76,8 +90,12 @@ class OpenLoopSequence:
         te, x_ref = self._drive_phases(m, t, te_pedal)
         te, ts, x_ref = self._shift_phases(m, t, te_pedal, te, x_ref)
         self._x_ref = x_ref
-        return Commands(solenoid_current=self._servo(x_ref, m.x_c, dt), engine_torque_request=te,
-                        synchro_torque=ts, gear_request=self._gear_request(m))
+        return Commands(
+            solenoid_current=self._servo(x_ref, m.x_c, dt),
+            engine_torque_request=te,
+            synchro_torque=ts,
+            gear_request=self._gear_request(m),
+        )
 
     def _drive_phases(self, m: Measurements, t: float, te_pedal: float) -> tuple[float, float]:
         """standby -> launch -> engaged (a phase entered here runs at once): (engine torque, x_c set-point)."""
@@ -97,8 +115,9 @@ class OpenLoopSequence:
                 self._enter("opening", t, m.x_c)
         return te, x_ref
 
-    def _shift_phases(self, m: Measurements, t: float, te_pedal: float, te: float,
-                      x_ref: float) -> tuple[float, float, float]:
+    def _shift_phases(
+        self, m: Measurements, t: float, te_pedal: float, te: float, x_ref: float
+    ) -> tuple[float, float, float]:
         """opening -> sync -> closing (-> engaged, next cycle): (engine torque, synchro torque, x_c set-point)."""
         ts = 0.0
         if self.phase == "opening":
@@ -139,8 +158,13 @@ class OpenLoopSequence:
 
     def signals(self) -> Mapping[str, Any]:
         """The script's state after the last step: phase name, position set-point, servo integrator."""
-        return {"t": self.t, "phase": self.phase, "x_c_ref": self._x_ref, "i_position": self.integ,
-                "next_gear": self.next_gear}
+        return {
+            "t": self.t,
+            "phase": self.phase,
+            "x_c_ref": self._x_ref,
+            "i_position": self.integ,
+            "next_gear": self.next_gear,
+        }
 
 
 class _Samples:
@@ -155,8 +179,14 @@ class _Samples:
             self.rows.append((tr["t"], tr["omega_e"], tr["omega_c"], tr["vehicle_speed"], tr["gear"], tr["mode"]))
 
 
-def run_open_loop(scenario: str = "default", clutch: str = "new", duration: float | None = None,
-                  dt: float = BASE_PERIOD_S, verbose: bool = True, out: IO[str] = sys.stdout) -> dict[str, Any]:
+def run_open_loop(
+    scenario: str = "default",
+    clutch: str = "new",
+    duration: float | None = None,
+    dt: float = BASE_PERIOD_S,
+    verbose: bool = True,
+    out: IO[str] = sys.stdout,
+) -> dict[str, Any]:
     """Drive the scenario's plant with :class:`OpenLoopSequence` on the bench; returns a summary (events,
     speeds, wall time) and prints it when ``verbose``."""
     plant = Plant.create(clutch=clutch, scenario=scenario)
@@ -167,21 +197,34 @@ def run_open_loop(scenario: str = "default", clutch: str = "new", duration: floa
     bench.run(cycles(plant.scenario.duration_s if duration is None else duration, dt))
     wall = time.perf_counter() - t0
     tr = plant.truth()
-    summary = {"scenario": plant.scenario.name, "clutch": clutch, "simulated_s": plant.t, "wall_s": wall,
-               "realtime_factor": plant.t / wall if wall > 0 else float("inf"), "events": list(plant.events),
-               "final": tr, "samples": samples.rows}
+    summary = {
+        "scenario": plant.scenario.name,
+        "clutch": clutch,
+        "simulated_s": plant.t,
+        "wall_s": wall,
+        "realtime_factor": plant.t / wall if wall > 0 else float("inf"),
+        "events": list(plant.events),
+        "final": tr,
+        "samples": samples.rows,
+    }
     if verbose:
-        print(f"open-loop drive: scenario {plant.scenario.name!r}, clutch {clutch!r}, {plant.t:.1f} s simulated "
-              f"in {wall:.2f} s ({summary['realtime_factor']:.0f}x real time)", file=out)
+        print(
+            f"open-loop drive: scenario {plant.scenario.name!r}, clutch {clutch!r}, {plant.t:.1f} s simulated "
+            f"in {wall:.2f} s ({summary['realtime_factor']:.0f}x real time)",
+            file=out,
+        )
         print("events:", file=out)
         for ev in plant.events:
             det = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in ev.detail.items())
             print(f"  {ev.t:8.3f} s  {ev.kind:<17} {det}", file=out)
         print("   t [s]  engine [rpm]  clutch [rpm]  speed [km/h]  gear  mode", file=out)
-        for t, we, wc, v, g, mode in samples.rows[::max(1, len(samples.rows) // 15)]:
+        for t, we, wc, v, g, mode in samples.rows[:: max(1, len(samples.rows) // 15)]:
             print(f"  {t:6.1f}  {rpm(we):12.0f}  {rpm(wc):12.0f}  {kmh(v):12.1f}  {g:4d}  {mode}", file=out)
-        print(f"final: {kmh(tr['vehicle_speed']):.1f} km/h in gear {tr['gear']}, engine {rpm(tr['omega_e']):.0f} rpm, "
-              f"clutch energy {tr['dissipated']:.0f} J", file=out)
+        print(
+            f"final: {kmh(tr['vehicle_speed']):.1f} km/h in gear {tr['gear']}, engine {rpm(tr['omega_e']):.0f} rpm, "
+            f"clutch energy {tr['dissipated']:.0f} J",
+            file=out,
+        )
     return summary
 
 
@@ -196,11 +239,20 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     """``python -m plant_emulator.demo`` (and ``plant-emulator demo``) ``[--scenario NAME] [--clutch WEAR]
     [--duration S]``: bad input is one line on stderr, exit 2."""
     ap = make_parser(prog or "python -m plant_emulator.demo", (__doc__ or "").splitlines()[0])
-    ap.add_argument("--scenario", default="default", metavar="FILE|NAME",
-                    help="scenario TOML file or packaged name (default: default)")
+    ap.add_argument(
+        "--scenario",
+        default="default",
+        metavar="FILE|NAME",
+        help="scenario TOML file or packaged name (default: default)",
+    )
     ap.add_argument("--clutch", default="new", choices=["new", "medium", "high"], help="clutch wear (default: new)")
-    ap.add_argument("--duration", type=_positive_seconds, default=None, metavar="S",
-                    help="simulated seconds (default: the scenario's own length)")
+    ap.add_argument(
+        "--duration",
+        type=_positive_seconds,
+        default=None,
+        metavar="S",
+        help="simulated seconds (default: the scenario's own length)",
+    )
     a = ap.parse_args(argv)
     try:
         run_open_loop(a.scenario, a.clutch, a.duration)

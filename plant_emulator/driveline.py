@@ -81,8 +81,15 @@ def main_inertia(z, p):
     return main_inertia_g(z[Z_GEAR], z[Z_TARGET], p)
 
 
-def simplified_rhs(state: np.ndarray | tuple[float, ...], t_e: float, t_c: float, gear: int,
-                   params: PlantParams, t_l: float | None = None, engaged: bool = False) -> np.ndarray:
+def simplified_rhs(
+    state: np.ndarray | tuple[float, ...],
+    t_e: float,
+    t_c: float,
+    gear: int,
+    params: PlantParams,
+    t_l: float | None = None,
+    engaged: bool = False,
+) -> np.ndarray:
     """Right-hand side of the simplified driveline, eqs. (8)-(11) (rigid mainshaft, omega_c = omega_m).
 
     state = (omega_e, omega_c, omega_w, dtheta_cw) [rad/s, rad/s, rad/s, rad]; t_e engine torque, t_c

@@ -57,8 +57,7 @@ from .param_array import P_TAU_E
 from .rhs import evaluate, mech_derivs
 
 # the cycle, and the switches tools/bench_plant.py applies around its solve_ivp reference run
-__all__ = ["clutch_update", "evaluate", "gearbox_update", "stall_update", "step_cycle", "step_cycle_mem",
-           "stop_update"]
+__all__ = ["clutch_update", "evaluate", "gearbox_update", "stall_update", "step_cycle", "step_cycle_mem", "stop_update"]
 
 
 @jit
@@ -99,12 +98,15 @@ def actuator_run(x, z, p, current, h, nsub, t0, xch, ev, nev):
     c = h / 6.0
     for k in range(nsub):
         k10, k11, k12, k13, k14, _, _, _ = actuator_derivs(a0, a1, a2, a3, a4, current, p)
-        k20, k21, k22, k23, k24, _, _, _ = actuator_derivs(a0 + hh * k10, a1 + hh * k11, a2 + hh * k12,
-                                                           a3 + hh * k13, a4 + hh * k14, current, p)
-        k30, k31, k32, k33, k34, _, _, _ = actuator_derivs(a0 + hh * k20, a1 + hh * k21, a2 + hh * k22,
-                                                           a3 + hh * k23, a4 + hh * k24, current, p)
-        k40, k41, k42, k43, k44, _, _, _ = actuator_derivs(a0 + h * k30, a1 + h * k31, a2 + h * k32,
-                                                           a3 + h * k33, a4 + h * k34, current, p)
+        k20, k21, k22, k23, k24, _, _, _ = actuator_derivs(
+            a0 + hh * k10, a1 + hh * k11, a2 + hh * k12, a3 + hh * k13, a4 + hh * k14, current, p
+        )
+        k30, k31, k32, k33, k34, _, _, _ = actuator_derivs(
+            a0 + hh * k20, a1 + hh * k21, a2 + hh * k22, a3 + hh * k23, a4 + hh * k24, current, p
+        )
+        k40, k41, k42, k43, k44, _, _, _ = actuator_derivs(
+            a0 + h * k30, a1 + h * k31, a2 + h * k32, a3 + h * k33, a4 + h * k34, current, p
+        )
         a0 = a0 + c * (k10 + 2.0 * k20 + 2.0 * k30 + k40)
         a1 = a1 + c * (k11 + 2.0 * k21 + 2.0 * k31 + k41)
         a2 = a2 + c * (k12 + 2.0 * k22 + 2.0 * k32 + k42)
@@ -140,17 +142,64 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
     dmw = x[X_DMW]
     te = x[X_TE]
     hh = 0.5 * h
-    k1 = mech_derivs(we, wc, wm, ww, dcm, dmw, te, locked, gear, target, slipdir, syncdir, running,
-                     treq, sreq, xc0, p)
-    k2 = mech_derivs(we + hh * k1[0], wc + hh * k1[1], wm + hh * k1[2], ww + hh * k1[3], dcm + hh * k1[4],
-                     dmw + hh * k1[5], te + hh * k1[6], locked, gear, target, slipdir, syncdir, running,
-                     treq, sreq, xc_mid, p)
-    k3 = mech_derivs(we + hh * k2[0], wc + hh * k2[1], wm + hh * k2[2], ww + hh * k2[3], dcm + hh * k2[4],
-                     dmw + hh * k2[5], te + hh * k2[6], locked, gear, target, slipdir, syncdir, running,
-                     treq, sreq, xc_mid, p)
-    k4 = mech_derivs(we + h * k3[0], wc + h * k3[1], wm + h * k3[2], ww + h * k3[3], dcm + h * k3[4],
-                     dmw + h * k3[5], te + h * k3[6], locked, gear, target, slipdir, syncdir, running,
-                     treq, sreq, xc1, p)
+    k1 = mech_derivs(we, wc, wm, ww, dcm, dmw, te, locked, gear, target, slipdir, syncdir, running, treq, sreq, xc0, p)
+    k2 = mech_derivs(
+        we + hh * k1[0],
+        wc + hh * k1[1],
+        wm + hh * k1[2],
+        ww + hh * k1[3],
+        dcm + hh * k1[4],
+        dmw + hh * k1[5],
+        te + hh * k1[6],
+        locked,
+        gear,
+        target,
+        slipdir,
+        syncdir,
+        running,
+        treq,
+        sreq,
+        xc_mid,
+        p,
+    )
+    k3 = mech_derivs(
+        we + hh * k2[0],
+        wc + hh * k2[1],
+        wm + hh * k2[2],
+        ww + hh * k2[3],
+        dcm + hh * k2[4],
+        dmw + hh * k2[5],
+        te + hh * k2[6],
+        locked,
+        gear,
+        target,
+        slipdir,
+        syncdir,
+        running,
+        treq,
+        sreq,
+        xc_mid,
+        p,
+    )
+    k4 = mech_derivs(
+        we + h * k3[0],
+        wc + h * k3[1],
+        wm + h * k3[2],
+        ww + h * k3[3],
+        dcm + h * k3[4],
+        dmw + h * k3[5],
+        te + h * k3[6],
+        locked,
+        gear,
+        target,
+        slipdir,
+        syncdir,
+        running,
+        treq,
+        sreq,
+        xc1,
+        p,
+    )
     c = h / 6.0
     x[X_WE] = we + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
     x[X_WC] = wc + c * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1])
@@ -166,12 +215,12 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
 @jit
 def step_cycle_mem(mem, z, p, t0, dt, nsub, ratio):
     """:func:`step_cycle` on the single ``mem`` buffer (layout M_*): one cheap dispatch per cycle."""
-    x = mem[M_X:M_X + NX]
-    u = mem[M_U:M_U + NU]
-    aux = mem[M_AUX:M_AUX + NA]
-    w = mem[M_W:M_W + 6 * NX].reshape((6, NX))
-    ev = mem[M_EV:M_EV + EV_MAX * EV_COLS].reshape((EV_MAX, EV_COLS))
-    xch = mem[M_XCH:M_XCH + XCH_LEN]
+    x = mem[M_X : M_X + NX]
+    u = mem[M_U : M_U + NU]
+    aux = mem[M_AUX : M_AUX + NA]
+    w = mem[M_W : M_W + 6 * NX].reshape((6, NX))
+    ev = mem[M_EV : M_EV + EV_MAX * EV_COLS].reshape((EV_MAX, EV_COLS))
+    xch = mem[M_XCH : M_XCH + XCH_LEN]
     return step_cycle(x, z, p, u, t0, dt, nsub, ratio, ev, w, xch, aux)
 
 

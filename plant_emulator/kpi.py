@@ -89,8 +89,9 @@ class KpiRecorder:
         self.omega_w.append(truth["omega_w"])
 
 
-def shift_kpis(rec: KpiRecorder, events: Iterable[Any], torque_threshold: float = 2.0,
-               window: float = 1.0, pedal_on: float = 0.01) -> list[ShiftKpi]:
+def shift_kpis(
+    rec: KpiRecorder, events: Iterable[Any], torque_threshold: float = 2.0, window: float = 1.0, pedal_on: float = 0.01
+) -> list[ShiftKpi]:
     """KPIs of every shift found in a recording: the launch from rest, then each shift request. Replays the
     recording through :class:`ShiftKpiTracker` (the one implementation): each event just before the first
     sample later than it (and after every event listed before it)."""
@@ -105,8 +106,16 @@ def shift_kpis(rec: KpiRecorder, events: Iterable[Any], torque_threshold: float 
         t = events[k].t
         suf[k] = t if t < suf[k + 1] else suf[k + 1]
     j = 0
-    ts, we, tc, ed, va, gear, pedal, ww = (rec.t, rec.omega_e, rec.T_c, rec.dissipated, rec.vehicle_accel,
-                                           rec.gear, rec.pedal, rec.omega_w)
+    ts, we, tc, ed, va, gear, pedal, ww = (
+        rec.t,
+        rec.omega_e,
+        rec.T_c,
+        rec.dissipated,
+        rec.vehicle_accel,
+        rec.gear,
+        rec.pedal,
+        rec.omega_w,
+    )
     sample = tr._sample
     for i in range(n):
         t = ts[i]

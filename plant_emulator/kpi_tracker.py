@@ -10,14 +10,14 @@ from typing import Any
 
 from .shift_kpi import ShiftKpi
 
-_TOL = 1e-12   #: s, the windows' tolerance: "the sample at t" is the first sample with time >= t - _TOL
-_BAND = 1e-3   #: s, a lock-up / break-away up to this long before t_torque still belongs to the engagement
-_KEEP = 2e-3   #: s, how far back the tracker keeps events and samples (the lock band's look-back + margin)
+_TOL = 1e-12  #: s, the windows' tolerance: "the sample at t" is the first sample with time >= t - _TOL
+_BAND = 1e-3  #: s, a lock-up / break-away up to this long before t_torque still belongs to the engagement
+_KEEP = 2e-3  #: s, how far back the tracker keeps events and samples (the lock band's look-back + margin)
 
 # sample tuple layout (the KPI signals of one cycle)
 _T, _WE, _TC, _ED, _VA, _GEAR, _PEDAL, _WW = range(8)
-_REPLAY = object()   # marks a look-back replay (no omega_e_min value for a window closing there)
-_KEPT_KINDS = ("LOCKUP", "BREAKAWAY", "STALL", "GEAR_IN")   # the events the tracker keeps for its look-back
+_REPLAY = object()  # marks a look-back replay (no omega_e_min value for a window closing there)
+_KEPT_KINDS = ("LOCKUP", "BREAKAWAY", "STALL", "GEAR_IN")  # the events the tracker keeps for its look-back
 
 
 def _sample(last: tuple | None) -> tuple:
@@ -34,39 +34,57 @@ class _Lock:
 
     def __init__(self, t: float, acc: float, nb: int) -> None:
         self.t = t
-        self.acc = acc             # |slip_accel_before|
-        self.nb = nb               # BREAKAWAY events in [t_torque - 1 ms, t)
+        self.acc = acc  # |slip_accel_before|
+        self.nb = nb  # BREAKAWAY events in [t_torque - 1 ms, t)
         self.d_lk: float | None = None  # dissipated at the lock-up sample (first sample >= t); None: not yet
-        self.jerk = 0.0            # max |da/dt| over the samples after the lock-up sample, inside the window
-        self.open = True           # the jerk / omega_e_min window has not closed yet
+        self.jerk = 0.0  # max |da/dt| over the samples after the lock-up sample, inside the window
+        self.open = True  # the jerk / omega_e_min window has not closed yet
         self.w: float | None = None  # omega_e_min over [t_request, window end] once the window closed
 
 
 class _Shift:
     """One shift in progress: O(1) running state (plus the few lock-ups that may still be its last)."""
 
-    __slots__ = ("key", "name", "g1", "t_req", "t_in", "need_gin", "t_next", "scan", "d_in", "t_tq", "band",
-                 "locks", "nb_total", "nb_nolock", "wmin", "nl_open", "w_nl", "s_min")
+    __slots__ = (
+        "key",
+        "name",
+        "g1",
+        "t_req",
+        "t_in",
+        "need_gin",
+        "t_next",
+        "scan",
+        "d_in",
+        "t_tq",
+        "band",
+        "locks",
+        "nb_total",
+        "nb_nolock",
+        "wmin",
+        "nl_open",
+        "w_nl",
+        "s_min",
+    )
 
     def __init__(self, key: int, name: str, g1: int, t_req: float) -> None:
-        self.key = key               # row order: -1 the launch, then the shift requests in order
+        self.key = key  # row order: -1 the launch, then the shift requests in order
         self.name = name
         self.g1 = g1
         self.t_req = t_req
-        self.t_in = math.nan         # new gear in (launch: the pedal press)
-        self.need_gin = True         # still looking for the GEAR_IN (a shift request's)
-        self.t_next = math.inf       # the next shift's request: closes this shift's window (inf: not yet)
-        self.scan = 0                # 0 before the gear-in sample, 1 looking for torque, 2 done
-        self.d_in = math.nan         # dissipated at the sample before the gear-in sample
+        self.t_in = math.nan  # new gear in (launch: the pedal press)
+        self.need_gin = True  # still looking for the GEAR_IN (a shift request's)
+        self.t_next = math.inf  # the next shift's request: closes this shift's window (inf: not yet)
+        self.scan = 0  # 0 before the gear-in sample, 1 looking for torque, 2 done
+        self.d_in = math.nan  # dissipated at the sample before the gear-in sample
         self.t_tq = math.nan
-        self.band = math.nan         # t_torque - 1 ms, once t_torque is known
+        self.band = math.nan  # t_torque - 1 ms, once t_torque is known
         self.locks: list[_Lock] = []  # candidates for the final lock-up, in event order (the last one wins)
-        self.nb_total = 0            # BREAKAWAY events at or after band (any time)
-        self.nb_nolock = 0           # BREAKAWAY events in [band, t_next) (used when no lock-up)
+        self.nb_total = 0  # BREAKAWAY events at or after band (any time)
+        self.nb_nolock = 0  # BREAKAWAY events in [band, t_next) (used when no lock-up)
         self.wmin: float | None = None  # running min of omega_e from the request's sample on
-        self.nl_open = True          # the omega_e_min window without a lock-up (ends at t_next) still open
+        self.nl_open = True  # the omega_e_min window without a lock-up (ends at t_next) still open
         self.w_nl: float | None = None
-        self.s_min = math.inf        # earliest STALL at or after t_request
+        self.s_min = math.inf  # earliest STALL at or after t_request
 
 
 class ShiftKpiTracker:
@@ -98,19 +116,19 @@ class ShiftKpiTracker:
         self.torque_threshold = torque_threshold
         self.window = window
         self.pedal_on = pedal_on
-        self._pending: tuple | None = None   # newest sample, processed when the next one arrives
-        self._prev: tuple | None = None      # last processed sample
-        self._ring: deque[tuple] = deque()   # processed samples of the last _KEEP seconds
-        self._buf: list[Any] = []            # LOCKUP/BREAKAWAY/STALL/GEAR_IN of the last _KEEP s, fed order
+        self._pending: tuple | None = None  # newest sample, processed when the next one arrives
+        self._prev: tuple | None = None  # last processed sample
+        self._ring: deque[tuple] = deque()  # processed samples of the last _KEEP seconds
+        self._buf: list[Any] = []  # LOCKUP/BREAKAWAY/STALL/GEAR_IN of the last _KEEP s, fed order
         self._active: list[_Shift] = []
-        self._await_gin: list[_Shift] = []   # complete but for the (late or missing) gear-in time
+        self._await_gin: list[_Shift] = []  # complete but for the (late or missing) gear-in time
         self._done: dict[int, ShiftKpi] = {}
         self._launch_checked = False
         self._launch: _Shift | None = None
         self._first_request = math.inf
         self._last_request: _Shift | None = None
         self._n_requests = 0
-        self._t_new = -math.inf              # time of the newest sample fed
+        self._t_new = -math.inf  # time of the newest sample fed
         self._n = 0
         self._rows: list[ShiftKpi] | None = None
 
@@ -138,18 +156,43 @@ class ShiftKpiTracker:
 
     def on_sample(self, truth: Mapping[str, Any]) -> None:
         """The true state after the step (``plant.truth()``): needs the :attr:`FIELDS`."""
-        self._sample(truth["t"], truth["omega_e"], truth["T_c"], truth["dissipated"], truth["vehicle_accel"],
-                     truth["gear"], truth["pedal"], truth["omega_w"])
+        self._sample(
+            truth["t"],
+            truth["omega_e"],
+            truth["T_c"],
+            truth["dissipated"],
+            truth["vehicle_accel"],
+            truth["gear"],
+            truth["pedal"],
+            truth["omega_w"],
+        )
 
-    def _sample(self, t: float, omega_e: float, T_c: float, dissipated: float, vehicle_accel: float,
-                gear: int, pedal: float, omega_w: float) -> None:
+    def _sample(
+        self,
+        t: float,
+        omega_e: float,
+        T_c: float,
+        dissipated: float,
+        vehicle_accel: float,
+        gear: int,
+        pedal: float,
+        omega_w: float,
+    ) -> None:
         if self._rows is not None:
             raise RuntimeError("ShiftKpiTracker: fed after finish()")
         t = float(t)
         if not t > self._t_new + 1e-9:
             raise ValueError(f"KPI sample at t={t!r} s: sample times must increase (last {self._t_new!r} s)")
-        cur = (t, float(omega_e), float(T_c), float(dissipated), float(vehicle_accel), int(gear),
-               float(pedal), float(omega_w))
+        cur = (
+            t,
+            float(omega_e),
+            float(T_c),
+            float(dissipated),
+            float(vehicle_accel),
+            int(gear),
+            float(pedal),
+            float(omega_w),
+        )
         self._t_new = t
         self._n += 1
         if self._pending is not None:
@@ -160,7 +203,7 @@ class ShiftKpiTracker:
             self._buf = [e for e in self._buf if e.t >= cut]
         for s in self._active:
             locks = s.locks
-            if len(locks) > 1:   # a lock-up before the newest sample is inside the window: beats the earlier
+            if len(locks) > 1:  # a lock-up before the newest sample is inside the window: beats the earlier
                 for k in range(len(locks) - 1, 0, -1):
                     if locks[k].t < t:
                         del locks[:k]
@@ -201,7 +244,7 @@ class ShiftKpiTracker:
                 self._set_next(self._launch, t)
         s = _Shift(self._n_requests, f"{g0}-{g1}", g1, t)
         self._n_requests += 1
-        for x in self._buf:   # a GEAR_IN fed before the request but not earlier than it (ties)
+        for x in self._buf:  # a GEAR_IN fed before the request but not earlier than it (ties)
             if x.kind == "GEAR_IN" and x.t >= t and x.detail.get("gear") == g1:
                 s.t_in, s.need_gin = x.t, False
                 break
@@ -211,12 +254,12 @@ class ShiftKpiTracker:
 
     def _on_lockup(self, e: Any) -> None:
         for s in self._active:
-            if s.band == s.band:   # t_torque known
+            if s.band == s.band:  # t_torque known
                 self._add_lock(s, e)
 
     def _on_breakaway(self, t: float) -> None:
         for s in self._active:
-            if s.band <= t:   # False while band is NaN (no t_torque yet)
+            if s.band <= t:  # False while band is NaN (no t_torque yet)
                 s.nb_total += 1
                 for c in s.locks:
                     if t < c.t:
@@ -253,8 +296,9 @@ class ShiftKpiTracker:
         s.t_next = t
         if s.band == s.band:
             s.locks = [c for c in s.locks if c.t < t][-1:]
-            s.nb_nolock = s.nb_total - sum(1 for x in self._buf
-                                           if x.kind == "BREAKAWAY" and s.band <= x.t and not x.t < t)
+            s.nb_nolock = s.nb_total - sum(
+                1 for x in self._buf if x.kind == "BREAKAWAY" and s.band <= x.t and not x.t < t
+            )
 
     def _add_lock(self, s: _Shift, e: Any) -> None:
         t = e.t
@@ -262,7 +306,7 @@ class ShiftKpiTracker:
             return
         nb = s.nb_total - sum(1 for x in self._buf if x.kind == "BREAKAWAY" and s.band <= x.t and not x.t < t)
         c = _Lock(t, abs(float(e.detail.get("slip_accel_before", math.nan))), nb)
-        if s.t_next < math.inf or t < self._t_new:   # surely inside the window: the earlier ones are beaten
+        if s.t_next < math.inf or t < self._t_new:  # surely inside the window: the earlier ones are beaten
             s.locks = [c]
         else:
             s.locks.append(c)
@@ -271,7 +315,7 @@ class ShiftKpiTracker:
     def _process(self, cur: tuple) -> None:
         prev = self._prev
         if not self._launch_checked and cur[_PEDAL] > self.pedal_on:
-            self._launch_checked = True   # the launch: the first pedal press, with the car at rest in 1st
+            self._launch_checked = True  # the launch: the first pedal press, with the car at rest in 1st
             if cur[_GEAR] == 1 and abs(cur[_WW]) < 0.5:
                 s = _Shift(-1, "N-1", 1, cur[_T])
                 s.t_in, s.need_gin = cur[_T], False
@@ -333,7 +377,7 @@ class ShiftKpiTracker:
         for e in self._buf:
             if e.kind == "LOCKUP":
                 self._add_lock(s, e)
-        for c in s.locks:   # a lock-up in the band may lie before cur: replay the kept samples
+        for c in s.locks:  # a lock-up in the band may lie before cur: replay the kept samples
             p = None
             for r in self._ring:
                 if p is not None or c.d_lk is None:
@@ -349,9 +393,9 @@ class ShiftKpiTracker:
             if not cur[_T] < c.t - _TOL:
                 c.d_lk = cur[_ED]
             return
-        assert prev is not None   # the E_d sample came first: cur has a sample before it
-        if not prev[_T] < min(c.t + self.window, s.t_next) - _TOL:   # cur is past the window's end sample
-            if w_before is _REPLAY:   # cannot happen with window >= band: the window ends after cur
+        assert prev is not None  # the E_d sample came first: cur has a sample before it
+        if not prev[_T] < min(c.t + self.window, s.t_next) - _TOL:  # cur is past the window's end sample
+            if w_before is _REPLAY:  # cannot happen with window >= band: the window ends after cur
                 raise RuntimeError("ShiftKpiTracker: a KPI window closed inside the lock band's look-back")
             c.open, c.w = False, w_before
             return
@@ -362,7 +406,7 @@ class ShiftKpiTracker:
     def _complete(self, s: _Shift, t: float) -> bool:
         """Nothing fed from now on (events at or after t, later samples) can change the row but t_gear_in."""
         if s.scan == 0 and not (s.need_gin or not math.isfinite(s.t_in)):
-            return False   # gear in known, its sample not reached yet
+            return False  # gear in known, its sample not reached yet
         if s.scan == 1:
             return False
         if s.scan == 2 and s.band == s.band and s.locks:
@@ -374,7 +418,7 @@ class ShiftKpiTracker:
         t_lk = acc = e_d = dte = dts = jerk = math.nan
         n_break = 0
         c = s.locks[-1] if s.band == s.band and s.locks else None
-        if s.band == s.band:   # t_torque found
+        if s.band == s.band:  # t_torque found
             n_break = c.nb if c is not None else s.nb_nolock
         if c is not None:
             t_lk, acc = c.t, c.acc
@@ -389,5 +433,19 @@ class ShiftKpiTracker:
             t_win_end = s.t_next if math.isfinite(s.t_next) else _sample(last)[_T]
             w = s.w_nl if not s.nl_open else s.wmin
         stall = s.s_min <= max(t_win_end, s.t_req)
-        return ShiftKpi(s.name, s.g1, s.t_req, s.t_in, s.t_tq, t_lk, e_d, dte, dts, acc,
-                        math.nan if w is None else w, jerk, stall, n_break)
+        return ShiftKpi(
+            s.name,
+            s.g1,
+            s.t_req,
+            s.t_in,
+            s.t_tq,
+            t_lk,
+            e_d,
+            dte,
+            dts,
+            acc,
+            math.nan if w is None else w,
+            jerk,
+            stall,
+            n_break,
+        )

@@ -77,7 +77,11 @@ class TruthRecorder:
     """
 
     def __init__(
-        self, path: str | Path | None, realtime: bool, *, keep_rows: bool | None = None,
+        self,
+        path: str | Path | None,
+        realtime: bool,
+        *,
+        keep_rows: bool | None = None,
         flush_every: int = FLUSH_EVERY,
     ) -> None:
         self.realtime = realtime
@@ -146,8 +150,17 @@ class PlantApp:
     name = "plant-emulator"
     start_messages = mapping.COMMAND_MESSAGES
 
-    def __init__(self, plant: PlantModel, recorder: TruthRecorder, n_steps: int, *, command_loss_s: float,
-                 bus_spec: str = "", realtime: bool = False, catch_up: bool = False) -> None:
+    def __init__(
+        self,
+        plant: PlantModel,
+        recorder: TruthRecorder,
+        n_steps: int,
+        *,
+        command_loss_s: float,
+        bus_spec: str = "",
+        realtime: bool = False,
+        catch_up: bool = False,
+    ) -> None:
         self.plant = plant
         self.recorder = recorder
         self.n_steps = n_steps
@@ -162,8 +175,8 @@ class PlantApp:
         #: Table I KPIs online from the true state after each step (None for a stand-in without those signals)
         self.kpi: ShiftKpiTracker | None = None
         self._events_seen = 0
-        self._rows: list[tuple[int, Mapping[str, Any], float | None]] = []     #: truth rows not yet written
-        self._kpi_feed: list[tuple[Sequence[Any], Mapping[str, Any]]] = []        #: (events, state after) not yet fed
+        self._rows: list[tuple[int, Mapping[str, Any], float | None]] = []  #: truth rows not yet written
+        self._kpi_feed: list[tuple[Sequence[Any], Mapping[str, Any]]] = []  #: (events, state after) not yet fed
         warm_up(plant)
         #: the state the next step starts from (row `steps` of truth.csv); None until taken after a step
         first = plant.truth()
@@ -224,7 +237,7 @@ class PlantApp:
             self._truth = truth
             if self.kpi is not None:
                 events = self.plant.events
-                self._kpi_feed.append((events[self._events_seen:], truth))
+                self._kpi_feed.append((events[self._events_seen :], truth))
                 self._events_seen = len(events)
         return truth
 
@@ -278,8 +291,12 @@ def ecu_seen(rx: RxSupervisor) -> dict[str, Any]:
     if rx.last_rx.get(mapping.STATUS) is None:
         return {"status_received": False}
     st = mapping.signals_to_status(rx.latest)
-    return {"status_received": True, "phase": st.phase.name, "fault_episodes": st.fault_episodes,
-            "faults": int(st.faults)}
+    return {
+        "status_received": True,
+        "phase": st.phase.name,
+        "fault_episodes": st.fault_episodes,
+        "faults": int(st.faults),
+    }
 
 
 def write_summary(node: PlantApp, folder: Path, run: dict[str, Any]) -> None:

@@ -44,18 +44,18 @@ class Derived:
 
 #: The slots computed at pack time, after the declared fields.
 DERIVED: tuple[Derived, ...] = (
-    Derived("JW", lambda q, c: q.vehicle.j_w_kgm2),                                      # J_w [kg m^2], eq. (4)
+    Derived("JW", lambda q, c: q.vehicle.j_w_kgm2),  # J_w [kg m^2], eq. (4)
     Derived("CDA", lambda q, c: q.vehicle.drag_coefficient * q.vehicle.frontal_area_m2),  # Cd * A [m^2]
-    Derived("XKISS", lambda q, c: c.x_kiss_m),                    # the chosen wear curve: kiss point [m]
-    Derived("XFULL", lambda q, c: c.x_full_m),                    # full-torque position [m]
-    Derived("TMAX", lambda q, c: c.t_max_nm),                     # full torque [N*m]
+    Derived("XKISS", lambda q, c: c.x_kiss_m),  # the chosen wear curve: kiss point [m]
+    Derived("XFULL", lambda q, c: c.x_full_m),  # full-torque position [m]
+    Derived("TMAX", lambda q, c: c.t_max_nm),  # full torque [N*m]
     Derived("REL_GAIN", lambda q, c: 1.0 / (2.0 * q.clutch.mu * q.clutch.r_eff_m * q.clutch.lever_ratio)),
-    Derived("XREST", lambda q, c: c.x_full_m - q.clutch.rest_gap_m),   # engaged rest of the bearing [m]
+    Derived("XREST", lambda q, c: c.x_full_m - q.clutch.rest_gap_m),  # engaged rest of the bearing [m]
     Derived("CQ", lambda q, c: _cq(q.actuator)),
     Derived("PATM_N", lambda q, c: q.actuator.atmospheric_pressure_pa ** (1.0 / q.actuator.air_polytropic)),
-    Derived("ITOT", lambda q, c: tuple(q.driveline.total_ratio(g) for g in GEARS), N_GEARS),   # i_g * i_d
-    Derived("JEQ", lambda q, c: tuple(q.driveline.j_eq_kgm2(g) for g in GEARS), N_GEARS),      # J_eq [kg m^2]
-    Derived("ROLL", lambda q, c: _rolling_force(q.vehicle)),                                    # [N]
+    Derived("ITOT", lambda q, c: tuple(q.driveline.total_ratio(g) for g in GEARS), N_GEARS),  # i_g * i_d
+    Derived("JEQ", lambda q, c: tuple(q.driveline.j_eq_kgm2(g) for g in GEARS), N_GEARS),  # J_eq [kg m^2]
+    Derived("ROLL", lambda q, c: _rolling_force(q.vehicle)),  # [N]
     Derived("GRADEF", lambda q, c: q.vehicle.mass_kg * q.vehicle.gravity_m_s2 * math.sin(q.vehicle.grade_rad)),
 )
 
@@ -72,7 +72,7 @@ class Placed:
 
 def _place() -> tuple[dict[str, int], tuple[Placed, ...], int]:
     """(index of every slot name, the placed fields, total size): the layout rule of the module docstring."""
-    order: list[tuple[str, int]] = []          # (slot name, size) in layout order
+    order: list[tuple[str, int]] = []  # (slot name, size) in layout order
     declared: list[tuple[str, str, Slot]] = []
     for section, cls in SECTIONS.items():
         for f in dataclasses.fields(cls):
@@ -94,7 +94,7 @@ def _place() -> tuple[dict[str, int], tuple[Placed, ...], int]:
     return index, tuple(Placed(sec, fld, s, index[s.name]) for sec, fld, s in declared), at
 
 
-INDEX, FIELDS, NP = _place()   #: slot name -> index; the placed fields; length of the array
+INDEX, FIELDS, NP = _place()  #: slot name -> index; the placed fields; length of the array
 globals().update({f"P_{name}": i for name, i in INDEX.items()})
 
 _SCALARS = tuple(f for f in FIELDS if f.slot.size == 1 and not f.slot.count)
@@ -107,8 +107,10 @@ if len(_TABLES) * 2 != len(_COLUMNS):
 
 def __getattr__(name: str) -> int:
     """Reached only for a name not defined above, e.g. a ``P_`` slot no declaration generates."""
-    raise AttributeError(f"module {__name__!r} has no parameter slot {name!r}: slots are declared on the fields "
-                         "of plant_emulator.params and in param_array.DERIVED")
+    raise AttributeError(
+        f"module {__name__!r} has no parameter slot {name!r}: slots are declared on the fields "
+        "of plant_emulator.params and in param_array.DERIVED"
+    )
 
 
 def _section_value(params: PlantParams, f: Placed) -> Any:
@@ -125,11 +127,19 @@ def pack(params: PlantParams, wear: str = "new") -> np.ndarray:
         values = _section_value(params, f)
         if not isinstance(values, tuple) or len(values) != f.slot.size:
             raise ValueError(f"{f.section}.{f.field}: need exactly {f.slot.size} values")
-        p[f.index:f.index + f.slot.size] = values
+        p[f.index : f.index + f.slot.size] = values
     for x, y in _TABLES:
-        put_table(p, INDEX[x.slot.count], x.index, y.index, x.slot.size, _section_value(params, x),
-                  _section_value(params, y), f"{x.section} table {x.field}/{y.field}")
+        put_table(
+            p,
+            INDEX[x.slot.count],
+            x.index,
+            y.index,
+            x.slot.size,
+            _section_value(params, x),
+            _section_value(params, y),
+            f"{x.section} table {x.field}/{y.field}",
+        )
     for d in DERIVED:
         at = INDEX[d.name]
-        p[at:at + d.size] = d.value(params, curve)
+        p[at : at + d.size] = d.value(params, curve)
     return p

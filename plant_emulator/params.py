@@ -53,8 +53,8 @@ def slot_of(f: dataclasses.Field[Any]) -> Slot | None:
 class EngineParams:
     """Engine (eq. 1's T_e source): inertia, torque lag, idle governor, full-load and drag curves."""
 
-    j_e_kgm2: float = field(metadata=slot("JE"))                     #: J_e, engine + flywheel (eq. 1)
-    torque_lag_s: float = field(metadata=slot("TAU_E"))              #: first-order lag of T_e (0: ideal)
+    j_e_kgm2: float = field(metadata=slot("JE"))  #: J_e, engine + flywheel (eq. 1)
+    torque_lag_s: float = field(metadata=slot("TAU_E"))  #: first-order lag of T_e (0: ideal)
     idle_speed_rad_s: float = field(metadata=slot("W_IDLE"))
     stall_speed_rad_s: float = field(metadata=slot("W_STALL"))
     idle_governor: bool = field(metadata=slot("GOV_ON"))
@@ -62,31 +62,31 @@ class EngineParams:
     idle_governor_max_torque_nm: float = field(metadata=slot("GOV_TMAX"))
     stopped_friction_band_rad_s: float = field(metadata=slot("W_EPS_E"))
     full_load_speed_rad_s: tuple[float, ...] = field(metadata=column("FL_W", 12, count="FL_N"))
-    full_load_torque_nm: tuple[float, ...] = field(metadata=column("FL_T", 12, count="FL_N"))   #: Te,max
+    full_load_torque_nm: tuple[float, ...] = field(metadata=column("FL_T", 12, count="FL_N"))  #: Te,max
     drag_speed_rad_s: tuple[float, ...] = field(metadata=column("DR_W", 8, count="DR_N"))
-    drag_torque_nm: tuple[float, ...] = field(metadata=column("DR_T", 8, count="DR_N"))         #: Te,min
+    drag_torque_nm: tuple[float, ...] = field(metadata=column("DR_T", 8, count="DR_N"))  #: Te,min
 
 
 @dataclass(frozen=True, slots=True)
 class DrivelineParams:
     """Driveline of eqs. (1)-(15): inertias, ratios, clutch damper (piecewise k_cm), half-shafts, losses."""
 
-    j_c_kgm2: float = field(metadata=slot("JC"))                     #: J_c, clutch disc (eq. 2)
-    j_m_kgm2: float = field(metadata=slot("JM"))                     #: J_m, mainshaft (eq. 3)
+    j_c_kgm2: float = field(metadata=slot("JC"))  #: J_c, clutch disc (eq. 2)
+    j_m_kgm2: float = field(metadata=slot("JM"))  #: J_m, mainshaft (eq. 3)
     j_s1_kgm2: float = field(metadata=slot("JS1"))
     j_s2_kgm2: float = field(metadata=slot("JS2"))
     j_t_kgm2: float = field(metadata=slot("JT"))
-    gear_ratios: tuple[float, ...] = field(metadata=vector("IG", N_GEARS))   #: i_g, 1st..5th [-]
-    final_drive: float = field(metadata=slot("ID"))                  #: i_d [-]
-    k_cm_pre_nm_rad: float = field(metadata=slot("K1"))              #: damper pre-stage k_cm (eq. 5)
+    gear_ratios: tuple[float, ...] = field(metadata=vector("IG", N_GEARS))  #: i_g, 1st..5th [-]
+    final_drive: float = field(metadata=slot("ID"))  #: i_d [-]
+    k_cm_pre_nm_rad: float = field(metadata=slot("K1"))  #: damper pre-stage k_cm (eq. 5)
     k_cm_main_nm_rad: float = field(metadata=slot("K2"))
     k_cm_stop_nm_rad: float = field(metadata=slot("K3"))
-    dtheta_cm_pre_rad: float = field(metadata=slot("DA"))            #: pre-stage half width
-    dtheta_cm_stop_rad: float = field(metadata=slot("DB"))           #: main stage ends at the stop
-    beta_cm_nms_rad: float = field(metadata=slot("BCM"))             #: damper viscous beta_cm (eq. 5)
-    k_tw_nm_rad: float = field(metadata=slot("KTW"))                 #: half-shafts + tyres k_tw (eq. 6)
+    dtheta_cm_pre_rad: float = field(metadata=slot("DA"))  #: pre-stage half width
+    dtheta_cm_stop_rad: float = field(metadata=slot("DB"))  #: main stage ends at the stop
+    beta_cm_nms_rad: float = field(metadata=slot("BCM"))  #: damper viscous beta_cm (eq. 5)
+    k_tw_nm_rad: float = field(metadata=slot("KTW"))  #: half-shafts + tyres k_tw (eq. 6)
     beta_tw_nms_rad: float = field(metadata=slot("BTW"))
-    efficiency: float = field(metadata=slot("ETA"))                  #: eta [-], loss (1 - eta)|T_shaft|
+    efficiency: float = field(metadata=slot("ETA"))  #: eta [-], loss (1 - eta)|T_shaft|
 
     def j_eq_kgm2(self, gear: int) -> float:
         """J_eq(i_g, i_d) [kg m^2] (after eq. 6); J_m in neutral."""
@@ -104,7 +104,7 @@ class DrivelineParams:
 class GearboxParams:
     """Synchronizer and dog-clutch behaviour (eqs. 12-15)."""
 
-    synchro_max_torque_nm: float = field(metadata=slot("TS_MAX"))    #: |T_s| limit (eq. 14)
+    synchro_max_torque_nm: float = field(metadata=slot("TS_MAX"))  #: |T_s| limit (eq. 14)
     synchro_tolerance_rad_s: float = field(metadata=slot("SYNC_TOL"))
     gear_out_max_clutch_torque_nm: float = field(metadata=slot("GEAROUT_TMAX"))
     wheel_held_out_of_gear: bool = field(metadata=slot("WHEEL_HELD"))
@@ -136,11 +136,11 @@ class ClutchParams:
 
     lock_band_rad_s: float = field(metadata=slot("LOCK_BAND"))
     stick_time_s: float = field(metadata=slot("T_STICK"))
-    static_to_kinetic: float = field(metadata=slot("MU_RATIO"))      #: static capacity / T_c(x_c) [-]
-    mu: float = field(metadata=slot("MU"))                           #: facing friction coefficient [-]
+    static_to_kinetic: float = field(metadata=slot("MU_RATIO"))  #: static capacity / T_c(x_c) [-]
+    mu: float = field(metadata=slot("MU"))  #: facing friction coefficient [-]
     r_eff_m: float = field(metadata=slot("R_EFF"))
-    lever_ratio: float = field(metadata=slot("LEVER"))               #: diaphragm finger lever [-]
-    release_load_at_full_n: float = field(metadata=slot("F_RES"))    #: release load left at x_full (eq. 19)
+    lever_ratio: float = field(metadata=slot("LEVER"))  #: diaphragm finger lever [-]
+    release_load_at_full_n: float = field(metadata=slot("F_RES"))  #: release load left at x_full (eq. 19)
     degressive_dx_m: tuple[float, ...] = field(metadata=column("DEG_DX", 8, count="DEG_N"))
     degressive_ratio: tuple[float, ...] = field(metadata=column("DEG_R", 8, count="DEG_N"))
     rest_gap_m: float = field(metadata=slot("REST_GAP"))
@@ -169,8 +169,8 @@ class VehicleParams:
     mass_kg: float = field(metadata=slot("MASS"))
     wheel_radius_m: float = field(metadata=slot("RW"))
     wheels_inertia_kgm2: float = field(metadata=slot("J_WHEELS"))
-    rolling_resistance: float = field(metadata=slot("F0"))           #: f0 [-]
-    drag_coefficient: float = field(metadata=slot("CD"))             #: Cd [-]
+    rolling_resistance: float = field(metadata=slot("F0"))  #: f0 [-]
+    drag_coefficient: float = field(metadata=slot("CD"))  #: Cd [-]
     frontal_area_m2: float = field(metadata=slot("AREA"))
     air_density_kg_m3: float = field(metadata=slot("RHO_A"))
     gravity_m_s2: float = field(metadata=slot("GRAV"))
@@ -187,31 +187,31 @@ class VehicleParams:
 class ActuatorParams:
     """Electro-hydraulic actuator, eqs. (16)-(19)."""
 
-    line_pressure_pa: float = field(metadata=slot("PL"))             #: p_L (eq. 18)
-    tank_pressure_pa: float = field(metadata=slot("PT"))             #: p_T (eq. 18)
+    line_pressure_pa: float = field(metadata=slot("PL"))  #: p_L (eq. 18)
+    tank_pressure_pa: float = field(metadata=slot("PT"))  #: p_T (eq. 18)
     oil_density_kg_m3: float = field(metadata=slot("RHO"))
-    oil_bulk_modulus_pa: float = field(metadata=slot("EL"))          #: pure-oil E_l
+    oil_bulk_modulus_pa: float = field(metadata=slot("EL"))  #: pure-oil E_l
     air_fraction: float = field(metadata=slot("ALPHA"))
     air_polytropic: float = field(metadata=slot("NPOLY"))
     atmospheric_pressure_pa: float = field(metadata=slot("PATM"))
-    discharge_coefficient: float = field(metadata=slot("PHI"))       #: phi (eqs. 17-18)
-    velocity_coefficient: float = field(metadata=slot("CVEL"))       #: C_v (eq. 17)
-    radial_clearance_m: float = field(metadata=slot("CLEAR"))        #: for the jet angle theta(y_v) (eq. 17)
+    discharge_coefficient: float = field(metadata=slot("PHI"))  #: phi (eqs. 17-18)
+    velocity_coefficient: float = field(metadata=slot("CVEL"))  #: C_v (eq. 17)
+    radial_clearance_m: float = field(metadata=slot("CLEAR"))  #: for the jet angle theta(y_v) (eq. 17)
     port_width_m: float = field(metadata=slot("WPORT"))
     underlap_m: float = field(metadata=slot("UNDERLAP"))
     leakage_m3_s_pa: float = field(metadata=slot("CLK"))
     laminar_transition_pa: float = field(metadata=slot("DPTR"))
-    spool_mass_kg: float = field(metadata=slot("MV"))                #: m_v (eq. 16)
-    spool_spring_n_m: float = field(metadata=slot("KV"))             #: k_v (eq. 16)
-    spool_preload_n: float = field(metadata=slot("FKO"))             #: F_ko (eq. 16)
-    spool_damping_ns_m: float = field(metadata=slot("BV"))           #: b_v (eq. 16)
-    solenoid_gain_n_a: float = field(metadata=slot("KI"))            #: k_I (eq. 16)
+    spool_mass_kg: float = field(metadata=slot("MV"))  #: m_v (eq. 16)
+    spool_spring_n_m: float = field(metadata=slot("KV"))  #: k_v (eq. 16)
+    spool_preload_n: float = field(metadata=slot("FKO"))  #: F_ko (eq. 16)
+    spool_damping_ns_m: float = field(metadata=slot("BV"))  #: b_v (eq. 16)
+    solenoid_gain_n_a: float = field(metadata=slot("KI"))  #: k_I (eq. 16)
     current_max_a: float = field(metadata=slot("IMAX"))
     port_opening_max_m: float = field(metadata=slot("YMAX"))
-    piston_area_m2: float = field(metadata=slot("AP"))               #: A_p (eqs. 18-19)
-    dead_volume_m3: float = field(metadata=slot("VT"))               #: V_t (eq. 18)
-    moving_mass_kg: float = field(metadata=slot("MP"))               #: m_p (eq. 19)
-    piston_damping_ns_m: float = field(metadata=slot("BP"))          #: b_p (eq. 19)
+    piston_area_m2: float = field(metadata=slot("AP"))  #: A_p (eqs. 18-19)
+    dead_volume_m3: float = field(metadata=slot("VT"))  #: V_t (eq. 18)
+    moving_mass_kg: float = field(metadata=slot("MP"))  #: m_p (eq. 19)
+    piston_damping_ns_m: float = field(metadata=slot("BP"))  #: b_p (eq. 19)
     stroke_max_m: float = field(metadata=slot("XMAX"))
     stop_stiffness_n_m: float = field(metadata=slot("KSTOP"))
     stop_damping_ns_m: float = field(metadata=slot("CSTOP"))
@@ -226,7 +226,7 @@ class ActuatorParams:
 class WatchdogParams:
     """What the plant's actuator drivers do when the ECU's commands stop (not part of the kernel)."""
 
-    command_loss_s: float       #: hold the last command this long, then de-energise (0 A, no torque request)
+    command_loss_s: float  #: hold the last command this long, then de-energise (0 A, no torque request)
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,7 +22,7 @@ from .rhs import evaluate, stored_energy
 from .scenario import Driver, Scenario, load_scenario
 
 _IN_GEAR, _SYNCHRONIZING, _NEUTRAL_IDLE = Synchro.IN_GEAR, Synchro.SYNCHRONIZING, Synchro.NEUTRAL_IDLE
-_NSUB_CACHE = 8   #: distinct step lengths whose sub-step count Plant.step keeps (then starts over)
+_NSUB_CACHE = 8  #: distinct step lengths whose sub-step count Plant.step keeps (then starts over)
 
 # offsets in the one mem buffer (layout M_*) that measurements() and step() read and write through a memoryview
 _M_WE, _M_WC, _M_WW = L.M_X + L.X_WE, L.M_X + L.X_WC, L.M_X + L.X_WW
@@ -67,12 +67,12 @@ class Plant:
         self.p = pack(params, wear)
         self._mem = np.zeros(L.NMEM)
         m = self._mem
-        self.x = m[L.M_X:L.M_X + L.NX]
-        self.u = m[L.M_U:L.M_U + L.NU]
-        self.aux = m[L.M_AUX:L.M_AUX + L.NA]
-        self._w = m[L.M_W:L.M_W + 6 * L.NX].reshape(6, L.NX)
-        self._ev = m[L.M_EV:L.M_EV + L.EV_MAX * L.EV_COLS].reshape(L.EV_MAX, L.EV_COLS)
-        self._xch = m[L.M_XCH:L.M_XCH + L.XCH_LEN]
+        self.x = m[L.M_X : L.M_X + L.NX]
+        self.u = m[L.M_U : L.M_U + L.NU]
+        self.aux = m[L.M_AUX : L.M_AUX + L.NA]
+        self._w = m[L.M_W : L.M_W + 6 * L.NX].reshape(6, L.NX)
+        self._ev = m[L.M_EV : L.M_EV + L.EV_MAX * L.EV_COLS].reshape(L.EV_MAX, L.EV_COLS)
+        self._xch = m[L.M_XCH : L.M_XCH + L.XCH_LEN]
         self.z = np.zeros(L.NZ, dtype=np.int64)
         # element access without numpy scalar boxing (Python floats and ints); Any: typeshed's memoryview
         # holds ints only
@@ -90,8 +90,9 @@ class Plant:
         self.driver.update(0.0, self.x[L.X_WE], int(self.z[L.Z_GEAR]), self.x[L.X_WC])
 
     @classmethod
-    def create(cls, clutch: str = "new", scenario: str | Scenario = "default",
-               params: PlantParams | None = None) -> Plant:
+    def create(
+        cls, clutch: str = "new", scenario: str | Scenario = "default", params: PlantParams | None = None
+    ) -> Plant:
         """A plant with the shipped parameters (or ``params``), wear curve ``clutch`` ("new", "medium",
         "high") and a scenario by name, TOML path or :class:`Scenario`."""
         if params is None:
@@ -146,8 +147,18 @@ class Plant:
             syn = _SYNCHRONIZING
         else:
             syn = _NEUTRAL_IDLE
-        return Measurements(mv[_M_WE], mv[_M_WC], mv[_M_WW], mv[_M_XC], mv[_M_PA], mv[_M_TE], gear, syn,
-                            self._pedal, self.driver.shift_request)
+        return Measurements(
+            mv[_M_WE],
+            mv[_M_WC],
+            mv[_M_WW],
+            mv[_M_XC],
+            mv[_M_PA],
+            mv[_M_TE],
+            gear,
+            syn,
+            self._pedal,
+            self.driver.shift_request,
+        )
 
     def step(self, cmd: Commands, dt: float = 1e-3) -> None:
         """Apply ``cmd`` over [t, t + dt) (one bus cycle) with fixed RK4 sub-steps; events inside."""
@@ -167,13 +178,17 @@ class Plant:
         self._pedal = self._pedal_hold if t >= self._pedal_hold_t else self.scenario.pedal(t)
         rule = self.driver.update(t, mv[_M_WE], self._zv[L.Z_GEAR], mv[_M_WC])
         if rule is not None:
-            self.events.append(PlantEvent(t, "SHIFT_REQUEST", {
-                "direction": rule.direction, "from_gear": rule.from_gear, "omega_e": mv[_M_WE]}))
+            self.events.append(
+                PlantEvent(
+                    t, "SHIFT_REQUEST", {"direction": rule.direction, "from_gear": rule.from_gear, "omega_e": mv[_M_WE]}
+                )
+            )
 
     def warm_up(self) -> None:
         """Compile the Numba kernel now by stepping a throwaway twin of this plant (this plant is untouched)."""
         Plant(self.params, self.wear, self.scenario).step(
-            Commands(solenoid_current=0.0, engine_torque_request=0.0, synchro_torque=0.0, gear_request=0))
+            Commands(solenoid_current=0.0, engine_torque_request=0.0, synchro_torque=0.0, gear_request=0)
+        )
 
     def _substeps(self, dt: float) -> int:
         if not dt > 0.0:
@@ -183,22 +198,26 @@ class Plant:
             nsub += self._ratio - nsub % self._ratio
         if nsub >= L.XCH_LEN:
             raise ValueError(f"plant step dt={dt} s is too long for the {self._h} s sub-step: use dt <= 0.4 s")
-        if len(self._nsub) >= _NSUB_CACHE:   # a cache, not a record: a caller whose dt varies every step
-            self._nsub.clear()               # (a wall-clock dt) must not grow it by ~76 B a step
+        if len(self._nsub) >= _NSUB_CACHE:  # a cache, not a record: a caller whose dt varies every step
+            self._nsub.clear()  # (a wall-clock dt) must not grow it by ~76 B a step
         self._nsub[dt] = nsub
         return nsub
 
     # -- truth ----------------------------------------------------------------------------------------
     def _log_events(self, nev: int) -> None:
         je, jc = self.params.engine.j_e_kgm2, self.params.driveline.j_c_kgm2
-        rows = sorted(self._ev[:min(nev, L.EV_MAX)].tolist(), key=lambda r: r[0])
+        rows = sorted(self._ev[: min(nev, L.EV_MAX)].tolist(), key=lambda r: r[0])
         for row in rows:
             t, kind, a, b, c = (float(v) for v in row)
             k = int(kind)
             d: dict[str, Any]
             if k == L.EV_LOCKUP:
-                d = {"slip_accel_before": a, "slip_before": b, "torque_needed": c,
-                     "clutch_accel_jump": je / (je + jc) * a}
+                d = {
+                    "slip_accel_before": a,
+                    "slip_before": b,
+                    "torque_needed": c,
+                    "clutch_accel_jump": je / (je + jc) * a,
+                }
             elif k == L.EV_BREAKAWAY:
                 d = {"torque_needed": a, "capacity": b, "x_c": c}
             elif k == L.EV_GEAR_OUT:
@@ -218,7 +237,7 @@ class Plant:
             self.events.append(PlantEvent(self._t, "EVENTS_DROPPED", {"count": nev - L.EV_MAX}))
 
     def mode(self) -> str:
-        """"engaged" (clutch stuck, in gear), "slipping" (in gear) or "neutral-sync" (out of gear)."""
+        """ "engaged" (clutch stuck, in gear), "slipping" (in gear) or "neutral-sync" (out of gear)."""
         if self.z[L.Z_GEAR] == 0:
             return "neutral-sync"
         return "engaged" if self.z[L.Z_LOCKED] else "slipping"
@@ -229,26 +248,53 @@ class Plant:
         rw = self.params.vehicle.wheel_radius_m
         return {
             "t": self._t,
-            "omega_e": float(x[L.X_WE]), "omega_c": float(x[L.X_WC]), "omega_m": float(x[L.X_WM]),
-            "omega_w": float(x[L.X_WW]), "omega_sl": float(x[L.X_WE] - x[L.X_WC]),
-            "dtheta_cm": float(x[L.X_DCM]), "dtheta_mw": float(x[L.X_DMW]),
-            "x_c": float(x[L.X_XC]), "v_c": float(x[L.X_VC]), "p_a": float(x[L.X_PA]),
-            "y_v": float(x[L.X_YV]), "v_v": float(x[L.X_VV]), "current": float(self.u[L.U_I]),
-            "T_e": float(a[L.A_TE]), "T_e_request": float(self.u[L.U_TE]),
-            "T_e_max": float(a[L.A_TEMAX]), "T_e_min": float(a[L.A_TEMIN]),
-            "T_c": float(a[L.A_TC]), "T_c_char": float(a[L.A_TCHAR]), "T_c_capacity": float(a[L.A_TCAP]),
-            "T_c_needed": float(a[L.A_TNEED]), "T_s": float(a[L.A_TS]), "T_L": float(a[L.A_TL]),
-            "T_loss": float(a[L.A_TLOSS]), "T_shaft": float(a[L.A_TSH]), "T_damper": float(a[L.A_TDC]),
-            "F_spring": float(a[L.A_FSPR]), "Q": float(a[L.A_Q]),
-            "gear": int(z[L.Z_GEAR]), "target_gear": int(z[L.Z_TARGET]), "locked": bool(z[L.Z_LOCKED]),
-            "engine_running": bool(z[L.Z_RUNNING]), "mode": self.mode(),
-            "slip_accel": float(a[L.A_SLIPACC]), "vehicle_accel": float(a[L.A_VACC]),
-            "vehicle_speed": float(x[L.X_WW] * rw), "omega_target": float(a[L.A_WTGT]),
-            "pedal": self._pedal, "shift_request": self.driver.shift_request,
-            "engine_work": float(x[L.X_E_ENG]), "dissipated": float(x[L.X_E_CL]),
-            "load_work": float(x[L.X_E_LOAD]), "loss_work": float(x[L.X_E_LOSS]),
-            "damping_work": float(x[L.X_E_DAMP]), "synchro_work": float(x[L.X_E_SYNC]),
-            "event_energy": float(x[L.X_E_JUMP]), "stored_energy": float(stored_energy(x, z, self.p)),
+            "omega_e": float(x[L.X_WE]),
+            "omega_c": float(x[L.X_WC]),
+            "omega_m": float(x[L.X_WM]),
+            "omega_w": float(x[L.X_WW]),
+            "omega_sl": float(x[L.X_WE] - x[L.X_WC]),
+            "dtheta_cm": float(x[L.X_DCM]),
+            "dtheta_mw": float(x[L.X_DMW]),
+            "x_c": float(x[L.X_XC]),
+            "v_c": float(x[L.X_VC]),
+            "p_a": float(x[L.X_PA]),
+            "y_v": float(x[L.X_YV]),
+            "v_v": float(x[L.X_VV]),
+            "current": float(self.u[L.U_I]),
+            "T_e": float(a[L.A_TE]),
+            "T_e_request": float(self.u[L.U_TE]),
+            "T_e_max": float(a[L.A_TEMAX]),
+            "T_e_min": float(a[L.A_TEMIN]),
+            "T_c": float(a[L.A_TC]),
+            "T_c_char": float(a[L.A_TCHAR]),
+            "T_c_capacity": float(a[L.A_TCAP]),
+            "T_c_needed": float(a[L.A_TNEED]),
+            "T_s": float(a[L.A_TS]),
+            "T_L": float(a[L.A_TL]),
+            "T_loss": float(a[L.A_TLOSS]),
+            "T_shaft": float(a[L.A_TSH]),
+            "T_damper": float(a[L.A_TDC]),
+            "F_spring": float(a[L.A_FSPR]),
+            "Q": float(a[L.A_Q]),
+            "gear": int(z[L.Z_GEAR]),
+            "target_gear": int(z[L.Z_TARGET]),
+            "locked": bool(z[L.Z_LOCKED]),
+            "engine_running": bool(z[L.Z_RUNNING]),
+            "mode": self.mode(),
+            "slip_accel": float(a[L.A_SLIPACC]),
+            "vehicle_accel": float(a[L.A_VACC]),
+            "vehicle_speed": float(x[L.X_WW] * rw),
+            "omega_target": float(a[L.A_WTGT]),
+            "pedal": self._pedal,
+            "shift_request": self.driver.shift_request,
+            "engine_work": float(x[L.X_E_ENG]),
+            "dissipated": float(x[L.X_E_CL]),
+            "load_work": float(x[L.X_E_LOAD]),
+            "loss_work": float(x[L.X_E_LOSS]),
+            "damping_work": float(x[L.X_E_DAMP]),
+            "synchro_work": float(x[L.X_E_SYNC]),
+            "event_energy": float(x[L.X_E_JUMP]),
+            "stored_energy": float(stored_energy(x, z, self.p)),
             "main_inertia": float(main_inertia(z, self.p)),
         }
 

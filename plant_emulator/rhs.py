@@ -61,8 +61,9 @@ from .vehicle import loss_torque, road_load
 
 
 @jit_inline
-def mech_derivs(we, wc, wm, ww, dcm, dmw, te_state, locked, gear, target, slipdir, syncdir, running,
-                te_request, ts_request, x_c, p):
+def mech_derivs(
+    we, wc, wm, ww, dcm, dmw, te_state, locked, gear, target, slipdir, syncdir, running, te_request, ts_request, x_c, p
+):
     """Engine + clutch + driveline + vehicle right-hand side from scalars, for a bearing position x_c [m].
 
     Returns the derivatives (omega_e, omega_c, omega_m, omega_w, dtheta_cm, dtheta_mw, T_e lag, then the
@@ -120,16 +121,60 @@ def mech_derivs(we, wc, wm, ww, dcm, dmw, te_state, locked, gear, target, slipdi
 
     e_load = tl * ww if wheel_dynamic else 0.0
     e_damp = p[P_BCM] * (wc - wm) * (wc - wm) + p_shaft
-    return (dwe, dwc, dwm, dww, wc - wm, ddmw, dte, te * we, tc * (we - wc), e_load, tloss * ww, e_damp, ts * wm,
-            te, te_max, te_min, tc, tchar, tcap, tneed, ts, tl, tloss, tsh, tdc, p[P_RW] * dww, wt)
+    return (
+        dwe,
+        dwc,
+        dwm,
+        dww,
+        wc - wm,
+        ddmw,
+        dte,
+        te * we,
+        tc * (we - wc),
+        e_load,
+        tloss * ww,
+        e_damp,
+        ts * wm,
+        te,
+        te_max,
+        te_min,
+        tc,
+        tchar,
+        tcap,
+        tneed,
+        ts,
+        tl,
+        tloss,
+        tsh,
+        tdc,
+        p[P_RW] * dww,
+        wt,
+    )
 
 
 @jit
 def mech_rhs(x, z, p, u, x_c, dx, aux):
     """Engine + clutch + driveline + vehicle right-hand side for a given bearing position x_c [m]:
     fills dx for every state except the actuator's (indices X_XC..X_VV) and the matching aux entries."""
-    r = mech_derivs(x[X_WE], x[X_WC], x[X_WM], x[X_WW], x[X_DCM], x[X_DMW], x[X_TE], z[Z_LOCKED], z[Z_GEAR],
-                    z[Z_TARGET], z[Z_SLIPDIR], z[Z_SYNCDIR], z[Z_RUNNING], u[U_TE], u[U_TS], x_c, p)
+    r = mech_derivs(
+        x[X_WE],
+        x[X_WC],
+        x[X_WM],
+        x[X_WW],
+        x[X_DCM],
+        x[X_DMW],
+        x[X_TE],
+        z[Z_LOCKED],
+        z[Z_GEAR],
+        z[Z_TARGET],
+        z[Z_SLIPDIR],
+        z[Z_SYNCDIR],
+        z[Z_RUNNING],
+        u[U_TE],
+        u[U_TS],
+        x_c,
+        p,
+    )
     dx[X_WE] = r[0]
     dx[X_WC] = r[1]
     dx[X_WM] = r[2]

@@ -56,7 +56,7 @@ class Scenario:
     initial: InitialState = field(default_factory=InitialState)
     grade_rad: float | None = None
     description: str = ""
-    transport: TransportSpec | None = None   #: ``[transport]`` table: transport faults (None: no model)
+    transport: TransportSpec | None = None  #: ``[transport]`` table: transport faults (None: no model)
 
     def pedal(self, t: float) -> float:
         """Accelerator pedal [0..1] at time t [s] (piecewise linear, held beyond the ends)."""
@@ -89,7 +89,7 @@ class Driver:
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._live = list(scenario.shifts)   # rules not fired yet, in scenario order (each fires once)
+        self._live = list(scenario.shifts)  # rules not fired yet, in scenario order (each fires once)
         self._pending: tuple[int, int] | None = None  # (direction, gear to reach)
         self.shift_request = 0
 
@@ -105,9 +105,11 @@ class Driver:
         for k, rule in enumerate(self._live):
             if gear != rule.from_gear:
                 continue
-            due = (rule.at_time_s is not None and t >= rule.at_time_s) or \
-                  (rule.above_speed_rad_s is not None and min(omega_e, omega_c) > rule.above_speed_rad_s) or \
-                  (rule.below_speed_rad_s is not None and max(omega_e, omega_c) < rule.below_speed_rad_s)
+            due = (
+                (rule.at_time_s is not None and t >= rule.at_time_s)
+                or (rule.above_speed_rad_s is not None and min(omega_e, omega_c) > rule.above_speed_rad_s)
+                or (rule.below_speed_rad_s is not None and max(omega_e, omega_c) < rule.below_speed_rad_s)
+            )
             if due:
                 del self._live[k]
                 self._pending = (rule.direction, rule.from_gear + rule.direction)
@@ -134,8 +136,9 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
     if not p.suffix:
         p = scenarios_dir() / f"{name_or_path}.toml"
     if not p.is_file():
-        raise ValueError(f"scenario {name_or_path!r} not found: use a path or one of "
-                         f"{', '.join(available_scenarios())}")
+        raise ValueError(
+            f"scenario {name_or_path!r} not found: use a path or one of {', '.join(available_scenarios())}"
+        )
     try:
         d = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
@@ -144,10 +147,16 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
         pedal = d["pedal"]
         shifts = tuple(ShiftRule(**s) for s in d.get("shift", []))
         init = InitialState(**d.get("initial", {}))
-        sc = Scenario(name=d.get("name", p.stem), duration_s=float(d["duration_s"]),
-                      pedal_time_s=tuple(float(v) for v in pedal["time_s"]),
-                      pedal_value=tuple(float(v) for v in pedal["value"]), shifts=shifts, initial=init,
-                      grade_rad=d.get("grade_rad"), description=d.get("description", ""))
+        sc = Scenario(
+            name=d.get("name", p.stem),
+            duration_s=float(d["duration_s"]),
+            pedal_time_s=tuple(float(v) for v in pedal["time_s"]),
+            pedal_value=tuple(float(v) for v in pedal["value"]),
+            shifts=shifts,
+            initial=init,
+            grade_rad=d.get("grade_rad"),
+            description=d.get("description", ""),
+        )
     except (KeyError, TypeError) as exc:
         raise ValueError(f"scenario file {p}: bad or missing entry ({exc})") from None
     if "transport" in d:  # TransportSpecError is a ValueError with a one-line message naming the file

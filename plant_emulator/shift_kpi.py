@@ -20,25 +20,24 @@ PAPER_TABLE_I: dict[str, tuple[float, float, float]] = {
 class ShiftKpi:
     """KPIs of one gearshift (SI units); NaN where the shift did not complete."""
 
-    name: str                  #: "N-1", "1-2", ...
+    name: str  #: "N-1", "1-2", ...
     to_gear: int
-    t_request: float           #: s
-    t_gear_in: float           #: s
-    t_torque: float            #: s
-    t_lockup: float            #: s
-    E_d: float                 #: J
-    dt_engagement: float       #: s
-    dt_shift: float            #: s
-    slip_accel_lockup: float   #: rad/s^2 (magnitude)
-    omega_e_min: float         #: rad/s
-    jerk_peak: float           #: m/s^3
+    t_request: float  #: s
+    t_gear_in: float  #: s
+    t_torque: float  #: s
+    t_lockup: float  #: s
+    E_d: float  #: J
+    dt_engagement: float  #: s
+    dt_shift: float  #: s
+    slip_accel_lockup: float  #: rad/s^2 (magnitude)
+    omega_e_min: float  #: rad/s
+    jerk_peak: float  #: m/s^3
     stall: bool
-    breakaways: int = 0        #: BREAKAWAY events between torque transmission and the final lock-up
+    breakaways: int = 0  #: BREAKAWAY events between torque transmission and the final lock-up
 
     @property
     def complete(self) -> bool:
         return math.isfinite(self.t_lockup)
-
 
 
 def format_table(rows: list[ShiftKpi], title: str = "") -> str:
@@ -48,10 +47,14 @@ def format_table(rows: list[ShiftKpi], title: str = "") -> str:
     brk = any(r.breakaways for r in rows)
     if title:
         lines.append(title)
-    hdr = (f"{'shift':<6}{'E_d paper':>10}{'E_d ours':>10}{'dt paper':>10}{'dt ours':>9}{'shift t':>9}"
-           f"{'|dw_sl| paper':>14}{'|dw_sl| ours':>13}{'min w_e':>9}{'jerk':>8}{'stall':>7}")
-    units = (f"{'':<6}{'[J]':>10}{'[J]':>10}{'[s]':>10}{'[s]':>9}{'[s]':>9}{'[rad/s2]':>14}{'[rad/s2]':>13}"
-             f"{'[rpm]':>9}{'[m/s3]':>8}{'':>7}")
+    hdr = (
+        f"{'shift':<6}{'E_d paper':>10}{'E_d ours':>10}{'dt paper':>10}{'dt ours':>9}{'shift t':>9}"
+        f"{'|dw_sl| paper':>14}{'|dw_sl| ours':>13}{'min w_e':>9}{'jerk':>8}{'stall':>7}"
+    )
+    units = (
+        f"{'':<6}{'[J]':>10}{'[J]':>10}{'[s]':>10}{'[s]':>9}{'[s]':>9}{'[rad/s2]':>14}{'[rad/s2]':>13}"
+        f"{'[rpm]':>9}{'[m/s3]':>8}{'':>7}"
+    )
     if brk:
         hdr, units = hdr + f"{'breaks':>8}", units + f"{'':>8}"
     lines += [hdr, units]
@@ -60,5 +63,6 @@ def format_table(rows: list[ShiftKpi], title: str = "") -> str:
         lines.append(
             f"{r.name:<6}{pe:>10.0f}{r.E_d:>10.0f}{pdt:>10.2f}{r.dt_engagement:>9.3f}{r.dt_shift:>9.3f}"
             f"{pacc:>14.1f}{r.slip_accel_lockup:>13.1f}{r.omega_e_min * 30.0 / math.pi:>9.0f}"
-            f"{r.jerk_peak:>8.1f}{('yes' if r.stall else 'no'):>7}" + (f"{r.breakaways:>8d}" if brk else ""))
+            f"{r.jerk_peak:>8.1f}{('yes' if r.stall else 'no'):>7}" + (f"{r.breakaways:>8d}" if brk else "")
+        )
     return "\n".join(lines)

@@ -12,8 +12,9 @@ import numpy as np
 from .jit import jit
 
 
-def put_table(arr: np.ndarray, n_off: int, x_off: int, y_off: int, slots: int, xs: Sequence[float],
-              ys: Sequence[float], what: str) -> None:
+def put_table(
+    arr: np.ndarray, n_off: int, x_off: int, y_off: int, slots: int, xs: Sequence[float], ys: Sequence[float], what: str
+) -> None:
     """Store the table (xs, ys) in ``arr``: its length at ``n_off``, the columns from ``x_off`` and ``y_off``
     (``slots`` places each). ValueError naming ``what`` unless 2..slots points, matching, xs increasing."""
     if len(xs) != len(ys) or not 2 <= len(xs) <= slots:
@@ -21,8 +22,8 @@ def put_table(arr: np.ndarray, n_off: int, x_off: int, y_off: int, slots: int, x
     if any(b <= a for a, b in pairwise(xs)):
         raise ValueError(f"{what}: abscissae must increase")
     arr[n_off] = len(xs)
-    arr[x_off:x_off + len(xs)] = xs
-    arr[y_off:y_off + len(ys)] = ys
+    arr[x_off : x_off + len(xs)] = xs
+    arr[y_off : y_off + len(ys)] = ys
 
 
 @jit

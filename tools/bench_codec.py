@@ -36,16 +36,17 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=20_000, help="frames per message (default %(default)s)")
     args = parser.parse_args()
     rng = random.Random(1)
-    print(f"python {platform.python_version()} on {platform.machine()} ({_cpu()}); "
-          f"{args.frames} frames per message; µs per frame")
+    print(
+        f"python {platform.python_version()} on {platform.machine()} ({_cpu()}); "
+        f"{args.frames} frames per message; µs per frame"
+    )
     print(f"{'message':<22} {'signals':>7} {'enc p50':>8} {'enc p99':>8} {'dec p50':>8} {'dec p99':>8}")
     all_enc, all_dec = [], []
     clock = time.perf_counter_ns
     for node, peer in (("PLANT", "ECU"), ("ECU", "PLANT")):
         tx, rx = Codec(node), Codec(peer)
         for name, spec in tx.tx.items():
-            values = [{s: rng.uniform(spec.minimum[s], spec.maximum[s]) for s in spec.signals}
-                      for _ in range(256)]
+            values = [{s: rng.uniform(spec.minimum[s], spec.maximum[s]) for s in spec.signals} for _ in range(256)]
             enc, dec, frames = [], [], []
             gc.disable()
             for i in range(args.frames):

@@ -48,10 +48,7 @@ def _pct(values: list[float], q: float) -> float:
 
 def _line(name: str, values_s: list[float]) -> str:
     us = [v * 1e6 for v in values_s]
-    return (
-        f"  {name:<16} p50 {statistics.median(us):7.1f} us   p99 {_pct(us, 0.99):7.1f} us   "
-        f"max {max(us):8.1f} us"
-    )
+    return f"  {name:<16} p50 {statistics.median(us):7.1f} us   p99 {_pct(us, 0.99):7.1f} us   max {max(us):8.1f} us"
 
 
 class EcuOverCodec:
@@ -168,11 +165,12 @@ def _lateness(bench: Bench, node: EcuOverCodec, cycles: int, spin_us: float) -> 
         print(f"  cyclictest output not understood: {out.strip()[-200:]}")
         return
     ours = clock.stats()
-    print(f"  cyclictest alongside (1 ms, SCHED_OTHER, wake-up latency): p50 {ref['p50']} us, "
-          f"p99 {ref['p99']} us, avg {ref['avg']} us, max {ref['max']} us")
+    print(
+        f"  cyclictest alongside (1 ms, SCHED_OTHER, wake-up latency): p50 {ref['p50']} us, "
+        f"p99 {ref['p99']} us, avg {ref['avg']} us, max {ref['max']} us"
+    )
     p99 = ours["lateness_p99_s"] * 1e6
-    print(f"  our 1 ms lateness p99 / cyclictest p99 = {p99:.0f} / {ref['p99']} us "
-          f"= {p99 / max(ref['p99'], 1):.2f}")
+    print(f"  our 1 ms lateness p99 / cyclictest p99 = {p99:.0f} / {ref['p99']} us = {p99 / max(ref['p99'], 1):.2f}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -180,8 +178,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cycles", type=int, default=20000, help="cycles for the cost measurement (>= 10000)")
     ap.add_argument("--lateness-cycles", type=int, default=5000, help="1 ms cycles for the lateness run")
     ap.add_argument("--scenario", default="default")
-    ap.add_argument("--spin-us", type=float, default=0.0,
-                    help="busy-wait before each deadline (as the nodes' --spin-us)")
+    ap.add_argument(
+        "--spin-us", type=float, default=0.0, help="busy-wait before each deadline (as the nodes' --spin-us)"
+    )
     args = ap.parse_args(argv)
     print(
         f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, "

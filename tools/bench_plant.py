@@ -91,7 +91,7 @@ class IvpPlant:
         self.atol[L.X_YV] = 1e-10
         self.atol[L.X_VV] = 1e-8
         self.atol[L.X_PA] = 10.0
-        self.atol[L.X_E_ENG:] = 1e-3
+        self.atol[L.X_E_ENG :] = 1e-3
         self.t = 0.0
 
     def _f(self, t: float, xx: np.ndarray) -> np.ndarray:
@@ -157,22 +157,31 @@ def main(argv: list[str] | None = None) -> int:
     walls = sorted(r[1] for r in runs)
     plant_s, plant_med = walls[0], walls[len(walls) // 2]
     loop_s = min(r[2] for r in runs)
-    print(f"plant emulator benchmark ({platform.processor() or platform.machine()}, "
-          f"python {platform.python_version()}, numba JIT {'on' if JIT_ENABLED else 'OFF'}, "
-          f"1 ms cycle, RK4 sub-step {pl.params.integration.substep_s * 1e6:.0f} us, "
-          f"driveline ratio {pl.params.integration.driveline_substep_ratio})")
+    print(
+        f"plant emulator benchmark ({platform.processor() or platform.machine()}, "
+        f"python {platform.python_version()}, numba JIT {'on' if JIT_ENABLED else 'OFF'}, "
+        f"1 ms cycle, RK4 sub-step {pl.params.integration.substep_s * 1e6:.0f} us, "
+        f"driveline ratio {pl.params.integration.driveline_substep_ratio})"
+    )
     kinds = [e.kind for e in pl.events]
-    print(f"scenario {a.scenario!r}: {sim:.1f} s simulated, events: " +
-          ", ".join(f"{k} x{kinds.count(k)}" for k in dict.fromkeys(kinds)))
-    print(f"  load average (1 min) {load0:.2f} before, {load1:.2f} after, on {os.cpu_count()} cores; "
-          f"best and median of {a.repeat} runs:")
-    print(f"  fixed-step plant (step + measurements): {plant_s:.3f} s wall -> real-time factor {sim / plant_s:8.1f}x"
-          f"   ({plant_s / sim * 1e3:.2f} us per 1 ms cycle); median {sim / plant_med:.1f}x"
-          f" ({plant_med / sim * 1e3:.2f} us)")
+    print(
+        f"scenario {a.scenario!r}: {sim:.1f} s simulated, events: "
+        + ", ".join(f"{k} x{kinds.count(k)}" for k in dict.fromkeys(kinds))
+    )
+    print(
+        f"  load average (1 min) {load0:.2f} before, {load1:.2f} after, on {os.cpu_count()} cores; "
+        f"best and median of {a.repeat} runs:"
+    )
+    print(
+        f"  fixed-step plant (step + measurements): {plant_s:.3f} s wall -> real-time factor {sim / plant_s:8.1f}x"
+        f"   ({plant_s / sim * 1e3:.2f} us per 1 ms cycle); median {sim / plant_med:.1f}x"
+        f" ({plant_med / sim * 1e3:.2f} us)"
+    )
     print(f"  whole loop incl. the open-loop command source: {loop_s:.3f} s -> {sim / loop_s:8.1f}x")
     rtf_best, rtf_med = sim / plant_s, sim / plant_med
-    verdict = ("met (best and median)" if rtf_med >= 100.0 else
-               "met by the best run only" if rtf_best >= 100.0 else "NOT met")
+    verdict = (
+        "met (best and median)" if rtf_med >= 100.0 else "met by the best run only" if rtf_best >= 100.0 else "NOT met"
+    )
     print(f"  target >= 100x real time: {verdict}, at load average {max(load0, load1):.2f} on {os.cpu_count()} cores")
     print(f"first {a.ivp_seconds:g} s of the scenario (same commands):")
     rtf_seg = seg_sim / seg_plant_s
@@ -181,8 +190,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  solve_ivp {a.ivp_method} rtol {a.ivp_rtol:g}, per cycle:       real-time factor {rtf_ivp:10.4f}x")
     print(f"  ratio fixed-step / solve_ivp: {rtf_seg / rtf_ivp:.0f}x")
     d = {k: abs(seg_pl.truth()[k] - ivp_pl.truth()[k]) for k in ("omega_e", "omega_w", "x_c", "p_a")}
-    print("  end-of-segment difference plant vs solve_ivp: " +
-          ", ".join(f"{k} {v:.3g}" for k, v in d.items()) + " (SI)")
+    print(
+        "  end-of-segment difference plant vs solve_ivp: " + ", ".join(f"{k} {v:.3g}" for k, v in d.items()) + " (SI)"
+    )
     return 0
 
 

@@ -37,8 +37,12 @@ _CYCLIC = re.compile(r"cyclictest alongside .*p99 (\d+) µs, avg (\d+) µs, max 
 
 
 def _hil_run(mode: str, out: Path, extra: list[str]) -> tuple[int, str]:
-    proc = subprocess.run([sys.executable, str(HIL_RUN), "--mode", mode, "--out", str(out), *extra],
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, str(HIL_RUN), "--mode", mode, "--out", str(out), *extra],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     return proc.returncode, proc.stdout + proc.stderr
 
 
@@ -66,8 +70,7 @@ def _row(i: int, out: Path, text: str, ref: dict[str, dict], tol: float) -> tupl
     complete = sum(1 for s in SHIFTS if kpis.get(s, {}).get("complete"))
     stalls = sum(1 for s in SHIFTS if kpis.get(s, {}).get("stall"))
     e_d = max((_rel(kpis.get(s, {}).get("E_d"), ref[s]["E_d"]) for s in SHIFTS), default=math.inf)
-    dt = max((_rel(kpis.get(s, {}).get("dt_engagement"), ref[s]["dt_engagement"]) for s in SHIFTS),
-             default=math.inf)
+    dt = max((_rel(kpis.get(s, {}).get("dt_engagement"), ref[s]["dt_engagement"]) for s in SHIFTS), default=math.inf)
     episodes = run.get("ecu", {}).get("fault_episodes", "?")
     plant_late = _lateness(text.split("plant-emulator: done")[0]) or (0,) * 5
     ecu_line = next((ln for ln in text.splitlines() if ln.startswith("ecu cycle")), "")
@@ -76,10 +79,12 @@ def _row(i: int, out: Path, text: str, ref: dict[str, dict], tol: float) -> tupl
     ok = complete == len(SHIFTS) and stalls == 0 and e_d <= tol and dt <= tol
     rows = [kpis.get(s, {}) for s in SHIFTS]
     per_shift = " ".join(f"{r.get('E_d') or math.nan:5.0f}/{r.get('dt_engagement') or math.nan:.3f}" for r in rows)
-    line = (f"{i:>3} {per_shift}  {complete}/5 {stalls:>3} {episodes!s:>4} {e_d * 100:6.1f} {dt * 100:6.1f}  "
-            f"{plant_late[0]:>4}/{plant_late[1]:>5}/{plant_late[2]:>6} {plant_late[3]:>5} {plant_late[4]:>5}  "
-            f"{ecu_late[1]:>5}/{ecu_late[2]:>6}  "
-            f"{(cyc.group(1) + '/' + cyc.group(3)) if cyc else '-':>11}  {'pass' if ok else 'FAIL'}")
+    line = (
+        f"{i:>3} {per_shift}  {complete}/5 {stalls:>3} {episodes!s:>4} {e_d * 100:6.1f} {dt * 100:6.1f}  "
+        f"{plant_late[0]:>4}/{plant_late[1]:>5}/{plant_late[2]:>6} {plant_late[3]:>5} {plant_late[4]:>5}  "
+        f"{ecu_late[1]:>5}/{ecu_late[2]:>6}  "
+        f"{(cyc.group(1) + '/' + cyc.group(3)) if cyc else '-':>11}  {'pass' if ok else 'FAIL'}"
+    )
     return line, ok
 
 
@@ -98,20 +103,28 @@ def main(argv: list[str] | None = None) -> int:
     extra = ["--scenario", args.scenario, "--cpus", args.cpus]
     if args.rt_priority is not None:
         extra += ["--rt-priority", str(args.rt_priority)]
-    print(f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, Python "
-          f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f} at the start")
-    print(f"scenario {args.scenario}, realtime runs {args.runs}, CPUs {args.cpus}, "
-          f"{'SCHED_FIFO ' + str(args.rt_priority) if args.rt_priority else 'SCHED_OTHER'}, "
-          f"{'one CPU-bound neighbour' if args.neighbour else 'no neighbour'}")
+    print(
+        f"host: {platform.node()} {platform.machine()} {platform.release()}, {os.cpu_count()} CPUs, Python "
+        f"{platform.python_version()}, load average {os.getloadavg()[0]:.2f} at the start"
+    )
+    print(
+        f"scenario {args.scenario}, realtime runs {args.runs}, CPUs {args.cpus}, "
+        f"{'SCHED_FIFO ' + str(args.rt_priority) if args.rt_priority else 'SCHED_OTHER'}, "
+        f"{'one CPU-bound neighbour' if args.neighbour else 'no neighbour'}"
+    )
     code, text = _hil_run("lockstep", out / "lockstep", ["--scenario", args.scenario])
     ref = _kpis(out / "lockstep")
     if code != 0 or any(not ref.get(s, {}).get("complete") for s in SHIFTS):
         print(f"lockstep reference failed (exit {code}): {text[-500:]}")
         return 1
-    print("lockstep E_d [J] / dt [s]: " + "  ".join(f"{s} {ref[s]['E_d']:.0f}/{ref[s]['dt_engagement']:.3f}"
-                                                   for s in SHIFTS))
-    print(f"{'run':>3} {'E_d [J] / dt [s] per shift: ' + ' '.join(SHIFTS):<64}  done stl epis  dE_d%   dt%  "
-          f"plant p50/p99/max [µs] ovr  skip  ecu p99/max    cyclic p99/max")
+    print(
+        "lockstep E_d [J] / dt [s]: "
+        + "  ".join(f"{s} {ref[s]['E_d']:.0f}/{ref[s]['dt_engagement']:.3f}" for s in SHIFTS)
+    )
+    print(
+        f"{'run':>3} {'E_d [J] / dt [s] per shift: ' + ' '.join(SHIFTS):<64}  done stl epis  dE_d%   dt%  "
+        f"plant p50/p99/max [µs] ovr  skip  ecu p99/max    cyclic p99/max"
+    )
     passed = 0
     for i in range(1, args.runs + 1):
         hog = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if args.neighbour else None
@@ -124,8 +137,10 @@ def main(argv: list[str] | None = None) -> int:
         line, ok = _row(i, out / f"rt{i:02d}", text, ref, args.tolerance)
         print(line + ("" if code == 0 else f"  (hil_run exit {code})"), flush=True)
         passed += ok
-    print(f"{passed} of {args.runs} realtime runs complete all five shifts without a stall, with E_d and "
-          f"engagement time within {args.tolerance:.0%} of lockstep")
+    print(
+        f"{passed} of {args.runs} realtime runs complete all five shifts without a stall, with E_d and "
+        f"engagement time within {args.tolerance:.0%} of lockstep"
+    )
     return 0
 
 

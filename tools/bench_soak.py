@@ -66,9 +66,23 @@ def main(argv: list[str] | None = None) -> int:
     duration = args.hours * 3600.0
     steps = round(duration / 1e-3)
     t0 = time.monotonic()
-    proc = subprocess.Popen([sys.executable, str(REPO / "tools" / "hil_run.py"), "--mode", "lockstep",
-                             "--duration", f"{duration:g}", "--out", str(out), "--timeout", "60"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            str(REPO / "tools" / "hil_run.py"),
+            "--mode",
+            "lockstep",
+            "--duration",
+            f"{duration:g}",
+            "--out",
+            str(out),
+            "--timeout",
+            "60",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     samples: dict[str, list[tuple[float, int]]] = {"ecu": [], "plant": []}
     pids: dict[str, int] = {}
     while proc.poll() is None:
@@ -80,8 +94,10 @@ def main(argv: list[str] | None = None) -> int:
                 samples[node].append((time.monotonic() - t0, rss))
     text = proc.stdout.read() if proc.stdout else ""
     wall = time.monotonic() - t0
-    print(f"lockstep soak: {args.hours:g} h simulated ({steps} steps) in {wall:.0f} s wall "
-          f"({duration / wall:.1f}x real time including start-up), hil_run exit {proc.returncode}")
+    print(
+        f"lockstep soak: {args.hours:g} h simulated ({steps} steps) in {wall:.0f} s wall "
+        f"({duration / wall:.1f}x real time including start-up), hil_run exit {proc.returncode}"
+    )
     for node, series in samples.items():
         if len(series) < 10:
             print(f"  {node}: too few RSS samples ({len(series)})")
@@ -89,20 +105,26 @@ def main(argv: list[str] | None = None) -> int:
         early = series[len(series) // 10][1]
         end = series[-1][1]
         peak = max(r for _, r in series)
-        print(f"  {node:<5} RSS at 10 % of the run {early / 1024:7.1f} MiB, at the end {end / 1024:7.1f} MiB, "
-              f"peak {peak / 1024:7.1f} MiB: growth {100 * (end - early) / early:+.2f} % "
-              f"({'flat' if abs(end - early) <= 0.05 * early else 'NOT flat'} within 5 %)")
+        print(
+            f"  {node:<5} RSS at 10 % of the run {early / 1024:7.1f} MiB, at the end {end / 1024:7.1f} MiB, "
+            f"peak {peak / 1024:7.1f} MiB: growth {100 * (end - early) / early:+.2f} % "
+            f"({'flat' if abs(end - early) <= 0.05 * early else 'NOT flat'} within 5 %)"
+        )
     run = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
-    print(f"  ECU receive fault episodes in {run.get('plant_steps', 0)} cycles: "
-          f"{run.get('ecu', {}).get('fault_episodes', '?')}; plant steps {run.get('plant_steps')} of {steps}")
+    print(
+        f"  ECU receive fault episodes in {run.get('plant_steps', 0)} cycles: "
+        f"{run.get('ecu', {}).get('fault_episodes', '?')}; plant steps {run.get('plant_steps')} of {steps}"
+    )
     rows = sum(1 for _ in (out / "truth.csv").open("rb")) - 1 if (out / "truth.csv").exists() else 0
     markers = 0
     if (out / "bus.log").exists():
         with (out / "bus.log").open() as f:
             markers = sum(1 for line in f if MARKER_ID in line)
-    print(f"  truth.csv {rows} rows (expected {steps + 1}): {'complete' if rows == steps + 1 else 'INCOMPLETE'}; "
-          f"bus.log HIL_Step markers {markers} (>= {steps} expected): "
-          f"{'complete' if markers >= steps else 'INCOMPLETE'}")
+    print(
+        f"  truth.csv {rows} rows (expected {steps + 1}): {'complete' if rows == steps + 1 else 'INCOMPLETE'}; "
+        f"bus.log HIL_Step markers {markers} (>= {steps} expected): "
+        f"{'complete' if markers >= steps else 'INCOMPLETE'}"
+    )
     if proc.returncode != 0:
         print(text[-2000:])
     return 0 if proc.returncode == 0 else 1

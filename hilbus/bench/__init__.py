@@ -11,5 +11,15 @@ from hilbus.bench.inputs import HoldOnLoss
 from hilbus.bench.link import DbcCodec, DbcLink
 from hilbus.bench.loop import Bench, cycles
 
-__all__ = ["Bench", "DbcCodec", "DbcLink", "HoldOnLoss", "InputModel", "Link", "Observer", "SensorModel", "Step",
-           "cycles"]
+__all__ = [
+    "Bench",
+    "DbcCodec",
+    "DbcLink",
+    "HoldOnLoss",
+    "InputModel",
+    "Link",
+    "Observer",
+    "SensorModel",
+    "Step",
+    "cycles",
+]

@@ -55,8 +55,16 @@ class Step:
 
     __slots__ = ("_bench", "_signals", "_truth", "ages", "commands", "k", "measurements", "status", "t")
 
-    def __init__(self, bench: Bench, k: int, t: float, measurements: Measurements, ages: InputAges,
-                 commands: Commands, status: EcuStatus) -> None:
+    def __init__(
+        self,
+        bench: Bench,
+        k: int,
+        t: float,
+        measurements: Measurements,
+        ages: InputAges,
+        commands: Commands,
+        status: EcuStatus,
+    ) -> None:
         self._bench = bench
         self.k, self.t = k, t
         self.measurements, self.ages = measurements, ages
@@ -66,8 +74,10 @@ class Step:
 
     def _check_current(self, what: str) -> None:
         if self._bench.k != self.k + 1:
-            raise RuntimeError(f"Step {self.k}.{what}() read after the bench ran on to cycle {self._bench.k}: "
-                               "read it in the observer or before the next step")
+            raise RuntimeError(
+                f"Step {self.k}.{what}() read after the bench ran on to cycle {self._bench.k}: "
+                "read it in the observer or before the next step"
+            )
 
     def truth(self) -> Mapping[str, Any]:
         """The plant's true states at t_k+1 (after this cycle's step), SI units."""

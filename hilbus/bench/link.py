@@ -41,8 +41,7 @@ class DbcCodec(Protocol):
 class DbcLink:
     """A :class:`~hilbus.bench.hooks.Link` with the DBC's effects (``quantize``, ``hold``) on both directions."""
 
-    def __init__(self, codec: DbcCodec, *, quantize: bool = True, hold: bool = True,
-                 dt: float = BASE_PERIOD_S) -> None:
+    def __init__(self, codec: DbcCodec, *, quantize: bool = True, hold: bool = True, dt: float = BASE_PERIOD_S) -> None:
         self.codec, self.quantize, self.hold = codec, quantize, hold
         init = codec.initial_values()
         self._every = {name: self._period(codec, name, dt) for name in (*MEASUREMENT_MESSAGES, *COMMAND_MESSAGES)}

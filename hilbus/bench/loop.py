@@ -32,9 +32,17 @@ class Bench:
     the cycles run. Without hooks the controller sees the plant's values exactly, always fresh.
     """
 
-    def __init__(self, plant: PlantModel, controller: Controller, *, dt: float = BASE_PERIOD_S,
-                 sensors: SensorModel | None = None, link: Link | None = None, inputs: InputModel | None = None,
-                 observers: Iterable[Observer] = ()) -> None:
+    def __init__(
+        self,
+        plant: PlantModel,
+        controller: Controller,
+        *,
+        dt: float = BASE_PERIOD_S,
+        sensors: SensorModel | None = None,
+        link: Link | None = None,
+        inputs: InputModel | None = None,
+        observers: Iterable[Observer] = (),
+    ) -> None:
         if not dt > 0.0:
             raise ValueError(f"bench cycle dt={dt} s must be positive")
         self.plant = plant

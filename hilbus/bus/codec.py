@@ -32,10 +32,9 @@ from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
 from hilbus.bus.dbc import DEFAULT_DBC, DbcError, MessageSpec, check_contract, declared_bitrate, load_dbc, message_spec
 
-REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range",
-                                   "not_rx")
+REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range", "not_rx")
 P11_COUNTER_MODULO = 15  #: E2E P11 alive counter runs 0..14
-RANGE_EPS = 1e-9         #: relative slack of the [min|max] check (scaled raw values are floats)
+RANGE_EPS = 1e-9  #: relative slack of the [min|max] check (scaled raw values are floats)
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,8 +45,8 @@ class Decoded:
     signals: dict[str, float]  #: application signals, physical units of the DBC (counter/CRC excluded)
     counter: int
     timestamp: float
-    lost: int = 0              #: frames missing before this one, inferred from the counter
-    jump: bool = False         #: counter advanced by more than MaxDeltaCounter (accepted, count it)
+    lost: int = 0  #: frames missing before this one, inferred from the counter
+    jump: bool = False  #: counter advanced by more than MaxDeltaCounter (accepted, count it)
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,7 +55,7 @@ class Rejected:
 
     reason: str
     frame_id: int
-    name: str | None = None    #: message name when the id is in the DBC
+    name: str | None = None  #: message name when the id is in the DBC
 
 
 class _Layout:
@@ -145,8 +144,11 @@ class Codec:
         e2e_p11_protect(data, layout.spec.data_id, increment_counter=False)
         return can.Message(
             timestamp=time.time() if timestamp is None else timestamp,
-            arbitration_id=layout.spec.frame_id, is_extended_id=layout.spec.is_extended_id,
-            dlc=layout.spec.length, data=data, is_rx=False,
+            arbitration_id=layout.spec.frame_id,
+            is_extended_id=layout.spec.is_extended_id,
+            dlc=layout.spec.length,
+            data=data,
+            is_rx=False,
         )
 
     def own(self, msg: can.Message) -> bool:
@@ -253,8 +255,12 @@ class Codec:
         for sig, lo, hi in layout.clamp:
             if sig in signals:
                 values[sig] = min(max(signals[sig], lo), hi)
-        out = cast("dict[str, float]", msg.decode(msg.encode(values, scaling=True, padding=False, strict=False),
-                                                   decode_choices=False, scaling=True))
+        out = cast(
+            "dict[str, float]",
+            msg.decode(
+                msg.encode(values, scaling=True, padding=False, strict=False), decode_choices=False, scaling=True
+            ),
+        )
         return {k: out[k] for k in layout.spec.signals}
 
     def initial_values(self) -> dict[str, dict[str, float]]:

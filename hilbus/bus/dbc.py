@@ -43,19 +43,19 @@ class MessageSpec:
 
     name: str
     frame_id: int
-    length: int                      #: exact DLC in bytes
-    cycle_time_s: float | None       #: GenMsgCycleTime [s]; None if the message is not cyclic
-    send_type: str                   #: GenMsgSendType by name ("Cyclic", "OnEvent", ...)
-    data_id: int                     #: E2E data id (16 bit)
+    length: int  #: exact DLC in bytes
+    cycle_time_s: float | None  #: GenMsgCycleTime [s]; None if the message is not cyclic
+    send_type: str  #: GenMsgSendType by name ("Cyclic", "OnEvent", ...)
+    data_id: int  #: E2E data id (16 bit)
     sender: str
     receivers: frozenset[str]
-    signals: tuple[str, ...]         #: application signals (counter and CRC excluded)
+    signals: tuple[str, ...]  #: application signals (counter and CRC excluded)
     initial: Mapping[str, float] = field(hash=False)  #: GenSigStartValue, physical, per application signal
     minimum: Mapping[str, float] = field(hash=False)  #: physical [min] per application signal
     maximum: Mapping[str, float] = field(hash=False)  #: physical [max] per application signal
-    max_delta_counter: int = 2       #: E2EMaxDeltaCounter
-    timeout_s: float | None = None   #: GenMsgTimeoutTime [s]: receive deadline; None = no deadline
-    timeout_action: str = "hold"     #: RxTimeoutAction past the deadline: "hold" (last valid value) or "replace"
+    max_delta_counter: int = 2  #: E2EMaxDeltaCounter
+    timeout_s: float | None = None  #: GenMsgTimeoutTime [s]: receive deadline; None = no deadline
+    timeout_action: str = "hold"  #: RxTimeoutAction past the deadline: "hold" (last valid value) or "replace"
     counter_signal: str = ""
     crc_signal: str = ""
     is_extended_id: bool = False
@@ -123,8 +123,10 @@ def _header_signal(found: _Signals, role: str, sig: Signal, where: str) -> None:
     start, length = E2E_HEADER[role]
     is_counter = role == "MessageCounter"
     if (sig.start, sig.length) != (start, length) or (found.counter if is_counter else found.crc):
-        raise DbcError(f"{where}: one {'counter' if is_counter else 'CRC'}, at {start}|{length} (E2E P11 header), "
-                       f"expected; got {sig.name}")
+        raise DbcError(
+            f"{where}: one {'counter' if is_counter else 'CRC'}, at {start}|{length} (E2E P11 header), "
+            f"expected; got {sig.name}"
+        )
     if is_counter:
         found.counter = sig.name
     else:
@@ -167,7 +169,7 @@ def _signals(db: Database, msg: Message, where: str) -> _Signals:
         else:
             _app_signal(found, sig, where)
     if not found.counter or not found.crc:
-        raise DbcError(f"{where} needs one SigType \"MessageCounter\" and one \"MessageChecksum\" signal")
+        raise DbcError(f'{where} needs one SigType "MessageCounter" and one "MessageChecksum" signal')
     return found
 
 
@@ -176,14 +178,16 @@ def _deadline(db: Database, msg: Message, where: str) -> tuple[float | None, str
     timeout_ms = _attr(msg, db, "GenMsgTimeoutTime")
     action = str(_attr(msg, db, "RxTimeoutAction") or "Hold").lower()
     if action not in ("hold", "replace"):
-        raise DbcError(f"{where} has RxTimeoutAction {action!r}; use \"Hold\" or \"Replace\"")
+        raise DbcError(f'{where} has RxTimeoutAction {action!r}; use "Hold" or "Replace"')
     if timeout_ms is not None and not isinstance(timeout_ms, int):
         raise DbcError(f"{where} has GenMsgTimeoutTime {timeout_ms!r}; declare it in whole milliseconds")
     timeout_s = timeout_ms / 1000.0 if timeout_ms else None
     cycle_ms = msg.cycle_time
     if timeout_s is not None and cycle_ms and timeout_s < cycle_ms / 1000.0:
-        raise DbcError(f"{where}: GenMsgTimeoutTime {timeout_ms} ms is shorter than its cycle time {cycle_ms} ms; "
-                       f"declare at least one cycle (typically 3)")
+        raise DbcError(
+            f"{where}: GenMsgTimeoutTime {timeout_ms} ms is shorter than its cycle time {cycle_ms} ms; "
+            f"declare at least one cycle (typically 3)"
+        )
     return timeout_s, action
 
 
@@ -192,7 +196,7 @@ def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
     where = f"DBC {path}: message {msg.name}"
     profile = _attr(msg, db, "E2EProfile")
     if profile != "P11":
-        raise DbcError(f"{where} has E2EProfile {profile!r}; every message must declare \"P11\"")
+        raise DbcError(f'{where} has E2EProfile {profile!r}; every message must declare "P11"')
     send_type = msg.send_type
     if send_type is None or msg.dbc is None or "GenMsgCycleTime" not in msg.dbc.attributes:
         raise DbcError(f"{where} lacks GenMsgCycleTime/GenMsgSendType attributes; declare both")
@@ -200,15 +204,24 @@ def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
     timeout_s, action = _deadline(db, msg, where)
     cycle_ms = msg.cycle_time
     return MessageSpec(
-        name=msg.name, frame_id=msg.frame_id, length=msg.length,
-        cycle_time_s=cycle_ms / 1000.0 if cycle_ms else None, send_type=str(send_type),
+        name=msg.name,
+        frame_id=msg.frame_id,
+        length=msg.length,
+        cycle_time_s=cycle_ms / 1000.0 if cycle_ms else None,
+        send_type=str(send_type),
         data_id=_int_attr(msg, db, "E2EDataID", where),
         sender=msg.senders[0] if msg.senders else "",
-        receivers=frozenset(msg.receivers), signals=tuple(found.app), initial=found.initial,
-        minimum=found.minimum, maximum=found.maximum,
+        receivers=frozenset(msg.receivers),
+        signals=tuple(found.app),
+        initial=found.initial,
+        minimum=found.minimum,
+        maximum=found.maximum,
         max_delta_counter=_int_attr(msg, db, "E2EMaxDeltaCounter", where),
-        counter_signal=found.counter, crc_signal=found.crc, is_extended_id=msg.is_extended_frame,
-        timeout_s=timeout_s, timeout_action=action,
+        counter_signal=found.counter,
+        crc_signal=found.crc,
+        is_extended_id=msg.is_extended_frame,
+        timeout_s=timeout_s,
+        timeout_action=action,
     )
 
 
@@ -231,9 +244,12 @@ def check_contract(specs: Mapping[str, MessageSpec], path: Path | str) -> None:
     for name in CONTRACT_MESSAGES:
         spec = specs.get(name)
         if spec is None:
-            raise DbcError(f"DBC {path} has no message {name}, which hilbus.contract.messages names; add it "
-                           f"or use {DEFAULT_DBC}")
+            raise DbcError(
+                f"DBC {path} has no message {name}, which hilbus.contract.messages names; add it or use {DEFAULT_DBC}"
+            )
         missing = [s for s in MARKER_SIGNALS.get(name, ()) if s not in spec.signals]
         if missing:
-            raise DbcError(f"DBC {path}: message {name} lacks signal {missing[0]} of the lockstep protocol; "
-                           f"add it or use {DEFAULT_DBC}")
+            raise DbcError(
+                f"DBC {path}: message {name} lacks signal {missing[0]} of the lockstep protocol; "
+                f"add it or use {DEFAULT_DBC}"
+            )

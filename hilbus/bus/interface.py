@@ -16,11 +16,11 @@ from typing import Any
 
 import can
 
-UDP_GROUP_IPV4 = "239.74.163.2"   #: python-can's default IPv4 group; host-local because hop_limit is 0
-UDP_DEFAULT_PORT = 43113          #: python-can's default port (what can_logger/cantools use without --bus-kwargs)
+UDP_GROUP_IPV4 = "239.74.163.2"  #: python-can's default IPv4 group; host-local because hop_limit is 0
+UDP_DEFAULT_PORT = 43113  #: python-can's default port (what can_logger/cantools use without --bus-kwargs)
 VIRTUAL_DEFAULT_CHANNEL = "amt-hil"
 _SOCKETCAN_RE = re.compile(r"^(v?can|vxcan)\d+$")
-_VCAN_FIX = ("sudo modprobe vcan && sudo ip link add dev {ch} type vcan && sudo ip link set up {ch}")
+_VCAN_FIX = "sudo modprobe vcan && sudo ip link add dev {ch} type vcan && sudo ip link set up {ch}"
 
 
 class BusUnavailable(Exception):
@@ -34,10 +34,10 @@ class BusUnavailable(Exception):
 class BusSpec:
     """A parsed bus spec: the python-can interface, channel and extra constructor options."""
 
-    interface: str | None               #: python-can interface name; None = python-can config
+    interface: str | None  #: python-can interface name; None = python-can config
     channel: str | None
     options: tuple[tuple[str, Any], ...] = ()
-    text: str = ""                      #: the spec as given
+    text: str = ""  #: the spec as given
 
     @property
     def kwargs(self) -> dict[str, Any]:
@@ -59,7 +59,7 @@ def _udp_spec(text: str, rest: str) -> BusSpec:
         end = rest.find("]")
         if end < 0:
             raise BusUnavailable(f"bad bus spec {text!r}: an IPv6 group goes in brackets, e.g. udp:[ff11::1]:50000")
-        group, port_text = rest[1:end], rest[end + 1:].lstrip(":")
+        group, port_text = rest[1:end], rest[end + 1 :].lstrip(":")
     elif rest.isdigit() or rest == "":
         port_text = rest
     else:
@@ -67,8 +67,9 @@ def _udp_spec(text: str, rest: str) -> BusSpec:
     try:
         addr = ipaddress.ip_address(group)
     except ValueError:
-        raise BusUnavailable(f"bad bus spec {text!r}: {group!r} is not an IP multicast group; "
-                             f"use udp, udp:PORT or udp:GROUP:PORT") from None
+        raise BusUnavailable(
+            f"bad bus spec {text!r}: {group!r} is not an IP multicast group; use udp, udp:PORT or udp:GROUP:PORT"
+        ) from None
     if not addr.is_multicast:
         raise BusUnavailable(f"bad bus spec {text!r}: {group} is not a multicast address (e.g. {UDP_GROUP_IPV4})")
     port = UDP_DEFAULT_PORT
@@ -101,7 +102,8 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
     raise BusUnavailable(
         f"unknown bus {text!r}: use vcan0/can0 (SocketCAN), udp[:PORT] (host-local multicast, no kernel CAN "
         f"needed), virtual[:CHANNEL] (one process) or INTERFACE:CHANNEL with a python-can interface "
-        f"({', '.join(sorted(can.interfaces.VALID_INTERFACES))})")
+        f"({', '.join(sorted(can.interfaces.VALID_INTERFACES))})"
+    )
 
 
 def _check_socketcan(channel: str) -> None:
@@ -116,7 +118,8 @@ def _check_socketcan(channel: str) -> None:
         raise BusUnavailable(
             f"SocketCAN {channel}: this kernel has no CAN support ({exc.strerror or exc}); load it with "
             f"`{fix}` (Ubuntu: install linux-modules-extra-$(uname -r) first), or use --bus udp "
-            f"(host-local, needs no kernel CAN)") from None
+            f"(host-local, needs no kernel CAN)"
+        ) from None
     netdev = Path("/sys/class/net") / channel
     if not netdev.exists():
         raise BusUnavailable(f"SocketCAN interface {channel} does not exist: create it with `{fix}`, or use --bus udp")
@@ -132,11 +135,15 @@ def _check_socketcan(channel: str) -> None:
 def _udp_kwargs(spec: BusSpec, kwargs: dict[str, Any]) -> dict[str, Any]:
     merged = {**spec.kwargs, **kwargs}
     if merged.get("hop_limit", 0) != 0:
-        raise BusUnavailable(f"udp_multicast with hop_limit={merged['hop_limit']} would send frames off this "
-                             f"host; the bench only allows hop_limit=0")
+        raise BusUnavailable(
+            f"udp_multicast with hop_limit={merged['hop_limit']} would send frames off this "
+            f"host; the bench only allows hop_limit=0"
+        )
     if merged.pop("receive_own_messages", False):
-        raise BusUnavailable("udp_multicast cannot be asked for receive_own_messages (python-can refuses it); "
-                             "on Linux a node gets its own frames back anyway: filter them with Codec.own()")
+        raise BusUnavailable(
+            "udp_multicast cannot be asked for receive_own_messages (python-can refuses it); "
+            "on Linux a node gets its own frames back anyway: filter them with Codec.own()"
+        )
     merged["hop_limit"] = 0
     merged.setdefault("port", UDP_DEFAULT_PORT)
     return merged
@@ -156,19 +163,26 @@ def open_bus(spec: str | BusSpec | None, **kwargs: Any) -> can.BusABC:
             config = dict(can.util.load_config())
         except can.exceptions.CanInterfaceNotImplementedError as exc:
             if '"None"' in str(exc):
-                raise BusUnavailable("no bus given and no python-can configuration (can.ini, ~/.canrc, "
-                                     "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
-                                     ) from None
-            raise BusUnavailable(f"python-can configuration names an unknown interface ({exc}); fix "
-                                 f"CAN_INTERFACE or ~/.canrc, or pass --bus vcan0/udp/virtual") from None
+                raise BusUnavailable(
+                    "no bus given and no python-can configuration (can.ini, ~/.canrc, "
+                    "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
+                ) from None
+            raise BusUnavailable(
+                f"python-can configuration names an unknown interface ({exc}); fix "
+                f"CAN_INTERFACE or ~/.canrc, or pass --bus vcan0/udp/virtual"
+            ) from None
         except Exception as exc:  # bad ports, unreadable config files
-            raise BusUnavailable(f"no usable bus in the python-can configuration ({exc}); pass --bus vcan0, "
-                                 f"--bus udp or --bus virtual, or set CAN_INTERFACE/CAN_CHANNEL") from None
+            raise BusUnavailable(
+                f"no usable bus in the python-can configuration ({exc}); pass --bus vcan0, "
+                f"--bus udp or --bus virtual, or set CAN_INTERFACE/CAN_CHANNEL"
+            ) from None
         interface = config.pop("interface", None)
         channel = config.pop("channel", None)
         if interface is None:
-            raise BusUnavailable("no bus given and no python-can configuration (can.ini, ~/.canrc, "
-                                 "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual")
+            raise BusUnavailable(
+                "no bus given and no python-can configuration (can.ini, ~/.canrc, "
+                "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
+            )
         merged = {**{k: v for k, v in config.items() if v is not None}, **merged}
         bus_spec = BusSpec(interface, None if channel is None else str(channel), tuple(merged.items()), "")
     where = bus_spec.describe()

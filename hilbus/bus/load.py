@@ -36,11 +36,11 @@ class MessageLoad:
     frame_id: int
     sender: str
     dlc: int
-    cycle_s: float | None        #: None for the non-cyclic (lockstep) messages
+    cycle_s: float | None  #: None for the non-cyclic (lockstep) messages
     send_type: str
     nominal_bits: int
     worst_bits: int
-    nominal_load: float          #: fraction of the bitrate (cyclic) or per step at the base cycle (lockstep)
+    nominal_load: float  #: fraction of the bitrate (cyclic) or per step at the base cycle (lockstep)
     worst_load: float
 
 
@@ -51,7 +51,7 @@ class BusLoad:
     bitrate: int
     base_cycle_s: float
     cyclic: tuple[MessageLoad, ...]
-    event: tuple[MessageLoad, ...]   #: lockstep messages, loads as if one step ran per base cycle
+    event: tuple[MessageLoad, ...]  #: lockstep messages, loads as if one step ran per base cycle
 
     @property
     def cyclic_nominal(self) -> float:
@@ -80,7 +80,7 @@ def bus_load(dbc: Path | str = DEFAULT_DBC, bitrate: int | None = None) -> BusLo
     if bitrate is None:
         bitrate = declared_bitrate(db)
         if bitrate is None:
-            raise DbcError(f"DBC {dbc} declares no Baudrate; add BA_ \"Baudrate\" or give the bitrate")
+            raise DbcError(f'DBC {dbc} declares no Baudrate; add BA_ "Baudrate" or give the bitrate')
     specs = {m.name: message_spec(db, m, Path(dbc)) for m in db.messages}
     cycles = [s.cycle_time_s for s in specs.values() if s.cycle_time_s]
     base = min(cycles) if cycles else BASE_PERIOD_S
@@ -89,34 +89,61 @@ def bus_load(dbc: Path | str = DEFAULT_DBC, bitrate: int | None = None) -> BusLo
     for s in sorted(specs.values(), key=lambda s: s.frame_id):
         nb, wb = frame_bits_nominal(s.length, s.is_extended_id), frame_bits_worst(s.length, s.is_extended_id)
         period = s.cycle_time_s or base
-        row = MessageLoad(s.name, s.frame_id, s.sender, s.length, s.cycle_time_s, s.send_type, nb, wb,
-                          nb / period / bitrate, wb / period / bitrate)
+        row = MessageLoad(
+            s.name,
+            s.frame_id,
+            s.sender,
+            s.length,
+            s.cycle_time_s,
+            s.send_type,
+            nb,
+            wb,
+            nb / period / bitrate,
+            wb / period / bitrate,
+        )
         (cyclic if s.cycle_time_s else event).append(row)
     return BusLoad(bitrate, base, tuple(cyclic), tuple(event))
 
 
 def format_bus_load(load: BusLoad, limit: float = LOAD_LIMIT) -> str:
     """The table tools/busload.py prints."""
-    head = (f"{'message':<22} {'id':>6} {'from':<5} {'dlc':>3} {'cycle':>8} {'bits':>4} {'worst':>5} "
-            f"{'nominal':>8} {'worst':>8}")
-    out = [f"bus load at {load.bitrate / 1e6:g} Mbit/s (frame bits incl. 3-bit IFS; worst = max. bit stuffing)",
-           head, "-" * len(head)]
+    head = (
+        f"{'message':<22} {'id':>6} {'from':<5} {'dlc':>3} {'cycle':>8} {'bits':>4} {'worst':>5} "
+        f"{'nominal':>8} {'worst':>8}"
+    )
+    out = [
+        f"bus load at {load.bitrate / 1e6:g} Mbit/s (frame bits incl. 3-bit IFS; worst = max. bit stuffing)",
+        head,
+        "-" * len(head),
+    ]
     for m in load.cyclic:
-        cycle_ms = m.cycle_s * 1e3 if m.cycle_s else 0.0   # every cyclic message has one
-        out.append(f"{m.name:<22} {m.frame_id:>#6x} {m.sender:<5} {m.dlc:>3} {cycle_ms:>6g}ms "
-                   f"{m.nominal_bits:>4} {m.worst_bits:>5} {m.nominal_load:>8.2%} {m.worst_load:>8.2%}")
-    out.append(f"{'cyclic total':<22} {'':>6} {'':<5} {'':>3} {'':>8} {'':>4} {'':>5} "
-               f"{load.cyclic_nominal:>8.2%} {load.cyclic_worst:>8.2%}")
+        cycle_ms = m.cycle_s * 1e3 if m.cycle_s else 0.0  # every cyclic message has one
+        out.append(
+            f"{m.name:<22} {m.frame_id:>#6x} {m.sender:<5} {m.dlc:>3} {cycle_ms:>6g}ms "
+            f"{m.nominal_bits:>4} {m.worst_bits:>5} {m.nominal_load:>8.2%} {m.worst_load:>8.2%}"
+        )
+    out.append(
+        f"{'cyclic total':<22} {'':>6} {'':<5} {'':>3} {'':>8} {'':>4} {'':>5} "
+        f"{load.cyclic_nominal:>8.2%} {load.cyclic_worst:>8.2%}"
+    )
     verdict = "OK" if load.cyclic_all_135 <= limit else "OVER LIMIT"
-    out.append(f"worst-case cyclic load, every frame counted as a 135-bit stuffed 8-byte frame: "
-               f"{load.cyclic_all_135:.2%} (limit {limit:.0%}): {verdict}")
+    out.append(
+        f"worst-case cyclic load, every frame counted as a 135-bit stuffed 8-byte frame: "
+        f"{load.cyclic_all_135:.2%} (limit {limit:.0%}): {verdict}"
+    )
     out.append(f"(worst case at each frame's own length: {load.cyclic_worst:.2%}; nominal: {load.cyclic_nominal:.2%})")
     out.append("")
-    out.append(f"lockstep-only messages (sent once per step; load if one step ran per "
-               f"{load.base_cycle_s * 1e3:g} ms of wall time):")
+    out.append(
+        f"lockstep-only messages (sent once per step; load if one step ran per "
+        f"{load.base_cycle_s * 1e3:g} ms of wall time):"
+    )
     for m in load.event:
-        out.append(f"{m.name:<22} {m.frame_id:>#6x} {m.sender:<5} {m.dlc:>3} {m.send_type:>8} "
-                   f"{m.nominal_bits:>4} {m.worst_bits:>5} {m.nominal_load:>8.2%} {m.worst_load:>8.2%}")
-    out.append(f"(lockstep runs as fast as the machine allows, so this is no bit-timed load; on a real bus at one "
-               f"step per {load.base_cycle_s * 1e3:g} ms the markers would add {load.event_worst:.2%} worst case)")
+        out.append(
+            f"{m.name:<22} {m.frame_id:>#6x} {m.sender:<5} {m.dlc:>3} {m.send_type:>8} "
+            f"{m.nominal_bits:>4} {m.worst_bits:>5} {m.nominal_load:>8.2%} {m.worst_load:>8.2%}"
+        )
+    out.append(
+        f"(lockstep runs as fast as the machine allows, so this is no bit-timed load; on a real bus at one "
+        f"step per {load.base_cycle_s * 1e3:g} ms the markers would add {load.event_worst:.2%} worst case)"
+    )
     return "\n".join(out)

@@ -30,15 +30,18 @@ class BusLog:
         self.path = Path(path)
         suffix = self.path.suffix.lower()
         if suffix not in LOG_SUFFIXES:
-            raise LogError(f"cannot log to {self.path}: unknown extension {suffix or '(none)'!r}; use .log "
-                           f"(candump -L), .asc or .blf")
+            raise LogError(
+                f"cannot log to {self.path}: unknown extension {suffix or '(none)'!r}; use .log "
+                f"(candump -L), .asc or .blf"
+            )
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             kwargs = {"channel": channel} if suffix == ".log" else {}
             self._writer = can.Logger(str(self.path), **kwargs)
         except OSError as exc:
-            raise LogError(f"cannot write log file {self.path}: {exc.strerror or exc}; check the folder "
-                           f"exists and is writable") from None
+            raise LogError(
+                f"cannot write log file {self.path}: {exc.strerror or exc}; check the folder exists and is writable"
+            ) from None
         self.frames = 0
         self.closed = False
 

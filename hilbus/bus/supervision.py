@@ -29,10 +29,10 @@ from hilbus.bus.codec import REJECT_REASONS, Codec, Decoded, Rejected
 class RxState(Enum):
     """Deadline state of one RX message."""
 
-    WAITING = "waiting"              #: no frame yet, first deadline not reached
+    WAITING = "waiting"  #: no frame yet, first deadline not reached
     FIRST_TIMEOUT = "first_timeout"  #: no frame ever, first deadline passed
     OK = "ok"
-    TIMEOUT = "timeout"              #: frames arrived, then stopped for longer than the deadline
+    TIMEOUT = "timeout"  #: frames arrived, then stopped for longer than the deadline
 
 
 _LATE = (RxState.FIRST_TIMEOUT, RxState.TIMEOUT)
@@ -43,20 +43,25 @@ EPS_S = 1e-9  #: ages are whole cycles in lockstep (float differences of k * dt)
 class RxCounts:
     """Per-message counters."""
 
-    received: int = 0                 #: accepted frames
-    lost: int = 0                     #: frames missing according to the counter (not counted across a timeout)
-    jumps: int = 0                    #: accepted frames whose counter jumped by more than MaxDeltaCounter
-    timeouts: int = 0                 #: transitions into TIMEOUT or FIRST_TIMEOUT
-    longest_gap_s: float = 0.0        #: longest time between two accepted frames
+    received: int = 0  #: accepted frames
+    lost: int = 0  #: frames missing according to the counter (not counted across a timeout)
+    jumps: int = 0  #: accepted frames whose counter jumped by more than MaxDeltaCounter
+    timeouts: int = 0  #: transitions into TIMEOUT or FIRST_TIMEOUT
+    longest_gap_s: float = 0.0  #: longest time between two accepted frames
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
 
 
 class RxSupervisor:
     """Tracks every RX message of ``codec``'s node; times are seconds given by the caller."""
 
-    def __init__(self, codec: Codec, start: float, *,
-                 timeouts_s: Mapping[str, float | None] | None = None,
-                 first_timeout_s: Mapping[str, float | None] | float | None = None) -> None:
+    def __init__(
+        self,
+        codec: Codec,
+        start: float,
+        *,
+        timeouts_s: Mapping[str, float | None] | None = None,
+        first_timeout_s: Mapping[str, float | None] | float | None = None,
+    ) -> None:
         self.codec = codec
         self.start = start
         self.timeout_s: dict[str, float | None] = {}
@@ -73,7 +78,7 @@ class RxSupervisor:
         self.last_rx: dict[str, float | None] = dict.fromkeys(codec.rx)
         self.counts: dict[str, RxCounts] = {n: RxCounts() for n in codec.rx}
         self.rejected_total: dict[str, int] = dict.fromkeys(REJECT_REASONS, 0)  #: over every RX message, by reason
-        self.unknown: dict[int, int] = {}   #: frame id -> count of frames whose id is not in the DBC
+        self.unknown: dict[int, int] = {}  #: frame id -> count of frames whose id is not in the DBC
         self.other: dict[str, dict[str, int]] = {}  #: DBC messages this node does not receive -> reason counts
         self._late: set[str] = set()
 
@@ -156,8 +161,11 @@ class RxSupervisor:
 
     def total_rejected(self) -> int:
         """Frames rejected so far: the RX messages', unknown ids' and other DBC messages'."""
-        return (sum(sum(c.rejected.values()) for c in self.counts.values()) + sum(self.unknown.values())
-                + sum(sum(v.values()) for v in self.other.values()))
+        return (
+            sum(sum(c.rejected.values()) for c in self.counts.values())
+            + sum(self.unknown.values())
+            + sum(sum(v.values()) for v in self.other.values())
+        )
 
     def seen_line(self) -> str:
         """What arrived that was not used, in one line (for a 'waiting for the peer' report), or ''."""

@@ -93,13 +93,23 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "(seed, delay_cycles, [[transport.rule]] drops/bursts/late/duplicates per message)",
     )
     rt = p.add_argument_group("realtime host settings")
-    rt.add_argument("--rt-priority", type=int, default=None, metavar="N",
-                    help="run at SCHED_FIFO priority N (1..99; needs root or CAP_SYS_NICE)")
+    rt.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        metavar="N",
+        help="run at SCHED_FIFO priority N (1..99; needs root or CAP_SYS_NICE)",
+    )
     rt.add_argument("--cpu", type=int, default=None, metavar="N", help="pin the process to CPU N")
     rt.add_argument("--mlock", action="store_true", help="lock the process's memory (no page faults in the loop)")
-    rt.add_argument("--spin-us", type=float, default=0.0, metavar="US",
-                    help="busy-wait the last US microseconds before each deadline (only with a CPU of its own; "
-                    "never with --rt-priority; default 0: sleep)")
+    rt.add_argument(
+        "--spin-us",
+        type=float,
+        default=0.0,
+        metavar="US",
+        help="busy-wait the last US microseconds before each deadline (only with a CPU of its own; "
+        "never with --rt-priority; default 0: sleep)",
+    )
 
 
 def positive(value: str) -> float:

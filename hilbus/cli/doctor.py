@@ -63,7 +63,7 @@ def probe_udp_multicast(timeout_s: float = 1.0) -> Probe:
     a: can.BusABC | None = None
     b: can.BusABC | None = None
     try:
-        a = open_bus(f"udp:{port}")   # the same host-local bus the nodes use (hop_limit=0)
+        a = open_bus(f"udp:{port}")  # the same host-local bus the nodes use (hop_limit=0)
         b = open_bus(f"udp:{port}")
         probe = can.Message(arbitration_id=0x7FF, data=b"doctor!!", is_extended_id=False)
         a.send(probe)
@@ -72,9 +72,7 @@ def probe_udp_multicast(timeout_s: float = 1.0) -> Probe:
             msg = b.recv(timeout=max(0.0, deadline - time.monotonic()))
             if msg is not None and msg.arbitration_id == 0x7FF and bytes(msg.data) == b"doctor!!":
                 return Probe("udp_multicast loopback", True, f"works (hop_limit=0, port {port})")
-        return Probe(
-            "udp_multicast loopback", False, f"no frame came back within {timeout_s} s on port {port}"
-        )
+        return Probe("udp_multicast loopback", False, f"no frame came back within {timeout_s} s on port {port}")
     except Exception as exc:  # noqa: BLE001 - report whatever the socket layer says
         return Probe("udp_multicast loopback", False, f"{type(exc).__name__}: {exc}")
     finally:
@@ -126,11 +124,7 @@ VCAN_FIX = {
 def diagnose() -> tuple[list[Probe], list[str]]:
     """Run every probe; return the probes and the advice lines."""
     af_can = probe_af_can()
-    vcan = (
-        probe_interface("vcan0")
-        if af_can.ok
-        else Probe("vcan0 interface", False, "needs kernel CAN support first")
-    )
+    vcan = probe_interface("vcan0") if af_can.ok else Probe("vcan0 interface", False, "needs kernel CAN support first")
     udp = probe_udp_multicast()
     probes = [
         af_can,
@@ -152,9 +146,7 @@ def diagnose() -> tuple[list[Probe], list[str]]:
             "or run tools/hil_run.py, which picks a fresh port itself"
         )
     else:
-        advice.append(
-            "only --bus virtual (one process) is available here; tools/hil_run.py needs udp multicast"
-        )
+        advice.append("only --bus virtual (one process) is available here; tools/hil_run.py needs udp multicast")
     if not vcan.ok:
         advice.append("to get vcan0:")
         for kind in kinds or ["linux"]:

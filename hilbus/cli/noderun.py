@@ -40,8 +40,9 @@ class NodeRun:
 
 def host_options(args: argparse.Namespace) -> host.HostOptions:
     """The realtime host settings of the command line, checked (one-line UserError when impossible)."""
-    opts = host.HostOptions(rt_priority=args.rt_priority, cpu=args.cpu, mlock=args.mlock,
-                            spin_s=max(0.0, args.spin_us) * 1e-6)
+    opts = host.HostOptions(
+        rt_priority=args.rt_priority, cpu=args.cpu, mlock=args.mlock, spin_s=max(0.0, args.spin_us) * 1e-6
+    )
     try:
         host.check(opts)
     except host.HostSetupError as exc:
@@ -59,9 +60,19 @@ def transport_spec(path: str | None, fallback: TransportSpec | None = None) -> T
         raise UserError(str(exc)) from None
 
 
-def run_node(app: NodeApp, args: argparse.Namespace, codec: Codec, bus: can.BusABC, log: FrameLog | None, *,
-             master: bool, peer: str, spec: TransportSpec | None = None,
-             duration_s: float | None = None, out: Callable[[str], None] = print) -> NodeRun:
+def run_node(
+    app: NodeApp,
+    args: argparse.Namespace,
+    codec: Codec,
+    bus: can.BusABC,
+    log: FrameLog | None,
+    *,
+    master: bool,
+    peer: str,
+    spec: TransportSpec | None = None,
+    duration_s: float | None = None,
+    out: Callable[[str], None] = print,
+) -> NodeRun:
     """Run ``app`` on ``bus`` in ``args.mode`` until done, stopped (SIGINT/SIGTERM) or the peer is silent."""
     opts = host_options(args)
     try:
@@ -81,8 +92,7 @@ def run_node(app: NodeApp, args: argparse.Namespace, codec: Codec, bus: can.BusA
             runner = run_master if master else run_follower
             result = runner(app, endpoint, receiver, lo, stop, out=out, peer=peer)
         else:
-            ro = RealtimeOptions(spin_s=opts.spin_s, timeout_s=args.timeout, duration_s=duration_s,
-                                 bus_spec=args.bus)
+            ro = RealtimeOptions(spin_s=opts.spin_s, timeout_s=args.timeout, duration_s=duration_s, bus_spec=args.bus)
             result = run_realtime(app, endpoint, receiver, ro, stop, out=out, peer=peer)
     return NodeRun(result, supervisor, endpoint, model, host_lines)
 
@@ -95,8 +105,10 @@ def summary_lines(run: NodeRun, name: str) -> list[str]:
     if r.mode == "lockstep":
         speed = f" ({sim / r.wall_s:.1f}x real time)" if r.wall_s > 0 else ""
         proto = ", ".join(f"{k} {v}" for k, v in sorted(r.protocol.items()) if k not in ("answered", "steps"))
-        lines.append(f"{name} lockstep: {r.steps} steps, {sim:.3f} s simulated in {r.wall_s:.2f} s wall{speed}"
-                     + (f"; {proto}" if proto else ""))
+        lines.append(
+            f"{name} lockstep: {r.steps} steps, {sim:.3f} s simulated in {r.wall_s:.2f} s wall{speed}"
+            + (f"; {proto}" if proto else "")
+        )
     else:
         lines.append(f"{name} realtime: {r.steps} cycles in {r.wall_s:.2f} s wall")
         if r.clock is not None:
@@ -108,4 +120,3 @@ def summary_lines(run: NodeRun, name: str) -> list[str]:
     if run.model is not None:
         lines.append(run.model.summary())
     return lines
-

@@ -65,10 +65,16 @@ def input_ages(rx: AgeSource, now: float) -> InputAges:
 def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:
     """Plant side: Measurements (SI) -> DBC signal values per message."""
     return {
-        SPEEDS: {"EngineSpeed": m.omega_e * RPM_PER_RAD_S, "ClutchSpeed": m.omega_c * RPM_PER_RAD_S,
-                 "WheelSpeed": m.omega_w * RPM_PER_RAD_S},
-        CLUTCH_LOOP: {"BearingPosition": m.x_c * MM_PER_M, "ActuatorPressure": m.p_a * BAR_PER_PA,
-                      "EngineTorqueActual": m.engine_torque},
+        SPEEDS: {
+            "EngineSpeed": m.omega_e * RPM_PER_RAD_S,
+            "ClutchSpeed": m.omega_c * RPM_PER_RAD_S,
+            "WheelSpeed": m.omega_w * RPM_PER_RAD_S,
+        },
+        CLUTCH_LOOP: {
+            "BearingPosition": m.x_c * MM_PER_M,
+            "ActuatorPressure": m.p_a * BAR_PER_PA,
+            "EngineTorqueActual": m.engine_torque,
+        },
         GEARBOX: {"GearEngaged": int(m.gear), "SynchroState": int(m.synchro)},
         DRIVER: {"AccelPedal": m.pedal * PERCENT_PER_UNIT, "ShiftRequest": int(m.shift_request)},
     }
@@ -84,11 +90,16 @@ def signals_to_measurements(latest: Latest) -> Measurements:
     """ECU side: latest decoded values -> Measurements (SI). An undefined synchro state reads as NEUTRAL_IDLE."""
     s, a, g, d = (latest[n] for n in MEASUREMENT_MESSAGES)
     return Measurements(
-        omega_e=s["EngineSpeed"] / RPM_PER_RAD_S, omega_c=s["ClutchSpeed"] / RPM_PER_RAD_S,
-        omega_w=s["WheelSpeed"] / RPM_PER_RAD_S, x_c=a["BearingPosition"] / MM_PER_M,
-        p_a=a["ActuatorPressure"] / BAR_PER_PA, engine_torque=float(a["EngineTorqueActual"]),
-        gear=round(g["GearEngaged"]), synchro=_synchro(g["SynchroState"]),
-        pedal=d["AccelPedal"] / PERCENT_PER_UNIT, shift_request=round(d["ShiftRequest"]),
+        omega_e=s["EngineSpeed"] / RPM_PER_RAD_S,
+        omega_c=s["ClutchSpeed"] / RPM_PER_RAD_S,
+        omega_w=s["WheelSpeed"] / RPM_PER_RAD_S,
+        x_c=a["BearingPosition"] / MM_PER_M,
+        p_a=a["ActuatorPressure"] / BAR_PER_PA,
+        engine_torque=float(a["EngineTorqueActual"]),
+        gear=round(g["GearEngaged"]),
+        synchro=_synchro(g["SynchroState"]),
+        pedal=d["AccelPedal"] / PERCENT_PER_UNIT,
+        shift_request=round(d["ShiftRequest"]),
     )
 
 
@@ -113,7 +124,8 @@ def signals_to_commands(latest: Latest) -> Commands:
 def status_to_signals(s: EcuStatus) -> dict[str, dict[str, float]]:
     """ECU side: EcuStatus -> DBC signal values (one bit signal per Fault flag)."""
     values: dict[str, float] = {
-        "Phase": int(s.phase), "TargetGear": int(s.target_gear),
+        "Phase": int(s.phase),
+        "TargetGear": int(s.target_gear),
         "ClutchTorqueEstimate": s.clutch_torque_estimate,
         "KissPointEstimate": s.kiss_point_estimate * MM_PER_M,
     }

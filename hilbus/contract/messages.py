@@ -13,14 +13,16 @@ BASE_PERIOD_S = 1e-3  #: the bus base cycle (the DBC's shortest GenMsgCycleTime)
 SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER = ("PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver")
 ACTUATION, GEARBOX_CMD, STATUS = ("ECU_Actuation", "ECU_GearboxCmd", "ECU_Status")
 MEASUREMENT_MESSAGES: tuple[str, ...] = (SPEEDS, CLUTCH_LOOP, GEARBOX, DRIVER)  #: plant -> ECU
-COMMAND_MESSAGES: tuple[str, ...] = (ACTUATION, GEARBOX_CMD)                    #: ECU -> plant
+COMMAND_MESSAGES: tuple[str, ...] = (ACTUATION, GEARBOX_CMD)  #: ECU -> plant
 
-STEP = "HIL_Step"          #: lockstep: master -> follower, after the master's frames of step k
-STEP_ACK = "HIL_StepAck"   #: lockstep: follower -> master, after the follower's frames of step k
+STEP = "HIL_Step"  #: lockstep: master -> follower, after the master's frames of step k
+STEP_ACK = "HIL_StepAck"  #: lockstep: follower -> master, after the follower's frames of step k
 LOCKSTEP_MESSAGES: tuple[str, ...] = (STEP, STEP_ACK)
 #: lockstep marker -> (step index signal, frame count signal)
-MARKER_SIGNALS: dict[str, tuple[str, str]] = {STEP: ("StepIndex", "StepFrames"),
-                                             STEP_ACK: ("StepAckIndex", "StepAckFrames")}
+MARKER_SIGNALS: dict[str, tuple[str, str]] = {
+    STEP: ("StepIndex", "StepFrames"),
+    STEP_ACK: ("StepAckIndex", "StepAckFrames"),
+}
 
 #: every message the code names (the codec checks the DBC declares each, the markers with their signals)
 CONTRACT_MESSAGES: tuple[str, ...] = (*MEASUREMENT_MESSAGES, *COMMAND_MESSAGES, STATUS, *LOCKSTEP_MESSAGES)

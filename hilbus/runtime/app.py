@@ -63,5 +63,5 @@ class RunResult:
     mode: str
     steps: int = 0
     wall_s: float = 0.0
-    clock: Mapping[str, float] | None = None      #: realtime: CycleClock.stats()
+    clock: Mapping[str, float] | None = None  #: realtime: CycleClock.stats()
     protocol: dict[str, int] = field(default_factory=dict)  #: lockstep: resends, incomplete steps, restarts, ...

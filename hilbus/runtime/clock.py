@@ -31,7 +31,7 @@ class CycleClock:
         self.period_ns = round(period_s * 1e9)
         self.spin_ns = max(0, round(spin_s * 1e9))
         self.skip_missed = skip_missed
-        self.k = 0                       #: index of the deadline the last wait() returned for
+        self.k = 0  #: index of the deadline the last wait() returned for
         self._t0: int | None = None
         self._next: int = 0
         self._hist = array("q", bytes(8 * (_HIST_BINS + 1)))
@@ -82,7 +82,7 @@ class CycleClock:
         else:
             target = deadline - self.spin_ns
             while (remaining := target - time.monotonic_ns()) > 0:  # a sleep never ends early, but its
-                time.sleep(remaining / 1e9)                          # float seconds may round down
+                time.sleep(remaining / 1e9)  # float seconds may round down
             if self.spin_ns:
                 while time.monotonic_ns() < deadline:
                     pass

@@ -197,9 +197,7 @@ class Endpoint:
         """Resends, echoes and undecodable packets, for the exit summary (when any)."""
         lines = []
         if self.counts.resent:
-            lines.append(
-                "lockstep resends: " + ", ".join(f"{n}×{c}" for n, c in sorted(self.counts.resent.items()))
-            )
+            lines.append("lockstep resends: " + ", ".join(f"{n}×{c}" for n, c in sorted(self.counts.resent.items())))
         if self.counts.echoes:
             lines.append(f"own echoes ignored: {self.counts.echoes}")
         if self.counts.undecodable:

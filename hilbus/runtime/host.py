@@ -33,12 +33,12 @@ class HostSetupError(Exception):
 class HostOptions:
     """The realtime host settings of one node process (the command line's --rt-priority, --cpu, ...)."""
 
-    rt_priority: int | None = None   #: SCHED_FIFO priority 1..99, None = leave the policy (SCHED_OTHER)
-    cpu: int | None = None           #: pin the process to this CPU
-    mlock: bool = False              #: lock current and future memory (no page faults in the loop)
-    spin_s: float = 0.0              #: the clock's busy-wait before each deadline (checked against rt_priority)
-    timer_slack_ns: int | None = 1   #: prctl(PR_SET_TIMERSLACK); None = leave it
-    freeze_gc: bool = True           #: gc.freeze() just before the loop
+    rt_priority: int | None = None  #: SCHED_FIFO priority 1..99, None = leave the policy (SCHED_OTHER)
+    cpu: int | None = None  #: pin the process to this CPU
+    mlock: bool = False  #: lock current and future memory (no page faults in the loop)
+    spin_s: float = 0.0  #: the clock's busy-wait before each deadline (checked against rt_priority)
+    timer_slack_ns: int | None = 1  #: prctl(PR_SET_TIMERSLACK); None = leave it
+    freeze_gc: bool = True  #: gc.freeze() just before the loop
 
 
 def _libc() -> ctypes.CDLL | None:
@@ -52,8 +52,10 @@ def _libc() -> ctypes.CDLL | None:
 def check(options: HostOptions) -> None:
     """Refuse combinations that cannot work, before anything is opened."""
     if options.rt_priority is not None and options.spin_s > 0:
-        raise HostSetupError("--spin-us with --rt-priority: a busy-wait at SCHED_FIFO starves the kernel's own "
-                             "threads and the RT throttling then stalls the node for 50-100 ms; use one or the other")
+        raise HostSetupError(
+            "--spin-us with --rt-priority: a busy-wait at SCHED_FIFO starves the kernel's own "
+            "threads and the RT throttling then stalls the node for 50-100 ms; use one or the other"
+        )
     if options.rt_priority is not None:
         if not hasattr(os, "sched_setscheduler"):
             raise HostSetupError("--rt-priority needs Linux (os.sched_setscheduler); leave it out here")
@@ -87,7 +89,8 @@ def apply(options: HostOptions) -> list[str]:
             raise HostSetupError(
                 f"--rt-priority {options.rt_priority}: SCHED_FIFO is not permitted for this user; run as root, grant "
                 f"CAP_SYS_NICE (`sudo setcap cap_sys_nice+ep {os.path.realpath(sys.executable)}`) or an rtprio "
-                f"limit (/etc/security/limits.conf: `USER - rtprio 99`), or leave --rt-priority out") from None
+                f"limit (/etc/security/limits.conf: `USER - rtprio 99`), or leave --rt-priority out"
+            ) from None
         done.append(f"SCHED_FIFO priority {options.rt_priority}")
     libc = _libc()
     if options.mlock:
@@ -96,7 +99,8 @@ def apply(options: HostOptions) -> list[str]:
             raise HostSetupError(
                 f"--mlock: mlockall failed ({os.strerror(err) if err else 'no libc'}); raise the memlock limit "
                 f"(`ulimit -l unlimited` or /etc/security/limits.conf: `USER - memlock unlimited`), or leave "
-                f"--mlock out")
+                f"--mlock out"
+            )
         done.append("memory locked")
     if options.timer_slack_ns is not None and libc is not None and sys.platform.startswith("linux"):
         if libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(options.timer_slack_ns), 0, 0, 0) == 0:
@@ -115,8 +119,10 @@ def scheduling_line() -> str:
     policy = os.sched_getscheduler(0)
     names = {os.SCHED_OTHER: "SCHED_OTHER", os.SCHED_FIFO: "SCHED_FIFO", os.SCHED_RR: "SCHED_RR"}
     prio = os.sched_getparam(0).sched_priority
-    return (f"scheduling: {names.get(policy, policy)}{f' {prio}' if prio else ''}, CPUs "
-            f"{_ranges(sorted(os.sched_getaffinity(0)))} of {os.cpu_count()}")
+    return (
+        f"scheduling: {names.get(policy, policy)}{f' {prio}' if prio else ''}, CPUs "
+        f"{_ranges(sorted(os.sched_getaffinity(0)))} of {os.cpu_count()}"
+    )
 
 
 class Cyclictest:
@@ -129,8 +135,12 @@ class Cyclictest:
         self._proc: subprocess.Popen[str] | None = None
         if exe is not None:
             loops = max(1, round(seconds * 1e6 / interval_us))
-            self._proc = subprocess.Popen([exe, "-q", "-t1", "-i", str(interval_us), "-l", str(loops), "-h", "20000"],
-                                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            self._proc = subprocess.Popen(
+                [exe, "-q", "-t1", "-i", str(interval_us), "-l", str(loops), "-h", "20000"],
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
 
     def result(self, timeout_s: float = 5.0) -> dict[str, int] | None:
         """Stop it (if still running) and parse p50/p99/avg/max [µs]."""
@@ -150,8 +160,10 @@ class Cyclictest:
             return "cyclictest: not installed (apt-get install rt-tests); no host reference for this run"
         if stats is None:
             return "cyclictest: output not understood"
-        return (f"cyclictest alongside (1 ms, SCHED_OTHER): p50 {stats['p50']} µs, p99 {stats['p99']} µs, "
-                f"avg {stats['avg']} µs, max {stats['max']} µs")
+        return (
+            f"cyclictest alongside (1 ms, SCHED_OTHER): p50 {stats['p50']} µs, p99 {stats['p99']} µs, "
+            f"avg {stats['avg']} µs, max {stats['max']} µs"
+        )
 
 
 def parse_cyclictest(out: str) -> dict[str, int] | None:

@@ -40,9 +40,9 @@ from hilbus.runtime.peer import PeerWatch
 from hilbus.runtime.receive import Receiver
 from hilbus.runtime.schedule import BASE_PERIOD_S, Schedule
 
-RETRANSMIT_S = 0.05        #: master: resend step k when the answer takes longer [s]
-POLL_S = 0.05              #: follower: receive poll, so a stop request is seen quickly [s]
-SPIN_S = 0.002             #: a node process polls this long before blocking: the peer's answer comes within it [s]
+RETRANSMIT_S = 0.05  #: master: resend step k when the answer takes longer [s]
+POLL_S = 0.05  #: follower: receive poll, so a stop request is seen quickly [s]
+SPIN_S = 0.002  #: a node process polls this long before blocking: the peer's answer comes within it [s]
 
 _DATA, _MARKER = 1, 2
 
@@ -58,7 +58,7 @@ class LockstepOptions:
 
     period_s: float = BASE_PERIOD_S
     retransmit_s: float = RETRANSMIT_S
-    timeout_s: float | None = None      #: end when the peer sent no valid marker for this long
+    timeout_s: float | None = None  #: end when the peer sent no valid marker for this long
     bus_spec: str = ""
     #: poll the bus this long before blocking: no wake-up latency while the peer computes. Worth it for a node
     #: process with a core to itself (the command lines use SPIN_S); harmful for two nodes that are threads
@@ -186,9 +186,15 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
     return None
 
 
-def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: LockstepOptions,
-               stop: threading.Event | None = None, out: Callable[[str], None] = print,
-               peer: str = "ECU") -> RunResult:
+def run_master(
+    app: NodeApp,
+    endpoint: Endpoint,
+    receiver: Receiver,
+    options: LockstepOptions,
+    stop: threading.Event | None = None,
+    out: Callable[[str], None] = print,
+    peer: str = "ECU",
+) -> RunResult:
     """Run ``app`` as the time master until it is done, stopped, or the follower is silent too long."""
     stop = stop or threading.Event()
     dt = options.period_s
@@ -208,7 +214,7 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
         frames = endpoint.send_due(outputs, schedule.due(k))
         marker = endpoint.send(STEP, {index_name: k, frames_name: len(frames)})
         frames.append((marker, STEP))
-        after_send(app)            # the master's bookkeeping and the log while the follower computes
+        after_send(app)  # the master's bookkeeping and the log while the follower computes
         endpoint.flush_log()
         answer = _await_answer(link, frames, k, last_progress)
         if answer is None:
@@ -228,8 +234,7 @@ def run_master(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: Lo
     return RunResult(code, reason, "lockstep", k, time.monotonic() - start, None, dict(link.stats))
 
 
-def _serve(app: NodeApp, link: _Link, schedule: Schedule, j: int, last: int | None, frames: KeptFrames
-           ) -> SentFrames:
+def _serve(app: NodeApp, link: _Link, schedule: Schedule, j: int, last: int | None, frames: KeptFrames) -> SentFrames:
     """Follower: compute step j once on its complete frames, send the outputs due and ``HIL_StepAck``;
     returns what was sent, kept to answer a repeated ``HIL_Step(j)`` with the same bytes."""
     endpoint, sup, dt = link.endpoint, link.framer.receiver.supervisor, link.options.period_s
@@ -265,9 +270,15 @@ def _answer_again(link: _Link, j: int, last: int, stored: SentFrames) -> None:
         link.stats["stale"] += 1
 
 
-def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: LockstepOptions,
-                 stop: threading.Event | None = None, out: Callable[[str], None] = print,
-                 peer: str = "plant") -> RunResult:
+def run_follower(
+    app: NodeApp,
+    endpoint: Endpoint,
+    receiver: Receiver,
+    options: LockstepOptions,
+    stop: threading.Event | None = None,
+    out: Callable[[str], None] = print,
+    peer: str = "plant",
+) -> RunResult:
     """Serve the master's steps until stopped, or until it has sent no valid marker for ``timeout_s``."""
     stop = stop or threading.Event()
     dt = options.period_s
@@ -288,8 +299,7 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         if last is None:
             watch.report(now - start, f"no valid {STEP}", sup)
         if watch.expired(now - last_marker):  # checked whatever arrives: junk keeps nobody alive
-            code, reason = (2, watch.never_came()) if last is None else (
-                0, watch.went_silent(f"after step {last}"))
+            code, reason = (2, watch.never_came()) if last is None else (0, watch.went_silent(f"after step {last}"))
             break
         got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
         if got is None:
@@ -298,8 +308,13 @@ def run_follower(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         last_marker = now
         if last is not None and j <= last:
             if j == 0 and last > 0:
-                code, reason = 2, (f"{app.name}: the {peer} restarted (step 0 after step {last}); start the "
-                                   f"{app.name} again for a fresh run")
+                code, reason = (
+                    2,
+                    (
+                        f"{app.name}: the {peer} restarted (step 0 after step {last}); start the "
+                        f"{app.name} again for a fresh run"
+                    ),
+                )
                 break
             _answer_again(link, j, last, stored)
             continue

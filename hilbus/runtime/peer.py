@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 from hilbus.bus.supervision import RxSupervisor
 
-FIRST_REPORT_S = 2.0   #: first "waiting for the peer" report after this long [s]
+FIRST_REPORT_S = 2.0  #: first "waiting for the peer" report after this long [s]
 REPORT_EVERY_S = 10.0  #: then again this often, each saying what did arrive [s]
 
 
@@ -15,9 +15,18 @@ class PeerWatch:
     the waiting report while it has not appeared: once after ``first_report_s``, then every
     ``report_every_s``, each naming what arrived instead (rejected frames, foreign ids)."""
 
-    def __init__(self, node: str, peer: str, bus_spec: str, hint: str, timeout_s: float | None,
-                 out: Callable[[str], None], *, first_report_s: float = FIRST_REPORT_S,
-                 report_every_s: float = REPORT_EVERY_S) -> None:
+    def __init__(
+        self,
+        node: str,
+        peer: str,
+        bus_spec: str,
+        hint: str,
+        timeout_s: float | None,
+        out: Callable[[str], None],
+        *,
+        first_report_s: float = FIRST_REPORT_S,
+        report_every_s: float = REPORT_EVERY_S,
+    ) -> None:
         self.node, self.peer, self.hint = node, peer, hint
         self.where = bus_spec or "the bus"
         self.timeout_s = timeout_s
@@ -32,8 +41,10 @@ class PeerWatch:
         self.next_report = waited_s + self.report_every_s
         seen = rx.seen_line()
         got = f"; seen instead: {seen}" if seen else ""
-        self.out(f"{self.node}: waiting for the {self.peer} on {self.where} for {waited_s:.0f} s: {missing}{got} "
-                 f"({self.hint})")
+        self.out(
+            f"{self.node}: waiting for the {self.peer} on {self.where} for {waited_s:.0f} s: {missing}{got} "
+            f"({self.hint})"
+        )
 
     def expired(self, silent_s: float) -> bool:
         """True when the peer has been silent for the timeout (never, without one)."""

@@ -28,15 +28,21 @@ class RealtimeOptions:
     """How a realtime run is timed and when it ends."""
 
     period_s: float = BASE_PERIOD_S
-    spin_s: float = 0.0                 #: busy-wait this long before each deadline (only with a core of its own)
-    timeout_s: float | None = None      #: end when the peer sent no valid frame for this long
-    duration_s: float | None = None     #: end after this many seconds of wall time
+    spin_s: float = 0.0  #: busy-wait this long before each deadline (only with a core of its own)
+    timeout_s: float | None = None  #: end when the peer sent no valid frame for this long
+    duration_s: float | None = None  #: end after this many seconds of wall time
     bus_spec: str = ""
 
 
-def run_realtime(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: RealtimeOptions,
-                 stop: threading.Event | None = None, out: Callable[[str], None] = print,
-                 peer: str = "peer") -> RunResult:
+def run_realtime(
+    app: NodeApp,
+    endpoint: Endpoint,
+    receiver: Receiver,
+    options: RealtimeOptions,
+    stop: threading.Event | None = None,
+    out: Callable[[str], None] = print,
+    peer: str = "peer",
+) -> RunResult:
     """Run ``app`` on its own cycle until it is done, stopped, ``duration_s`` passed or the peer is silent."""
     stop = stop or threading.Event()
     endpoint.sim_clock = None
@@ -83,5 +89,6 @@ def run_realtime(app: NodeApp, endpoint: Endpoint, receiver: Receiver, options: 
         if app.done:
             reason = f"{app.name}: done"
             break
-    return RunResult(code, reason, "realtime", k_done + (1 if started else 0), time.monotonic() - clock.t0_s,
-                     clock.stats())
+    return RunResult(
+        code, reason, "realtime", k_done + (1 if started else 0), time.monotonic() - clock.t0_s, clock.stats()
+    )

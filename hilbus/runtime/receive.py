@@ -28,8 +28,7 @@ class Receiver:
         for msg in frames:
             on_frame(decode(msg), now)
 
-    def take_decoded(self, k: int, now: float,
-                     frames: Iterable[tuple[can.Message, Decoded | Rejected | None]]) -> None:
+    def take_decoded(self, k: int, now: float, frames: Iterable[tuple[can.Message, Decoded | Rejected | None]]) -> None:
         """Frames received in cycle k that were decoded as they arrived (``Codec.decode(sequence=False)``):
         only their counter check is left (or the whole decode, for one that failed its range check, whose
         counter the receive rule still takes, or was not decoded). Without a transport model only; with one,

@@ -27,9 +27,7 @@ class Schedule:
                 continue
             n = round(cycle / base_period_s)
             if n < 1 or abs(n * base_period_s - cycle) > 1e-9:
-                raise ValueError(
-                    f"{name}: cycle time {cycle} s is not a multiple of the {base_period_s} s base cycle"
-                )
+                raise ValueError(f"{name}: cycle time {cycle} s is not a multiple of the {base_period_s} s base cycle")
             every[name] = n
         by_id = sorted(every, key=lambda name: specs[name].frame_id)  # send in CAN priority order
         return cls(base_period_s=base_period_s, every={name: every[name] for name in by_id})

@@ -63,13 +63,12 @@ import can
 from hilbus.bus.codec import Codec
 from hilbus.contract.messages import BASE_PERIOD_S, LOCKSTEP_MESSAGES
 
-ALL_MESSAGES = "*"          #: rule message that matches every data message of the node
-_CYCLE_TOL = 1e-6           #: burst edges within this many cycles of a cycle boundary are taken as on it
+ALL_MESSAGES = "*"  #: rule message that matches every data message of the node
+_CYCLE_TOL = 1e-6  #: burst edges within this many cycles of a cycle boundary are taken as on it
 COUNT_KEYS: tuple[str, ...] = ("received", "delivered", "dropped_random", "dropped_burst", "late", "duplicated")
 
 _SPEC_KEYS = ("seed", "delay_cycles", "rule")
-_RULE_KEYS = ("message", "drop_probability", "bursts", "late_probability", "late_cycles",
-              "duplicate_probability")
+_RULE_KEYS = ("message", "drop_probability", "bursts", "late_probability", "late_cycles", "duplicate_probability")
 
 
 class TransportSpecError(ValueError):
@@ -82,16 +81,21 @@ class FaultRule:
 
     message: str
     drop_probability: float = 0.0
-    bursts: tuple[tuple[float, float], ...] = ()   #: (start_s, duration_s) windows of reception time
+    bursts: tuple[tuple[float, float], ...] = ()  #: (start_s, duration_s) windows of reception time
     late_probability: float = 0.0
     late_cycles: int = 0
     duplicate_probability: float = 0.0
 
     def to_mapping(self) -> dict[str, Any]:
         """The TOML table form (``[[transport.rule]]``)."""
-        return {"message": self.message, "drop_probability": self.drop_probability,
-                "bursts": [list(b) for b in self.bursts], "late_probability": self.late_probability,
-                "late_cycles": self.late_cycles, "duplicate_probability": self.duplicate_probability}
+        return {
+            "message": self.message,
+            "drop_probability": self.drop_probability,
+            "bursts": [list(b) for b in self.bursts],
+            "late_probability": self.late_probability,
+            "late_cycles": self.late_cycles,
+            "duplicate_probability": self.duplicate_probability,
+        }
 
 
 @dataclass(frozen=True, slots=True)
@@ -108,46 +112,52 @@ class TransportSpec:
         """Validate a ``[transport]`` table (``where``: the file, for the messages) and build the spec."""
         pre = f"transport in {where}:"
         if not isinstance(table, Mapping):
-            raise TransportSpecError(f"{pre} expected a [transport] table, got {_show(table)}; "
-                                     "write seed, delay_cycles and [[transport.rule]] under [transport]")
+            raise TransportSpecError(
+                f"{pre} expected a [transport] table, got {_show(table)}; "
+                "write seed, delay_cycles and [[transport.rule]] under [transport]"
+            )
         _no_unknown(table, _SPEC_KEYS, pre, "")
         seed = table.get("seed", 0)
         if not _is_int(seed):
             raise TransportSpecError(f"{pre} seed = {_show(seed)} must be an integer (e.g. seed = 1)")
         delay = table.get("delay_cycles", 1)
         if not _is_int(delay) or delay < 0:
-            raise TransportSpecError(f"{pre} delay_cycles = {_show(delay)} must be an integer >= 0 "
-                                     "(1 = one-cycle delay like realtime)")
+            raise TransportSpecError(
+                f"{pre} delay_cycles = {_show(delay)} must be an integer >= 0 (1 = one-cycle delay like realtime)"
+            )
         raw_rules = table.get("rule", [])
-        if isinstance(raw_rules, Mapping):   # a single [transport.rule] table instead of [[transport.rule]]
-            raise TransportSpecError(f"{pre} rule must be an array of tables: write [[transport.rule]], "
-                                     "not [transport.rule]")
+        if isinstance(raw_rules, Mapping):  # a single [transport.rule] table instead of [[transport.rule]]
+            raise TransportSpecError(
+                f"{pre} rule must be an array of tables: write [[transport.rule]], not [transport.rule]"
+            )
         if not isinstance(raw_rules, (list, tuple)):
-            raise TransportSpecError(f"{pre} rule = {_show(raw_rules)} must be an array of tables "
-                                     "([[transport.rule]])")
+            raise TransportSpecError(f"{pre} rule = {_show(raw_rules)} must be an array of tables ([[transport.rule]])")
         rules: list[FaultRule] = []
         first: dict[str, int] = {}
         for i, raw in enumerate(raw_rules):
             rule = _rule(raw, f"{pre} rule[{i}]")
             if rule.message in first:
-                raise TransportSpecError(f"{pre} rule[{i}].message = {rule.message!r} repeats "
-                                         f"rule[{first[rule.message]}]; merge the two rules into one")
+                raise TransportSpecError(
+                    f"{pre} rule[{i}].message = {rule.message!r} repeats "
+                    f"rule[{first[rule.message]}]; merge the two rules into one"
+                )
             first[rule.message] = i
             rules.append(rule)
         return cls(seed=int(seed), delay_cycles=int(delay), rules=tuple(rules), source=where)
 
     def to_mapping(self) -> dict[str, Any]:
         """The TOML table form (``[transport]``), e.g. for a run-info file."""
-        return {"seed": self.seed, "delay_cycles": self.delay_cycles,
-                "rule": [r.to_mapping() for r in self.rules]}
+        return {"seed": self.seed, "delay_cycles": self.delay_cycles, "rule": [r.to_mapping() for r in self.rules]}
 
     def validated(self) -> TransportSpec:
         """This spec checked like a TOML table (for specs built in code); raises TransportSpecError."""
         try:
             rules = [r.to_mapping() for r in self.rules]
         except (AttributeError, TypeError):
-            raise TransportSpecError(f"transport in {self.source or '<TransportSpec>'}: rules must be "
-                                     "FaultRule objects with (start_s, duration_s) bursts") from None
+            raise TransportSpecError(
+                f"transport in {self.source or '<TransportSpec>'}: rules must be "
+                "FaultRule objects with (start_s, duration_s) bursts"
+            ) from None
         table = {"seed": self.seed, "delay_cycles": self.delay_cycles, "rule": rules}
         return TransportSpec.from_mapping(table, self.source or "<TransportSpec>")
 
@@ -166,8 +176,10 @@ def load_transport_spec(path: str | Path) -> TransportSpec:
     except tomllib.TOMLDecodeError as exc:
         raise TransportSpecError(f"transport spec file {p} is not valid TOML ({exc}); fix the syntax") from None
     if "transport" not in d:
-        raise TransportSpecError(f"transport spec file {p} has no [transport] table; put seed, delay_cycles "
-                                 "and [[transport.rule]] under [transport]")
+        raise TransportSpecError(
+            f"transport spec file {p} has no [transport] table; put seed, delay_cycles "
+            "and [[transport.rule]] under [transport]"
+        )
     return TransportSpec.from_mapping(d["transport"], where=str(p))
 
 
@@ -206,11 +218,16 @@ def _bursts(raw: Mapping[str, Any], pre: str) -> tuple[tuple[float, float], ...]
         raise TransportSpecError(f"{pre}.bursts = {_show(v)} must be a list of [start_s, duration_s] pairs")
     out = []
     for j, b in enumerate(v):
-        ok = isinstance(b, (list, tuple)) and len(b) == 2 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in b)
+        ok = (
+            isinstance(b, (list, tuple))
+            and len(b) == 2
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in b)
+        )
         if not ok or b[0] < 0 or b[1] <= 0:
-            raise TransportSpecError(f"{pre}.bursts[{j}] = {_show(b)} must be [start_s, duration_s] with a "
-                                     "finite start_s >= 0 and a finite duration_s > 0")
+            raise TransportSpecError(
+                f"{pre}.bursts[{j}] = {_show(b)} must be [start_s, duration_s] with a "
+                "finite start_s >= 0 and a finite duration_s > 0"
+            )
         out.append((float(b[0]), float(b[1])))
     return tuple(out)
 
@@ -220,22 +237,31 @@ def _rule(raw: Any, pre: str) -> FaultRule:
         raise TransportSpecError(f"{pre} = {_show(raw)} must be a table ([[transport.rule]])")
     _no_unknown(raw, _RULE_KEYS, pre, ":")
     if "message" not in raw:
-        raise TransportSpecError(f"{pre}.message is missing; name a DBC message or \"*\"")
+        raise TransportSpecError(f'{pre}.message is missing; name a DBC message or "*"')
     message = raw["message"]
     if not isinstance(message, str) or not message:
-        raise TransportSpecError(f"{pre}.message = {_show(message)} must be a DBC message name or \"*\"")
+        raise TransportSpecError(f'{pre}.message = {_show(message)} must be a DBC message name or "*"')
     drop = _probability(raw, "drop_probability", pre)
     late = _probability(raw, "late_probability", pre)
     dup = _probability(raw, "duplicate_probability", pre)
     late_cycles = raw.get("late_cycles", 0)
     if not _is_int(late_cycles) or late_cycles < 0:
-        raise TransportSpecError(f"{pre}.late_cycles = {_show(late_cycles)} must be an integer >= 0 "
-                                 "(>= 1 when late_probability > 0)")
+        raise TransportSpecError(
+            f"{pre}.late_cycles = {_show(late_cycles)} must be an integer >= 0 (>= 1 when late_probability > 0)"
+        )
     if late > 0 and late_cycles < 1:
-        raise TransportSpecError(f"{pre}.late_cycles = {_show(late_cycles)} must be an integer >= 1 when "
-                                 f"late_probability > 0 (it is {late:g})")
-    return FaultRule(message=message, drop_probability=drop, bursts=_bursts(raw, pre), late_probability=late,
-                     late_cycles=int(late_cycles), duplicate_probability=dup)
+        raise TransportSpecError(
+            f"{pre}.late_cycles = {_show(late_cycles)} must be an integer >= 1 when "
+            f"late_probability > 0 (it is {late:g})"
+        )
+    return FaultRule(
+        message=message,
+        drop_probability=drop,
+        bursts=_bursts(raw, pre),
+        late_probability=late,
+        late_cycles=int(late_cycles),
+        duplicate_probability=dup,
+    )
 
 
 class _Stage:
@@ -250,8 +276,9 @@ class _Stage:
         self.late_cycles = rule.late_cycles
         self.dup = rule.duplicate_probability
         # k in [start, start + duration) / cycle_s  <=>  k_lo <= k < k_hi (k integer)
-        self.windows = tuple((math.ceil(s / cycle_s - _CYCLE_TOL), math.ceil((s + d) / cycle_s - _CYCLE_TOL))
-                             for s, d in rule.bursts)
+        self.windows = tuple(
+            (math.ceil(s / cycle_s - _CYCLE_TOL), math.ceil((s + d) / cycle_s - _CYCLE_TOL)) for s, d in rule.bursts
+        )
 
     def in_burst(self, k: int) -> bool:
         """True when cycle k lies in one of the rule's burst windows."""
@@ -268,22 +295,34 @@ class TransportModel:
     Frames with an id not in ``names_by_id`` are only delayed.
     """
 
-    def __init__(self, spec: TransportSpec, names_by_id: Mapping[int, str], cycle_s: float = BASE_PERIOD_S,
-                 *, all_names: Collection[str] | None = None) -> None:
+    def __init__(
+        self,
+        spec: TransportSpec,
+        names_by_id: Mapping[int, str],
+        cycle_s: float = BASE_PERIOD_S,
+        *,
+        all_names: Collection[str] | None = None,
+    ) -> None:
         spec = spec.validated()
         where = f"transport in {spec.source or '<TransportSpec>'}:"
-        if not isinstance(cycle_s, (int, float)) or isinstance(cycle_s, bool) or not (
-                math.isfinite(cycle_s) and cycle_s > 0):
+        if (
+            not isinstance(cycle_s, (int, float))
+            or isinstance(cycle_s, bool)
+            or not (math.isfinite(cycle_s) and cycle_s > 0)
+        ):
             raise TransportSpecError(f"{where} cycle_s = {_show(cycle_s)} must be a finite number > 0 (seconds)")
         known = set(names_by_id.values()) if all_names is None else set(all_names)
         for i, r in enumerate(spec.rules):
             if r.message in LOCKSTEP_MESSAGES:
-                raise TransportSpecError(f"{where} rule[{i}].message = {r.message!r} is a lockstep control "
-                                         "message; faults apply to data messages only")
+                raise TransportSpecError(
+                    f"{where} rule[{i}].message = {r.message!r} is a lockstep control "
+                    "message; faults apply to data messages only"
+                )
             if r.message != ALL_MESSAGES and r.message not in known:
                 valid = ", ".join(sorted(known - set(LOCKSTEP_MESSAGES)))
-                raise TransportSpecError(f"{where} rule[{i}].message = {r.message!r} is not a DBC message; "
-                                         f"use one of {valid} or \"*\"")
+                raise TransportSpecError(
+                    f'{where} rule[{i}].message = {r.message!r} is not a DBC message; use one of {valid} or "*"'
+                )
         self.spec = spec
         self.cycle_s = float(cycle_s)
         self.delay_cycles = spec.delay_cycles
@@ -298,8 +337,7 @@ class TransportModel:
                     stages.append(_Stage(r, random.Random(f"{spec.seed}:*:{name}"), self.cycle_s))
             if stages:
                 self._stages[fid] = tuple(stages)
-        self._counts: dict[str, dict[str, int]] = {name: dict.fromkeys(COUNT_KEYS, 0)
-                                                   for name in self._names.values()}
+        self._counts: dict[str, dict[str, int]] = {name: dict.fromkeys(COUNT_KEYS, 0) for name in self._names.values()}
         # heap of (release cycle, due cycle, arrival seq, copy index, label, frame)
         self._pending: list[tuple[int, int, int, int, str, can.Message]] = []
         self._seq = 0
@@ -331,8 +369,10 @@ class TransportModel:
         if not _is_int(k) or k < 0:
             raise ValueError(f"transport model: cycle index k = {k!r} must be an integer >= 0")
         if self._last_k is not None and k < self._last_k:
-            raise ValueError(f"transport model: cycle index went back from {self._last_k} to {k}; "
-                             "call deliver() once per cycle with increasing k")
+            raise ValueError(
+                f"transport model: cycle index went back from {self._last_k} to {k}; "
+                "call deliver() once per cycle with increasing k"
+            )
         self._last_k = k
         due = k + self.delay_cycles
         for msg in frames:
@@ -384,16 +424,23 @@ class TransportModel:
     def summary(self) -> str:
         """One line: seed, delay, frames in/out/held and the faults injected per message."""
         tot = {key: sum(c[key] for c in self._counts.values()) for key in COUNT_KEYS}
-        head = (f"transport model seed {self.spec.seed}, delay {self.delay_cycles} cycle(s): "
-                f"{tot['received']} frames in, {tot['delivered']} out, {self.pending} held")
+        head = (
+            f"transport model seed {self.spec.seed}, delay {self.delay_cycles} cycle(s): "
+            f"{tot['received']} frames in, {tot['delivered']} out, {self.pending} held"
+        )
         parts = []
         for name in sorted(self._counts):
             c = self._counts[name]
-            bits = [f"{label} {c[key]}" for key, label in (("dropped_random", "dropped"),
-                                                          ("dropped_burst", "burst-dropped"),
-                                                          ("late", "late"), ("duplicated", "duplicated"))
-                    if c[key]]
+            bits = [
+                f"{label} {c[key]}"
+                for key, label in (
+                    ("dropped_random", "dropped"),
+                    ("dropped_burst", "burst-dropped"),
+                    ("late", "late"),
+                    ("duplicated", "duplicated"),
+                )
+                if c[key]
+            ]
             if bits:
                 parts.append(f"{name} {', '.join(bits)}")
         return head + ("; " + "; ".join(parts) if parts else "; no faults injected")
-

@@ -47,8 +47,8 @@ def test_measurements_at_t_k_commands_over_the_cycle_truth_after_the_step():
 
     Bench(plant, ecu, sensors=tap, observers=[observe]).run(50)
     assert [t for t, _ in sent] == [plant_t for _, plant_t, _, _ in seen] == [k * BASE_PERIOD_S for k in range(50)]
-    assert ecu.inputs == [m for _, m in sent] and ecu.ages == [FRESH] * 50   # what the plant published at t_k
-    assert all(applied for *_, applied in seen)                              # the commands of cycle k, applied
+    assert ecu.inputs == [m for _, m in sent] and ecu.ages == [FRESH] * 50  # what the plant published at t_k
+    assert all(applied for *_, applied in seen)  # the commands of cycle k, applied
     # the truth after step k is the state the next cycle's measurements come from
     assert [w for _, _, w, _ in seen[:-1]] == [m.omega_e for _, m in sent[1:]]
     assert seen[-1][2] == plant.omega_e and plant.t == pytest.approx(50 * BASE_PERIOD_S)
@@ -80,9 +80,9 @@ def test_the_dbc_link_refreshes_a_10_ms_message_every_10th_cycle_and_holds_it_be
     assert round(codec.specs[DRIVER].cycle_time_s / BASE_PERIOD_S) == 10
     for k, m in enumerate(ecu.inputs):
         fresh = mapping.quantize_measurements(sent[k], codec)
-        assert (m.omega_e, m.x_c) == (fresh.omega_e, fresh.x_c)           # 1 ms messages: every cycle
+        assert (m.omega_e, m.x_c) == (fresh.omega_e, fresh.x_c)  # 1 ms messages: every cycle
         assert m.pedal == mapping.quantize_measurements(sent[k - k % 10], codec).pedal  # 10 ms: held
-    assert len({m.pedal for m in ecu.inputs}) == 4                       # refreshed at k = 0, 10, 20, 30
+    assert len({m.pedal for m in ecu.inputs}) == 4  # refreshed at k = 0, 10, 20, 30
     assert ecu.inputs[9].pedal != mapping.quantize_measurements(sent[9], codec).pedal
 
 
@@ -90,7 +90,7 @@ def test_the_dbc_link_starts_from_the_dbc_start_values():
     link = DbcLink(Codec("PLANT"), quantize=False, hold=True)
     init = Codec("PLANT").initial_values()
     start = mapping.signals_to_measurements({name: init[name] for name in MEASUREMENT_MESSAGES})
-    m = link.measurements(3, FakePlant().measurements())                # k = 3: no 10 ms message due yet
+    m = link.measurements(3, FakePlant().measurements())  # k = 3: no 10 ms message due yet
     assert (m.pedal, m.gear, m.shift_request) == (start.pedal, start.gear, start.shift_request)
 
 
@@ -128,8 +128,11 @@ def test_the_bench_imports_only_the_contract():
     allowed = ("hilbus.bench", "hilbus.contract", "__future__")
     for path in (Path(__file__).resolve().parents[2] / "hilbus" / "bench").glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else (
-                [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else ([node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+            )
             for name in names:
                 ok = name.split(".")[0] in sys.stdlib_module_names or name.startswith(allowed)
                 assert ok, f"{path.name} imports {name}"

@@ -40,7 +40,7 @@ def test_overrun_is_counted_and_the_grid_kept():
     t0 = clock._t0
     for _ in range(5):
         clock.wait()
-    time.sleep(3.5 * period)              # the "work" of one cycle takes 3.5 periods
+    time.sleep(3.5 * period)  # the "work" of one cycle takes 3.5 periods
     clock.wait()
     assert clock.stats()["overruns"] >= 1 and clock.stats()["skipped"] >= 2
     for _ in range(5):
@@ -72,8 +72,8 @@ def test_stall_lateness_is_measured_from_the_missed_deadline():
     t0 = clock._t0
     for _ in range(5):
         clock.wait()
-    k_before, skipped_before = clock.k, clock.skipped   # a loaded host may have skipped some already
-    time.sleep(5e-3)                      # the deliberate stall
+    k_before, skipped_before = clock.k, clock.skipped  # a loaded host may have skipped some already
+    time.sleep(5e-3)  # the deliberate stall
     late = clock.wait()
     st = clock.stats()
     skipped = st["skipped"] - skipped_before

@@ -210,13 +210,13 @@ def test_counter_repeat_gap_jump_and_resync(plant, ecu):
     first = _speeds_with_counter(plant, 5)
     assert isinstance(ecu.decode(first), Decoded)
     assert ecu.decode(first).reason == "counter_repeat"
-    out = ecu.decode(_speeds_with_counter(plant, 7))                 # one frame lost
+    out = ecu.decode(_speeds_with_counter(plant, 7))  # one frame lost
     assert isinstance(out, Decoded) and out.lost == 1 and not out.jump
-    out = ecu.decode(_speeds_with_counter(plant, 11))                # delta 4 > MaxDeltaCounter
+    out = ecu.decode(_speeds_with_counter(plant, 11))  # delta 4 > MaxDeltaCounter
     assert isinstance(out, Decoded) and out.jump and out.lost == 3
     out = ecu.decode(_speeds_with_counter(plant, 12))
     assert isinstance(out, Decoded) and out.lost == 0
-    out = ecu.decode(_speeds_with_counter(plant, 0))                 # 12 -> 0 across the wrap: delta 3
+    out = ecu.decode(_speeds_with_counter(plant, 0))  # 12 -> 0 across the wrap: delta 3
     assert isinstance(out, Decoded) and out.jump
     out = ecu.decode(_speeds_with_counter(plant, 1))
     assert isinstance(out, Decoded) and out.lost == 0 and not out.jump
@@ -248,9 +248,15 @@ ALL_IDS = sorted({m.frame_id for m in DB.messages})
 )
 def test_random_frames_never_raise(node, arbitration_id, extended, data, remote, error, fd):
     codec = _CODECS[node]
-    msg = can.Message(arbitration_id=arbitration_id if extended else arbitration_id & 0x7FF,
-                      is_extended_id=extended, data=data, is_remote_frame=remote and not fd,
-                      is_error_frame=error, is_fd=fd, check=False)
+    msg = can.Message(
+        arbitration_id=arbitration_id if extended else arbitration_id & 0x7FF,
+        is_extended_id=extended,
+        data=data,
+        is_remote_frame=remote and not fd,
+        is_error_frame=error,
+        is_fd=fd,
+        check=False,
+    )
     out = codec.decode(msg)
     assert isinstance(out, (Decoded, Rejected))
     if isinstance(out, Rejected):
@@ -297,7 +303,7 @@ def test_a_crc_valid_frame_with_an_out_of_range_value_is_rejected(ecu):
     msg = DB.get_message_by_name("PLANT_Gearbox")
     good = _protected(msg, {"GearEngaged": 5, "Gearbox_Counter": 1}, spec.data_id)
     bad = _protected(msg, {"GearEngaged": 6, "Gearbox_Counter": 2}, spec.data_id)
-    assert e2e_p11_check(bytearray(bad), spec.data_id)          # the transport is intact
+    assert e2e_p11_check(bytearray(bad), spec.data_id)  # the transport is intact
     ecu.resync()
     assert isinstance(ecu.decode(frame(spec.frame_id, good)), Decoded)
     out = ecu.decode(frame(spec.frame_id, bad))

@@ -67,8 +67,9 @@ def test_the_names_the_code_uses_are_the_dbcs():
         assert set(signals) <= {s.name for s in DB.get_message_by_name(marker).signals}
     assert min(m.cycle_time for m in DB.messages if m.cycle_time) / 1000 == BASE_PERIOD_S
     assert 1 << sig("ECU_Status", "FaultEpisodes").length == EPISODE_MODULO
-    assert {s.name for s in DB.get_message_by_name("ECU_Status").signals if s.length == 1
-            and s.name.startswith("Fault")} == set(FAULT_SIGNALS.values())
+    assert {
+        s.name for s in DB.get_message_by_name("ECU_Status").signals if s.length == 1 and s.name.startswith("Fault")
+    } == set(FAULT_SIGNALS.values())
 
 
 def test_lockstep_messages_direction():
@@ -106,14 +107,20 @@ def test_value_tables_match_the_python_enums():
     assert str(phase[Phase.SYNCHRONIZATION.value]) == "Synchronization"
     synchro = sig("PLANT_Gearbox", "SynchroState").choices
     assert sorted(synchro) == sorted(s.value for s in Synchro)
-    for msg, name in (("PLANT_Gearbox", "GearEngaged"), ("ECU_GearboxCmd", "GearRequest"),
-                      ("ECU_Status", "TargetGear")):
+    for msg, name in (
+        ("PLANT_Gearbox", "GearEngaged"),
+        ("ECU_GearboxCmd", "GearRequest"),
+        ("ECU_Status", "TargetGear"),
+    ):
         assert sorted(sig(msg, name).choices) == [0, 1, 2, 3, 4, 5]
     shift = sig("PLANT_Driver", "ShiftRequest")
     physical = {int(k * shift.scale + shift.offset): str(v) for k, v in shift.choices.items()}
     assert physical == {-1: "Down", 0: "None", 1: "Up"}
-    fault_bits = [s for s in DB.get_message_by_name("ECU_Status").signals
-                  if s.name.startswith("Fault") and s.name != "FaultEpisodes"]
+    fault_bits = [
+        s
+        for s in DB.get_message_by_name("ECU_Status").signals
+        if s.name.startswith("Fault") and s.name != "FaultEpisodes"
+    ]
     assert len(fault_bits) == len([f for f in Fault if f]) and all(s.length == 1 and s.choices for s in fault_bits)
 
 
@@ -130,12 +137,15 @@ def test_signal_ranges_sized_to_the_physics():
     covers("PLANT_Speeds", "EngineSpeed", 0, 750 * RPM_PER_RAD_S, 0.5)
     covers("PLANT_Speeds", "ClutchSpeed", -50 * RPM_PER_RAD_S, 750 * RPM_PER_RAD_S, 0.5)
     covers("PLANT_Speeds", "WheelSpeed", -20 * RPM_PER_RAD_S, 250 * RPM_PER_RAD_S, 0.5)
-    covers("PLANT_ClutchLoop", "BearingPosition", 0, 25, 0.001)       # mm, µm-class
-    covers("PLANT_ClutchLoop", "ActuatorPressure", 0, 60, 0.05)       # bar
-    for msg, name in (("PLANT_ClutchLoop", "EngineTorqueActual"), ("ECU_Actuation", "EngineTorqueRequest"),
-                      ("ECU_Status", "ClutchTorqueEstimate")):
+    covers("PLANT_ClutchLoop", "BearingPosition", 0, 25, 0.001)  # mm, µm-class
+    covers("PLANT_ClutchLoop", "ActuatorPressure", 0, 60, 0.05)  # bar
+    for msg, name in (
+        ("PLANT_ClutchLoop", "EngineTorqueActual"),
+        ("ECU_Actuation", "EngineTorqueRequest"),
+        ("ECU_Status", "ClutchTorqueEstimate"),
+    ):
         covers(msg, name, -100, 350, 0.1)
-    covers("ECU_Actuation", "SolenoidCurrent", 0, 2, 0.001)               # A, <= 1 mA
+    covers("ECU_Actuation", "SolenoidCurrent", 0, 2, 0.001)  # A, <= 1 mA
     covers("ECU_Status", "KissPointEstimate", 0, 25, 0.001)
     covers("PLANT_Driver", "AccelPedal", 0, 100, 0.5)
     for m in DB.messages:
@@ -152,8 +162,8 @@ def test_codec_refuses_broken_dbcs(tmp_path):
         "noe2e.dbc": text.replace('BA_ "E2EProfile" BO_ 257 1;', ""),
         "norole.dbc": text.replace('BA_ "SigType" SG_ 256 Speeds_Counter 1;', ""),
         "motorola.dbc": text.replace("EngineSpeed : 16|16@1+", "EngineSpeed : 23|16@0+"),
-        "renamed.dbc": text.replace("PLANT_Driver", "PLANT_Pedals"),      # a message the code names is gone
-        "nocount.dbc": text.replace("StepAckFrames", "StepAckCount"),     # a lockstep marker signal is gone
+        "renamed.dbc": text.replace("PLANT_Driver", "PLANT_Pedals"),  # a message the code names is gone
+        "nocount.dbc": text.replace("StepAckFrames", "StepAckCount"),  # a lockstep marker signal is gone
     }
     for name, content in cases.items():
         path = tmp_path / name

@@ -16,14 +16,14 @@ TOOL = Path(__file__).resolve().parents[2] / "tools" / "busload.py"
 def test_frame_lengths_match_the_literature():
     # 8-byte 11-bit-id frame: 111 bits unstuffed incl. 3-bit IFS, 135 bits worst-case stuffed (Davis et al.)
     assert frame_bits_nominal(8) == 111 and frame_bits_worst(8) == 135
-    assert frame_bits_nominal(0) == 47 and frame_bits_worst(0) == 47 + 8   # 34+13 + floor(33/4)
+    assert frame_bits_nominal(0) == 47 and frame_bits_worst(0) == 47 + 8  # 34+13 + floor(33/4)
     assert frame_bits_nominal(8, extended=True) == 131 and frame_bits_worst(8, extended=True) == 160
 
 
 def test_worst_case_cyclic_load_within_50_percent():
     load = bus_load()
     assert load.bitrate == 1_000_000
-    assert load.cyclic_worst <= load.cyclic_all_135 <= 0.50   # the rule: every frame at 135 bits
+    assert load.cyclic_worst <= load.cyclic_all_135 <= 0.50  # the rule: every frame at 135 bits
     assert load.cyclic_all_135 == pytest.approx(sum(135 / m.cycle_s for m in load.cyclic) / 1e6)
     # recomputed here from the DBC rows, independent of the module's sum
     per_s = sum(m.worst_bits / m.cycle_s for m in load.cyclic)
@@ -40,9 +40,15 @@ def test_tool_prints_and_exits_by_the_limit():
     ok = subprocess.run([sys.executable, str(TOOL)], capture_output=True, text=True, timeout=60, check=False)
     assert ok.returncode == 0, ok.stderr
     assert "PLANT_Speeds" in ok.stdout and "HIL_Step" in ok.stdout and "OK" in ok.stdout
-    over = subprocess.run([sys.executable, str(TOOL), "--bitrate", "500000"], capture_output=True, text=True,
-                          timeout=60, check=False)
+    over = subprocess.run(
+        [sys.executable, str(TOOL), "--bitrate", "500000"], capture_output=True, text=True, timeout=60, check=False
+    )
     assert over.returncode == 1 and "OVER LIMIT" in over.stdout
-    bad = subprocess.run([sys.executable, str(TOOL), "--dbc", "/nonexistent.dbc"], capture_output=True,
-                         text=True, timeout=60, check=False)
+    bad = subprocess.run(
+        [sys.executable, str(TOOL), "--dbc", "/nonexistent.dbc"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr

@@ -23,29 +23,33 @@ from hilbus.contract.signals import Commands, Measurements, Synchro
 from hilbus.runtime.endpoint import Endpoint
 
 
-@pytest.mark.parametrize("spec,interface,channel,kwargs", [
-    ("vcan0", "socketcan", "vcan0", {}),
-    ("vcan12", "socketcan", "vcan12", {}),
-    ("can0", "socketcan", "can0", {}),
-    ("udp", "udp_multicast", "239.74.163.2", {"port": 43113, "hop_limit": 0}),
-    ("udp:50123", "udp_multicast", "239.74.163.2", {"port": 50123, "hop_limit": 0}),
-    ("udp:239.1.2.3:4000", "udp_multicast", "239.1.2.3", {"port": 4000, "hop_limit": 0}),
-    ("udp:[ff11::1]:4001", "udp_multicast", "ff11::1", {"port": 4001, "hop_limit": 0}),
-    ("virtual", "virtual", "amt-hil", {}),
-    ("virtual:bench", "virtual", "bench", {}),
-    ("pcan:PCAN_USBBUS1", "pcan", "PCAN_USBBUS1", {}),
-    ("socketcan:vcan1", "socketcan", "vcan1", {}),
-    ("udp_multicast:239.74.163.2", "udp_multicast", "239.74.163.2", {"port": 43113, "hop_limit": 0}),
-    ("", None, None, {}),
-])
+@pytest.mark.parametrize(
+    "spec,interface,channel,kwargs",
+    [
+        ("vcan0", "socketcan", "vcan0", {}),
+        ("vcan12", "socketcan", "vcan12", {}),
+        ("can0", "socketcan", "can0", {}),
+        ("udp", "udp_multicast", "239.74.163.2", {"port": 43113, "hop_limit": 0}),
+        ("udp:50123", "udp_multicast", "239.74.163.2", {"port": 50123, "hop_limit": 0}),
+        ("udp:239.1.2.3:4000", "udp_multicast", "239.1.2.3", {"port": 4000, "hop_limit": 0}),
+        ("udp:[ff11::1]:4001", "udp_multicast", "ff11::1", {"port": 4001, "hop_limit": 0}),
+        ("virtual", "virtual", "amt-hil", {}),
+        ("virtual:bench", "virtual", "bench", {}),
+        ("pcan:PCAN_USBBUS1", "pcan", "PCAN_USBBUS1", {}),
+        ("socketcan:vcan1", "socketcan", "vcan1", {}),
+        ("udp_multicast:239.74.163.2", "udp_multicast", "239.74.163.2", {"port": 43113, "hop_limit": 0}),
+        ("", None, None, {}),
+    ],
+)
 def test_parse_bus_spec(spec, interface, channel, kwargs):
     parsed = parse_bus_spec(spec)
     assert (parsed.interface, parsed.channel, parsed.kwargs) == (interface, channel, kwargs)
     assert parse_bus_spec(None if spec == "" else spec) == parsed
 
 
-@pytest.mark.parametrize("spec", ["foo", "vcan", "udp:abc", "udp:0", "udp:70000", "udp:10.0.0.1:5000",
-                                  "udp:[ff11::1", "nosuchiface:chan"])
+@pytest.mark.parametrize(
+    "spec", ["foo", "vcan", "udp:abc", "udp:0", "udp:70000", "udp:10.0.0.1:5000", "udp:[ff11::1", "nosuchiface:chan"]
+)
 def test_bad_specs_give_one_line(spec):
     with pytest.raises(BusUnavailable) as info:
         parse_bus_spec(spec)
@@ -125,8 +129,18 @@ def test_free_udp_port_is_bindable():
         s.bind(("", ports.pop()))
 
 
-M = Measurements(omega_e=210.0, omega_c=180.0, omega_w=40.0, x_c=0.0101, p_a=12e5, engine_torque=80.0, gear=2,
-                 synchro=Synchro.IN_GEAR, pedal=0.3, shift_request=1)
+M = Measurements(
+    omega_e=210.0,
+    omega_c=180.0,
+    omega_w=40.0,
+    x_c=0.0101,
+    p_a=12e5,
+    engine_torque=80.0,
+    gear=2,
+    synchro=Synchro.IN_GEAR,
+    pedal=0.3,
+    shift_request=1,
+)
 C = Commands(solenoid_current=0.8, engine_torque_request=95.0, synchro_torque=0.0, gear_request=2)
 
 
@@ -164,7 +178,8 @@ def _exchange(spec: str, cycles: int = 20) -> tuple[int, int]:
                 ecu_bus.send(ecu.encode(name, values))
             echoes[0] += _drain(plant_bus, plant, plant_sup, len(cmds))
         assert signals_to_measurements(ecu_sup.latest) == signals_to_measurements(
-            {n: plant.quantize(n, v) for n, v in measurements_to_signals(M).items()})
+            {n: plant.quantize(n, v) for n, v in measurements_to_signals(M).items()}
+        )
         assert signals_to_commands(plant_sup.latest).engine_torque_request == pytest.approx(95.0)
         for sup in (ecu_sup, plant_sup):
             assert sup.total_rejected() == 0
@@ -200,10 +215,11 @@ def test_lockstep_polling_reads_the_udp_socket_directly_and_gives_the_same_frame
         assert ecu._udp_socket is not None, "python-can's udp_multicast internals moved: the fast path is off"
         ecu.spin_s = 0.05
         sent = [plant.send(name, values) for name, values in measurements_to_signals(M).items()]
-        ecu.send("ECU_Actuation", commands_to_signals(C)["ECU_Actuation"])   # its own echo comes back last
+        ecu.send("ECU_Actuation", commands_to_signals(C)["ECU_Actuation"])  # its own echo comes back last
         got = [ecu.recv(1.0) for _ in sent]
         assert [(m.arbitration_id, bytes(m.data), m.dlc) for m in got] == [
-            (m.arbitration_id, bytes(m.data), m.dlc) for m in sent]
+            (m.arbitration_id, bytes(m.data), m.dlc) for m in sent
+        ]
         assert ecu.recv(0.05) is None and ecu.counts.echoes == 1
     finally:
         plant_bus.shutdown()

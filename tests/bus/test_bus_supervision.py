@@ -27,8 +27,8 @@ def test_first_timeout_then_ok_then_timeout():
     assert sup.state("PLANT_Speeds", 100.042) is RxState.OK
     assert sup.state("PLANT_Speeds", 100.0431) is RxState.TIMEOUT
     assert "PLANT_Speeds" in sup.update(100.0431)
-    assert sup.counts["PLANT_Speeds"].timeouts == 2        # the first timeout, then the timeout
-    assert sup.state("HIL_Step", 1e6) is RxState.WAITING   # lockstep marker: no deadline by default
+    assert sup.counts["PLANT_Speeds"].timeouts == 2  # the first timeout, then the timeout
+    assert sup.state("HIL_Step", 1e6) is RxState.WAITING  # lockstep marker: no deadline by default
 
 
 def test_latest_values_change_only_on_valid_frames():
@@ -40,7 +40,7 @@ def test_latest_values_change_only_on_valid_frames():
     bad = can.Message(arbitration_id=good.arbitration_id, data=bytearray(good.data), is_extended_id=False)
     bad.data[3] ^= 0x10
     assert sup.on_frame(ecu.decode(bad), 0.002) is None
-    assert sup.on_frame(ecu.decode(good), 0.002) is None   # repeat
+    assert sup.on_frame(ecu.decode(good), 0.002) is None  # repeat
     assert sup.latest["PLANT_Speeds"]["EngineSpeed"] == 1500.0
     sup.on_frame(ecu.decode(can.Message(arbitration_id=0x321, data=b"\x00", is_extended_id=False)), 0.003)
     sup.on_frame(ecu.decode(ecu.encode("ECU_Status", {})), 0.003)
@@ -57,7 +57,7 @@ def test_after_a_timeout_the_counter_check_restarts():
     sup = RxSupervisor(ecu, start=0.0)
     frame = plant.encode("PLANT_Speeds", {})
     sup.on_frame(ecu.decode(frame), 0.001)
-    plant._by_name["PLANT_Speeds"].counter = 0            # the peer restarted: its counter is 0 again
+    plant._by_name["PLANT_Speeds"].counter = 0  # the peer restarted: its counter is 0 again
     again = plant.encode("PLANT_Speeds", {"EngineSpeed": 700.0})
     assert isinstance(ecu.decode(again), Rejected)
     sup.update(0.010)
@@ -72,14 +72,23 @@ def test_overrides_and_lost_frames():
     assert sup.update(1.0) == []
     for k in range(6):
         frame = plant.encode("PLANT_Speeds", {})
-        if k not in (2, 3):                                   # two frames lost on the way
+        if k not in (2, 3):  # two frames lost on the way
             sup.on_frame(ecu.decode(frame), 1.0 + k * 1e-3)
     assert sup.counts["PLANT_Speeds"].lost == 2 and sup.counts["PLANT_Speeds"].received == 4
 
 
 def test_lateness_line():
-    line = lateness_line({"period_s": 1e-3, "cycles": 10, "lateness_p50_s": 5e-6, "lateness_p99_s": 2e-5,
-                          "lateness_max_s": 1e-4, "overruns": 1, "skipped": 0})
+    line = lateness_line(
+        {
+            "period_s": 1e-3,
+            "cycles": 10,
+            "lateness_p50_s": 5e-6,
+            "lateness_p99_s": 2e-5,
+            "lateness_max_s": 1e-4,
+            "overruns": 1,
+            "skipped": 0,
+        }
+    )
     assert "p50 5 µs" in line and "p99 20 µs" in line and "max 100 µs" in line and "overruns 1" in line
 
 
@@ -98,8 +107,8 @@ def test_a_counter_gap_across_a_timeout_is_not_counted_as_lost_frames():
     sup = RxSupervisor(ecu, start=0.0)
     sup.on_frame(ecu.decode(plant.encode("PLANT_Speeds", {})), 0.001)
     for _ in range(5):
-        plant.encode("PLANT_Speeds", {})                   # five frames that never arrive ...
-    sup.update(0.010)                                      # ... for longer than the 3 ms deadline
+        plant.encode("PLANT_Speeds", {})  # five frames that never arrive ...
+    sup.update(0.010)  # ... for longer than the 3 ms deadline
     sup.on_frame(ecu.decode(plant.encode("PLANT_Speeds", {})), 0.011)
     c = sup.counts["PLANT_Speeds"]
     assert c.timeouts == 1 and c.lost == 0 and c.received == 2
@@ -116,19 +125,20 @@ def test_replace_substitutes_the_start_values_past_the_deadline(tmp_path):
     sup = RxSupervisor(ecu, start=0.0)
     sup.on_frame(ecu.decode(plant.encode("PLANT_Driver", {"AccelPedal": 40.0, "ShiftRequest": 1})), 0.0)
     sup.on_frame(ecu.decode(plant.encode("PLANT_Speeds", {"EngineSpeed": 900.0})), 0.0)
-    assert sup.values("PLANT_Driver", 0.030)["AccelPedal"] == 40.0          # at the 30 ms deadline: still held
+    assert sup.values("PLANT_Driver", 0.030)["AccelPedal"] == 40.0  # at the 30 ms deadline: still held
     replaced = sup.values("PLANT_Driver", 0.031)
-    assert replaced["AccelPedal"] == 0.0 and replaced["ShiftRequest"] == 0.0   # start values (raw 1 = "None")
-    assert sup.view(0.031)["PLANT_Speeds"]["EngineSpeed"] == 900.0             # Hold: the last valid value
-    assert sup.latest["PLANT_Driver"]["AccelPedal"] == 40.0                    # the record itself is kept
+    assert replaced["AccelPedal"] == 0.0 and replaced["ShiftRequest"] == 0.0  # start values (raw 1 = "None")
+    assert sup.view(0.031)["PLANT_Speeds"]["EngineSpeed"] == 900.0  # Hold: the last valid value
+    assert sup.latest["PLANT_Driver"]["AccelPedal"] == 40.0  # the record itself is kept
 
 
 def test_seen_line_names_what_arrived_instead():
     plant, ecu = Codec("PLANT"), Codec("ECU")
     sup = RxSupervisor(ecu, start=0.0)
     good = plant.encode("PLANT_Speeds", {})
-    bad = can.Message(arbitration_id=good.arbitration_id, data=bytes([good.data[0] ^ 1]) + bytes(good.data[1:]),
-                      is_extended_id=False)
+    bad = can.Message(
+        arbitration_id=good.arbitration_id, data=bytes([good.data[0] ^ 1]) + bytes(good.data[1:]), is_extended_id=False
+    )
     sup.on_frame(ecu.decode(bad), 0.0)
     sup.on_frame(ecu.decode(can.Message(arbitration_id=0x111, data=b"\x00" * 5, is_extended_id=False)), 0.0)
     line = sup.seen_line()

@@ -51,8 +51,16 @@ def test_pinning_timer_slack_and_gc_freeze_are_applied_and_reported():
 
 
 def test_cyclictest_output_is_read():
-    out = "\n".join(["# Histogram", *(f"{us:06d} {n:06d}" for us, n in [(10, 50), (20, 40), (90, 9), (300, 1)]),
-                     "# Total: 000000100", "# Min Latencies: 00008", "# Avg Latencies: 00021",
-                     "# Max Latencies: 00312", "# Histogram Overflows: 00000"])
+    out = "\n".join(
+        [
+            "# Histogram",
+            *(f"{us:06d} {n:06d}" for us, n in [(10, 50), (20, 40), (90, 9), (300, 1)]),
+            "# Total: 000000100",
+            "# Min Latencies: 00008",
+            "# Avg Latencies: 00021",
+            "# Max Latencies: 00312",
+            "# Histogram Overflows: 00000",
+        ]
+    )
     assert parse_cyclictest(out) == {"avg": 21, "max": 312, "p50": 10, "p99": 90}
     assert parse_cyclictest("garbage") is None

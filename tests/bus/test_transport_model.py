@@ -41,8 +41,9 @@ def seq(msg: can.Message) -> int:
 
 
 def model(*rules: FaultRule, seed: int = 0, delay: int = 1, cycle_s: float = 1e-3) -> TransportModel:
-    return TransportModel(TransportSpec(seed=seed, delay_cycles=delay, rules=rules), ECU_RX, cycle_s,
-                          all_names=ALL_NAMES)
+    return TransportModel(
+        TransportSpec(seed=seed, delay_cycles=delay, rules=rules), ECU_RX, cycle_s, all_names=ALL_NAMES
+    )
 
 
 def run(m: TransportModel, n_cycles: int, ids=(SPEEDS,), extra: int = 10) -> list[tuple[int, int, int]]:
@@ -61,9 +62,10 @@ def sent_cycles(out, fid=SPEEDS) -> list[int]:
 
 # --- determinism ------------------------------------------------------------------------------------------
 
-MIXED = (FaultRule("PLANT_Speeds", drop_probability=0.2, late_probability=0.1, late_cycles=2,
-                   duplicate_probability=0.1),
-         FaultRule("*", drop_probability=0.05))
+MIXED = (
+    FaultRule("PLANT_Speeds", drop_probability=0.2, late_probability=0.1, late_cycles=2, duplicate_probability=0.1),
+    FaultRule("*", drop_probability=0.05),
+)
 
 
 def test_same_seed_same_output_twice():
@@ -82,8 +84,9 @@ def test_same_seed_same_output_in_another_process():
         "print(json.dumps(t.run(t.model(*t.MIXED, seed=7), 500, ids=(t.SPEEDS, t.CLUTCH))))\n"
     )
     env = {**os.environ, "PYTHONHASHSEED": "12345"}
-    res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
-                         check=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True, check=True, timeout=120
+    )
     theirs = [tuple(x) for x in json.loads(res.stdout.strip().splitlines()[-1])]
     assert theirs == run(model(*MIXED, seed=7), 500, ids=(SPEEDS, CLUTCH))
 
@@ -98,25 +101,29 @@ def test_different_seed_different_drop_pattern():
 
 # --- bursts -----------------------------------------------------------------------------------------------
 
+
 def test_burst_drops_exactly_the_frames_in_the_window():
     # [5.125 s, 5.135 s) on a 1 ms cycle: reception cycles 5125 .. 5134, not 5124 nor 5135
     m = model(FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)))
     out = run(m, 5200, ids=(SPEEDS, CLUTCH))
     got = set(sent_cycles(out))
     assert set(range(5200)) - got == set(range(5125, 5135))
-    assert sent_cycles(out, CLUTCH) == list(range(5200))   # other messages untouched
+    assert sent_cycles(out, CLUTCH) == list(range(5200))  # other messages untouched
     c = m.counts["PLANT_Speeds"]
     assert c["dropped_burst"] == 10 and c["dropped_random"] == 0 and c["delivered"] == 5190
     assert m.counts["PLANT_ClutchLoop"]["dropped_burst"] == 0
 
 
-@pytest.mark.parametrize(("start", "duration", "dropped"), [
-    (0.005, 0.003, {5, 6, 7}),      # edges on cycle boundaries: start included, end excluded
-    (0.0045, 0.001, {5}),           # only cycle 5 (t = 5 ms) lies in [4.5 ms, 5.5 ms)
-    (0.0045, 0.0004, set()),        # a window between two cycle times drops nothing
-    (0.0, 0.001, {0}),
-    (0.0099, 1.0, set(range(10, 20))),
-])
+@pytest.mark.parametrize(
+    ("start", "duration", "dropped"),
+    [
+        (0.005, 0.003, {5, 6, 7}),  # edges on cycle boundaries: start included, end excluded
+        (0.0045, 0.001, {5}),  # only cycle 5 (t = 5 ms) lies in [4.5 ms, 5.5 ms)
+        (0.0045, 0.0004, set()),  # a window between two cycle times drops nothing
+        (0.0, 0.001, {0}),
+        (0.0099, 1.0, set(range(10, 20))),
+    ],
+)
 def test_burst_cycle_boundaries(start, duration, dropped):
     out = run(model(FaultRule("*", bursts=((start, duration),))), 20)
     assert set(range(20)) - set(sent_cycles(out)) == dropped
@@ -129,6 +136,7 @@ def test_burst_uses_the_given_cycle_time():
 
 
 # --- delay ------------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("delay", [0, 1, 3])
 def test_frames_appear_delay_cycles_later(delay):
@@ -145,16 +153,16 @@ def test_default_delay_is_one_cycle_and_frames_are_not_mutated():
     f = can.Message(arbitration_id=SPEEDS, data=bytes([1, 2, 3, 4, 5, 6, 7, 8]), timestamp=12.5)
     assert m.deliver(0, [f]) == []
     out = m.deliver(1, []) + m.deliver(2, []) + m.deliver(3, [])
-    assert out[0] is f and out[1] is not f                    # original object first, then a copy
+    assert out[0] is f and out[1] is not f  # original object first, then a copy
     assert out[1].data == f.data and out[1].data is not f.data and out[1].timestamp == 12.5
     assert bytes(f.data) == bytes(range(1, 9)) and f.timestamp == 12.5 and f.arbitration_id == SPEEDS
 
 
 def test_skipped_cycles_release_what_fell_due_and_time_cannot_go_back():
     m = model(FaultRule("PLANT_Speeds", late_probability=1.0, late_cycles=1), delay=2)
-    m.deliver(0, [frame(SPEEDS, 0), frame(CLUTCH, 0)])   # Speeds due 2, late -> 3; ClutchLoop due 2
-    m.deliver(1, [frame(CLUTCH, 1)])                     # due 3
-    out = m.deliver(5, [frame(CLUTCH, 5)])               # 3 and 4 skipped; 5 is due at 7
+    m.deliver(0, [frame(SPEEDS, 0), frame(CLUTCH, 0)])  # Speeds due 2, late -> 3; ClutchLoop due 2
+    m.deliver(1, [frame(CLUTCH, 1)])  # due 3
+    out = m.deliver(5, [frame(CLUTCH, 5)])  # 3 and 4 skipped; 5 is due at 7
     assert [(f.arbitration_id, seq(f)) for f in out] == [(SPEEDS, 0), (CLUTCH, 0), (CLUTCH, 1)]
     assert m.pending == 1
     with pytest.raises(ValueError, match="went back"):
@@ -163,17 +171,18 @@ def test_skipped_cycles_release_what_fell_due_and_time_cannot_go_back():
 
 # --- late frames ------------------------------------------------------------------------------------------
 
+
 def test_late_frames_are_overtaken_by_newer_ones():
     m = model(FaultRule("PLANT_Speeds", late_probability=0.2, late_cycles=3), seed=3)
     out = run(m, 1000)
     when = {s: k for k, _, s in out}
     late = {s for s, k in when.items() if k != s + 1}
-    assert sorted(when) == list(range(1000))                             # nothing lost
-    assert all(when[s] == s + 1 + 3 for s in late)                       # exactly late_cycles later
+    assert sorted(when) == list(range(1000))  # nothing lost
+    assert all(when[s] == s + 1 + 3 for s in late)  # exactly late_cycles later
     assert len(late) == m.counts["PLANT_Speeds"]["late"] and 100 < len(late) < 300
     order = sent_cycles(out)
     overtaken = [s for s in late if s + 1 not in late and order.index(s + 1) < order.index(s)]
-    assert overtaken                                                     # a newer frame came first
+    assert overtaken  # a newer frame came first
     # in one cycle, a late frame (due earlier) is delivered before the frame due now
     for s in late:
         same_cycle = [x for x in order if when[x] == when[s]]
@@ -184,20 +193,26 @@ def test_late_frames_are_overtaken_by_newer_ones():
 
 def test_late_frame_delivered_before_on_time_frames_of_its_cycle():
     m = model(FaultRule("PLANT_ClutchLoop", late_probability=1.0, late_cycles=2), delay=1)
-    m.deliver(0, [frame(CLUTCH, 0)])                                     # due 1, late -> delivered at 3
+    m.deliver(0, [frame(CLUTCH, 0)])  # due 1, late -> delivered at 3
     m.deliver(1, [])
-    m.deliver(2, [frame(SPEEDS, 2)])                                     # due 3, on time
+    m.deliver(2, [frame(SPEEDS, 2)])  # due 3, on time
     out = m.deliver(3, [])
     assert [(f.arbitration_id, seq(f)) for f in out] == [(CLUTCH, 0), (SPEEDS, 2)]
 
 
 # --- duplicates -------------------------------------------------------------------------------------------
 
+
 def test_duplicate_follows_its_original_in_the_same_cycle():
     m = model(FaultRule("PLANT_Speeds", duplicate_probability=1.0), delay=0)
     out = m.deliver(0, [frame(SPEEDS, 1), frame(CLUTCH, 2), frame(SPEEDS, 3)])
-    assert [(f.arbitration_id, seq(f)) for f in out] == [(SPEEDS, 1), (SPEEDS, 1), (CLUTCH, 2),
-                                                         (SPEEDS, 3), (SPEEDS, 3)]
+    assert [(f.arbitration_id, seq(f)) for f in out] == [
+        (SPEEDS, 1),
+        (SPEEDS, 1),
+        (CLUTCH, 2),
+        (SPEEDS, 3),
+        (SPEEDS, 3),
+    ]
     assert out[0] is not out[1]
     c = m.counts["PLANT_Speeds"]
     assert c["duplicated"] == 2 and c["delivered"] == 4 and c["received"] == 2
@@ -214,10 +229,12 @@ def test_random_duplicates_are_adjacent_and_counted():
 
 # --- independence -----------------------------------------------------------------------------------------
 
+
 def test_other_messages_traffic_does_not_change_this_ones_decisions():
-    rules = (FaultRule("PLANT_Speeds", drop_probability=0.2, late_probability=0.1, late_cycles=2,
-                       duplicate_probability=0.1),
-             FaultRule("*", drop_probability=0.1, duplicate_probability=0.05))
+    rules = (
+        FaultRule("PLANT_Speeds", drop_probability=0.2, late_probability=0.1, late_cycles=2, duplicate_probability=0.1),
+        FaultRule("*", drop_probability=0.1, duplicate_probability=0.05),
+    )
     alone = sent_cycles(run(model(*rules, seed=11), 1500, ids=(SPEEDS,)))
     mixed = run(model(*rules, seed=11), 1500, ids=(CLUTCH, SPEEDS, CLUTCH))
     assert sent_cycles(mixed) == alone
@@ -229,6 +246,7 @@ def test_other_messages_traffic_does_not_change_this_ones_decisions():
 
 
 # --- statistics -------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_drop_probability_statistics(seed):
@@ -253,6 +271,7 @@ def test_probability_one_and_zero_are_exact():
 
 # --- counters and summary ---------------------------------------------------------------------------------
 
+
 def test_counts_and_one_line_summary():
     m = model(*MIXED, seed=9)
     run(m, 3000, ids=(SPEEDS, CLUTCH))
@@ -270,35 +289,40 @@ def test_counts_and_one_line_summary():
 WHERE = "scenarios/x.toml"
 
 
-@pytest.mark.parametrize(("table", "needle"), [
-    ({"rule": [{"message": "A"}, {"message": "B", "drop_probability": 1.5}]},
-     "rule[1].drop_probability = 1.5 must be in [0, 1]"),
-    ({"sed": 1}, "unknown key 'sed'"),
-    ({"seed": True}, "seed = true must be an integer"),
-    ({"seed": 1.0}, "seed = 1.0 must be an integer"),
-    ({"delay_cycles": -1}, "delay_cycles = -1"),
-    ({"delay_cycles": True}, "delay_cycles = true"),
-    ({"delay_cycles": 1.5}, "delay_cycles = 1.5"),
-    ({"rule": {"message": "A"}}, "[[transport.rule]]"),
-    ({"rule": [3]}, "rule[0] = 3 must be a table"),
-    ({"rule": [{"message": "A", "drop_prob": 0.1}]}, "rule[0]: unknown key 'drop_prob'"),
-    ({"rule": [{"drop_probability": 0.1}]}, "rule[0].message is missing"),
-    ({"rule": [{"message": ""}]}, "rule[0].message = ''"),
-    ({"rule": [{"message": "A", "drop_probability": math.nan}]}, "rule[0].drop_probability = nan must be a finite"),
-    ({"rule": [{"message": "A", "duplicate_probability": math.inf}]}, "duplicate_probability = inf"),
-    ({"rule": [{"message": "A", "late_probability": -0.1, "late_cycles": 1}]}, "late_probability = -0.1"),
-    ({"rule": [{"message": "A", "duplicate_probability": True}]}, "duplicate_probability = true must be a number"),
-    ({"rule": [{"message": "A", "late_probability": 0.1}]}, "rule[0].late_cycles = 0 must be an integer >= 1"),
-    ({"rule": [{"message": "A", "late_probability": 0.1, "late_cycles": 1.0}]}, "late_cycles = 1.0"),
-    ({"rule": [{"message": "A", "late_cycles": True}]}, "late_cycles = true"),
-    ({"rule": [{"message": "A", "bursts": [[1.0, 0.0]]}]}, "rule[0].bursts[0] = [1.0, 0.0]"),
-    ({"rule": [{"message": "A", "bursts": [[-1.0, 1.0]]}]}, "bursts[0] = [-1.0, 1.0]"),
-    ({"rule": [{"message": "A", "bursts": [[0.0, 1.0], [math.inf, 1.0]]}]}, "bursts[1] = [inf, 1.0]"),
-    ({"rule": [{"message": "A", "bursts": [[0.0, 1.0, 2.0]]}]}, "bursts[0]"),
-    ({"rule": [{"message": "A", "bursts": [1.0, 2.0]}]}, "bursts[0] = 1.0"),
-    ({"rule": [{"message": "A", "bursts": 1.0}]}, "bursts = 1.0"),
-    ({"rule": [{"message": "A"}, {"message": "A"}]}, "rule[1].message = 'A' repeats rule[0]"),
-])
+@pytest.mark.parametrize(
+    ("table", "needle"),
+    [
+        (
+            {"rule": [{"message": "A"}, {"message": "B", "drop_probability": 1.5}]},
+            "rule[1].drop_probability = 1.5 must be in [0, 1]",
+        ),
+        ({"sed": 1}, "unknown key 'sed'"),
+        ({"seed": True}, "seed = true must be an integer"),
+        ({"seed": 1.0}, "seed = 1.0 must be an integer"),
+        ({"delay_cycles": -1}, "delay_cycles = -1"),
+        ({"delay_cycles": True}, "delay_cycles = true"),
+        ({"delay_cycles": 1.5}, "delay_cycles = 1.5"),
+        ({"rule": {"message": "A"}}, "[[transport.rule]]"),
+        ({"rule": [3]}, "rule[0] = 3 must be a table"),
+        ({"rule": [{"message": "A", "drop_prob": 0.1}]}, "rule[0]: unknown key 'drop_prob'"),
+        ({"rule": [{"drop_probability": 0.1}]}, "rule[0].message is missing"),
+        ({"rule": [{"message": ""}]}, "rule[0].message = ''"),
+        ({"rule": [{"message": "A", "drop_probability": math.nan}]}, "rule[0].drop_probability = nan must be a finite"),
+        ({"rule": [{"message": "A", "duplicate_probability": math.inf}]}, "duplicate_probability = inf"),
+        ({"rule": [{"message": "A", "late_probability": -0.1, "late_cycles": 1}]}, "late_probability = -0.1"),
+        ({"rule": [{"message": "A", "duplicate_probability": True}]}, "duplicate_probability = true must be a number"),
+        ({"rule": [{"message": "A", "late_probability": 0.1}]}, "rule[0].late_cycles = 0 must be an integer >= 1"),
+        ({"rule": [{"message": "A", "late_probability": 0.1, "late_cycles": 1.0}]}, "late_cycles = 1.0"),
+        ({"rule": [{"message": "A", "late_cycles": True}]}, "late_cycles = true"),
+        ({"rule": [{"message": "A", "bursts": [[1.0, 0.0]]}]}, "rule[0].bursts[0] = [1.0, 0.0]"),
+        ({"rule": [{"message": "A", "bursts": [[-1.0, 1.0]]}]}, "bursts[0] = [-1.0, 1.0]"),
+        ({"rule": [{"message": "A", "bursts": [[0.0, 1.0], [math.inf, 1.0]]}]}, "bursts[1] = [inf, 1.0]"),
+        ({"rule": [{"message": "A", "bursts": [[0.0, 1.0, 2.0]]}]}, "bursts[0]"),
+        ({"rule": [{"message": "A", "bursts": [1.0, 2.0]}]}, "bursts[0] = 1.0"),
+        ({"rule": [{"message": "A", "bursts": 1.0}]}, "bursts = 1.0"),
+        ({"rule": [{"message": "A"}, {"message": "A"}]}, "rule[1].message = 'A' repeats rule[0]"),
+    ],
+)
 def test_bad_spec_is_a_one_line_error_naming_the_key(table, needle):
     with pytest.raises(TransportSpecError) as exc:
         TransportSpec.from_mapping(table, where=WHERE)
@@ -313,13 +337,25 @@ def test_spec_not_a_table():
 
 
 def test_good_spec_from_mapping():
-    spec = TransportSpec.from_mapping({"seed": -3, "delay_cycles": 0, "rule": [
-        {"message": "*", "drop_probability": 0, "bursts": [[1, 2], [0.5, 0.25]]},
-        {"message": "PLANT_Speeds", "late_probability": 1, "late_cycles": 4, "duplicate_probability": 0.5}]},
-        where=WHERE)
-    assert spec == TransportSpec(seed=-3, delay_cycles=0, rules=(
-        FaultRule("*", bursts=((1.0, 2.0), (0.5, 0.25))),
-        FaultRule("PLANT_Speeds", late_probability=1.0, late_cycles=4, duplicate_probability=0.5)))
+    spec = TransportSpec.from_mapping(
+        {
+            "seed": -3,
+            "delay_cycles": 0,
+            "rule": [
+                {"message": "*", "drop_probability": 0, "bursts": [[1, 2], [0.5, 0.25]]},
+                {"message": "PLANT_Speeds", "late_probability": 1, "late_cycles": 4, "duplicate_probability": 0.5},
+            ],
+        },
+        where=WHERE,
+    )
+    assert spec == TransportSpec(
+        seed=-3,
+        delay_cycles=0,
+        rules=(
+            FaultRule("*", bursts=((1.0, 2.0), (0.5, 0.25))),
+            FaultRule("PLANT_Speeds", late_probability=1.0, late_cycles=4, duplicate_probability=0.5),
+        ),
+    )
     assert spec.source == WHERE and TransportSpec.from_mapping(spec.to_mapping(), WHERE) == spec
     assert TransportSpec.from_mapping({}, WHERE) == TransportSpec()
 
@@ -348,8 +384,7 @@ def test_rule_for_a_message_the_other_node_receives_is_skipped():
 
 def test_lockstep_messages_are_left_alone():
     with pytest.raises(TransportSpecError, match="lockstep control message"):
-        TransportModel(TransportSpec(rules=(FaultRule("HIL_Step", drop_probability=1.0),)), ECU_RX,
-                       all_names=ALL_NAMES)
+        TransportModel(TransportSpec(rules=(FaultRule("HIL_Step", drop_probability=1.0),)), ECU_RX, all_names=ALL_NAMES)
     m = TransportModel.from_codec(TransportSpec(rules=(FaultRule("*", drop_probability=1.0),)), Codec("ECU"))
     step = _ECU.specs["HIL_Step"].frame_id
     assert sent_cycles(run(m, 5, ids=(step,)), step) == list(range(5))  # only delayed
@@ -364,17 +399,24 @@ def test_programmatic_spec_is_validated_and_bad_cycle_time_rejected():
 
 # --- TOML -------------------------------------------------------------------------------------------------
 
+
 def test_load_transport_spec_from_toml(tmp_path):
     p = tmp_path / "t.toml"
     p.write_text(
         'name = "ignored by the transport loader"\n'
         "[transport]\nseed = 42\ndelay_cycles = 2\n"
         '[[transport.rule]]\nmessage = "PLANT_Speeds"\nbursts = [[5.125, 0.010]]\n'
-        '[[transport.rule]]\nmessage = "*"\ndrop_probability = 0.01\nlate_probability = 0.02\nlate_cycles = 3\n')
+        '[[transport.rule]]\nmessage = "*"\ndrop_probability = 0.01\nlate_probability = 0.02\nlate_cycles = 3\n'
+    )
     spec = load_transport_spec(p)
-    assert spec == TransportSpec(seed=42, delay_cycles=2, rules=(
-        FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)),
-        FaultRule("*", drop_probability=0.01, late_probability=0.02, late_cycles=3)))
+    assert spec == TransportSpec(
+        seed=42,
+        delay_cycles=2,
+        rules=(
+            FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)),
+            FaultRule("*", drop_probability=0.01, late_probability=0.02, late_cycles=3),
+        ),
+    )
     assert spec.source == str(p)
     TransportModel.from_codec(spec, Codec("ECU"))
 

@@ -10,13 +10,22 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _run(*args):
-    return subprocess.run([sys.executable, str(ROOT / "tools" / "closed_loop.py"), *args], capture_output=True,
-                          text=True, timeout=120, check=False)
+    return subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "closed_loop.py"), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
 
 
 def test_bad_input_is_a_one_line_error_with_exit_code_2():
-    for args in (["--clutch", "rusty"], ["--scenario", "no_such_drive"], ["--duration", "-1"],
-                 ["--calibration", "/nonexistent/cal.toml"]):
+    for args in (
+        ["--clutch", "rusty"],
+        ["--scenario", "no_such_drive"],
+        ["--duration", "-1"],
+        ["--calibration", "/nonexistent/cal.toml"],
+    ):
         r = _run(*args)
         assert r.returncode == 2, args
         assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)

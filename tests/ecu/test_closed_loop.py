@@ -28,8 +28,13 @@ def _by_name(res):
 def test_phases_follow_fig5_in_the_papers_order(default_run):
     seq = [Phase(p) for _, p in default_run.phases]
     launch = [Phase.STANDBY, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING, Phase.ENGAGED]
-    upshift = [Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING,
-               Phase.ENGAGED]
+    upshift = [
+        Phase.SLIPPING_OPENING,
+        Phase.SYNCHRONIZATION,
+        Phase.GO_TO_SLIPPING,
+        Phase.SLIPPING_CLOSING,
+        Phase.ENGAGED,
+    ]
     assert seq == launch + 4 * upshift
     # every transition of Fig. 5 is taken: 1->2, 2->3, 3->4, 4->5, 5->1
     pairs = set(itertools.pairwise(seq))
@@ -48,7 +53,7 @@ def test_default_drive_beats_table_I(default_run):
         assert r.dt_engagement <= dt, name
         assert r.slip_accel_lockup <= 0.5 * acc, name
         assert r.E_d <= e_d, name
-        assert r.omega_e_min > 60.0, name   # no-kill (eq. 20); the plant stalls below 50 rad/s
+        assert r.omega_e_min > 60.0, name  # no-kill (eq. 20); the plant stalls below 50 rad/s
     assert not any(e.kind == "STALL" for e in default_run.events)
 
 
@@ -73,7 +78,7 @@ def test_engagement_energy_matches_the_plants_energy_integral(default_run):
         assert r.t_request <= r.t_gear_in <= r.t_torque < r.t_lockup, r.name
         i0 = max(int(np.searchsorted(t, r.t_gear_in + 1e-9, side="right")) - 1, 0)
         i1 = int(np.searchsorted(t, r.t_lockup - 1e-9, side="left"))
-        e_trap = float(np.trapezoid(power[i0:i1 + 1], t[i0:i1 + 1]))
+        e_trap = float(np.trapezoid(power[i0 : i1 + 1], t[i0 : i1 + 1]))
         assert e_trap > 0.0, r.name
         assert r.E_d == pytest.approx(e_trap, rel=0.01), r.name
 
@@ -138,8 +143,13 @@ def test_one_downshift_completes_in_figure_5_order():
     assert down.E_d > 0.0 and down.omega_e_min > 150.0
     assert not any(e.kind == "STALL" for e in res.events) and res.faults == 0
     seq = [Phase(p) for t, p in res.phases if t >= down.t_request - 0.01]
-    assert seq == [Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION, Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING,
-                   Phase.ENGAGED]
+    assert seq == [
+        Phase.SLIPPING_OPENING,
+        Phase.SYNCHRONIZATION,
+        Phase.GO_TO_SLIPPING,
+        Phase.SLIPPING_CLOSING,
+        Phase.ENGAGED,
+    ]
     # a downshift: the new gear's synchronous speed is above the old one, so the clutch side was sped up
     gear_in = [e for e in res.events if e.kind == "GEAR_IN" and e.t >= down.t_request]
     assert gear_in and gear_in[0].detail.get("gear") == 2

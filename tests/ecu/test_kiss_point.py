@@ -28,8 +28,9 @@ def _engagement(state, cal, inv, kiss_true, rate, te=-15.0):
         for _ in range(10):
             omega += 1e-4 * (te - _clutch(x, kiss_true)) / J_e
         est, tc_hat = estimator_step(est, omega, te, J_e, tau, dt)
-        state, observed = kiss_step(state, cal.kiss_point, x, tc_hat, k < 200, k > 200, inv.offset_at(
-            cal.kiss_point.threshold), tau, dt)
+        state, observed = kiss_step(
+            state, cal.kiss_point, x, tc_hat, k < 200, k > 200, inv.offset_at(cal.kiss_point.threshold), tau, dt
+        )
         if observed:
             return state
     raise AssertionError("no kiss observation")

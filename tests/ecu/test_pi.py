@@ -45,7 +45,7 @@ def test_position_loop_with_saturated_actuator_recovers_without_overshoot():
     dt, x, integ = 1e-3, 0.010, 0.0
     hist = []
     for k in range(6000):
-        x_ref = 0.060 if k < 3000 else 0.015   # 60 mm is beyond the 25 mm stroke
+        x_ref = 0.060 if k < 3000 else 0.015  # 60 mm is beyond the 25 mm stroke
         cur, integ, sat = position_loop(p, integ, x_ref, 0.0, x, dt)
         v = max(-0.12, min(0.12, 0.31 * (cur - 0.79)))
         x = min(max(x + v * dt, 0.0), 0.025)

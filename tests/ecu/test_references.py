@@ -29,8 +29,9 @@ def _upshift():
 
 
 def _launch():
-    return plan_engagement(84.0, 0.0, 0.0, 4.0, 1.4, 0.2, 0.812, J_E, 4.0, A_END, 80.0, driver_torque=70.0,
-                           lock_speed=125.0)
+    return plan_engagement(
+        84.0, 0.0, 0.0, 4.0, 1.4, 0.2, 0.812, J_E, 4.0, A_END, 80.0, driver_torque=70.0, lock_speed=125.0
+    )
 
 
 @pytest.mark.parametrize("make", [_upshift, _launch])
@@ -83,15 +84,44 @@ def test_upshift_torque_target_is_consistent_with_the_engaged_model():
 
 
 def test_steep_torque_ramps_are_stretched():
-    plan = plan_engagement(300.0, 0.0, 290.0, 0.0, 0.30, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=200.0,
-                           ramp_rate=700.0, ramp_margin=0.12)
+    plan = plan_engagement(
+        300.0,
+        0.0,
+        290.0,
+        0.0,
+        0.30,
+        0.12,
+        J,
+        J_E,
+        LOAD,
+        A_END,
+        FLOOR,
+        driver_torque=200.0,
+        ramp_rate=700.0,
+        ramp_margin=0.12,
+    )
     assert plan.ramp_time == pytest.approx(plan.tc_target / 700.0)
     assert plan.duration == pytest.approx(plan.ramp_time + 0.12)
 
 
 def _blended_launch(pedal_torque=70.0):
-    return plan_engagement(84.0, 0.0, 0.0, 4.0, 1.4, 0.2, 0.812, J_E, 4.0, A_END, 80.0, driver_torque=pedal_torque,
-                           lock_speed=125.0, blend_time=0.5, blend_margin=0.15)
+    return plan_engagement(
+        84.0,
+        0.0,
+        0.0,
+        4.0,
+        1.4,
+        0.2,
+        0.812,
+        J_E,
+        4.0,
+        A_END,
+        80.0,
+        driver_torque=pedal_torque,
+        lock_speed=125.0,
+        blend_time=0.5,
+        blend_margin=0.15,
+    )
 
 
 def test_lockup_torque_gives_the_driver_torque_at_lock_up():
@@ -111,7 +141,7 @@ def test_blended_launch_still_reaches_the_lock_speed_and_ends_steady_at_the_lock
     # the blend is complete blend_margin before T: steady torque (and clutch acceleration) at lock-up
     for t in (T - 0.15, T - 0.05, T):
         assert clutch_torque_ff(plan, t) == pytest.approx(plan.tc_end)
-    assert plan.tc_target > plan.tc_end   # the plateau carries the speed the lower end torque does not
+    assert plan.tc_target > plan.tc_end  # the plateau carries the speed the lower end torque does not
 
 
 def test_replanned_launch_reaches_the_new_lock_speed_at_the_new_time():

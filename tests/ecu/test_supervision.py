@@ -33,7 +33,7 @@ def test_synchronization_that_never_ends_times_out_into_the_safe_state():
     assert stuck.armed
     assert st.phase == Phase.FAULT and st.faults & Fault.PHASE_TIMEOUT
     t_fault = ecu.signals()["t"]
-    st = bench.run(1000).status          # one more second in FAULT: clutch opens, engine towards idle
+    st = bench.run(1000).status  # one more second in FAULT: clutch opens, engine towards idle
     tr = plant.truth()
     assert st.phase in (Phase.FAULT, Phase.STANDBY)
     assert abs(tr["T_c"]) < 1.0
@@ -46,7 +46,7 @@ def test_saturated_position_loop_recovers_at_once():
     """Kiss estimate so far out that the open position lies beyond the piston's stroke: the position loop
     saturates for the whole standby. When the engagement starts the bearing must move at once (no
     integrator windup), and the integrator stays bounded by the output span."""
-    cal = load_calibration().with_kiss_initial(0.0235)      # open position 26 mm > 25 mm stroke
+    cal = load_calibration().with_kiss_initial(0.0235)  # open position 26 mm > 25 mm stroke
     p = cal.position_loop
     bench = Bench(Plant.create(scenario="default"), Ecu.create(cal))
     x_ref_below = None
@@ -56,7 +56,7 @@ def test_saturated_position_loop_recovers_at_once():
         m, sig = step.measurements, step.signals()
         assert abs(sig["i_position"]) <= (p.i_max - p.i_min) + 1e-12
         if k == 450:
-            assert step.commands.solenoid_current == p.i_max      # saturated against the open stop
+            assert step.commands.solenoid_current == p.i_max  # saturated against the open stop
         if x_ref_below is None and sig["x_c_ref"] < m.x_c - 1e-4:
             x_ref_below, x0 = sig["t"], m.x_c
         if x_ref_below is not None and moved is None and m.x_c < x0 - 0.5e-3:

@@ -10,9 +10,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 
 
-def cli(
-    module: str, *args: str, timeout: float = 60.0, cwd: Path | None = None
-) -> subprocess.CompletedProcess:
+def cli(module: str, *args: str, timeout: float = 60.0, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run ``python -m <module> args`` (the same code as the installed entry points) and capture output."""
     return subprocess.run(
         [sys.executable, "-m", module, *args],

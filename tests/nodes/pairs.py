@@ -44,8 +44,16 @@ def _node(app: Any, bus: can.BusABC, codec: Codec, log: Any, spec: TransportSpec
     return Node(app, Endpoint(bus, codec, log), sup, Receiver(codec, sup, model))
 
 
-def plant_node(bus: can.BusABC, plant: Any, n_steps: int, *, csv_path: Path | None = None, log: Any = None,
-               spec: TransportSpec | None = None, realtime: bool = False) -> Node:
+def plant_node(
+    bus: can.BusABC,
+    plant: Any,
+    n_steps: int,
+    *,
+    csv_path: Path | None = None,
+    log: Any = None,
+    spec: TransportSpec | None = None,
+    realtime: bool = False,
+) -> Node:
     params = getattr(plant, "params", None)
     loss = params.watchdog.command_loss_s if params is not None else COMMAND_LOSS_S
     app = PlantApp(plant, TruthRecorder(csv_path, realtime=realtime), n_steps, command_loss_s=loss, realtime=realtime)
@@ -60,18 +68,28 @@ def _quiet(line: str) -> None:
     pass
 
 
-def run_lockstep_pair(plant: Any, ecu: Any, plant_bus: Any, ecu_bus: Any, n_steps: int, *,
-                      csv_path: Path | None = None, log: Any = None, timeout_s: float = 20.0,
-                      retransmit_s: float = 0.05, spec: TransportSpec | None = None
-                      ) -> tuple[RunResult, RunResult, Node, Node]:
+def run_lockstep_pair(
+    plant: Any,
+    ecu: Any,
+    plant_bus: Any,
+    ecu_bus: Any,
+    n_steps: int,
+    *,
+    csv_path: Path | None = None,
+    log: Any = None,
+    timeout_s: float = 20.0,
+    retransmit_s: float = 0.05,
+    spec: TransportSpec | None = None,
+) -> tuple[RunResult, RunResult, Node, Node]:
     """Lockstep run of ``n_steps``; returns (plant result, ecu result, plant node, ecu node)."""
     pn = plant_node(plant_bus, plant, n_steps, csv_path=csv_path, log=log, spec=spec)
     en = ecu_node(ecu_bus, ecu, spec=spec)
     options = LockstepOptions(retransmit_s=retransmit_s, timeout_s=timeout_s)
     stop = threading.Event()
     box: dict[str, RunResult] = {}
-    th = threading.Thread(target=lambda: box.setdefault(
-        "r", run_follower(en.app, en.endpoint, en.receiver, options, stop, out=_quiet)))
+    th = threading.Thread(
+        target=lambda: box.setdefault("r", run_follower(en.app, en.endpoint, en.receiver, options, stop, out=_quiet))
+    )
     th.start()
     try:
         pr = run_master(pn.app, pn.endpoint, pn.receiver, options, out=_quiet)
@@ -82,9 +100,16 @@ def run_lockstep_pair(plant: Any, ecu: Any, plant_bus: Any, ecu_bus: Any, n_step
     return pr, box["r"], pn, en
 
 
-def run_realtime_pair(plant: Any, ecu: Any, plant_bus: Any, ecu_bus: Any, n_steps: int, *,
-                      ecu_duration_s: float | None = None, timeout_s: float = 10.0
-                      ) -> tuple[RunResult, RunResult, Node, Node]:
+def run_realtime_pair(
+    plant: Any,
+    ecu: Any,
+    plant_bus: Any,
+    ecu_bus: Any,
+    n_steps: int,
+    *,
+    ecu_duration_s: float | None = None,
+    timeout_s: float = 10.0,
+) -> tuple[RunResult, RunResult, Node, Node]:
     """Realtime run: the plant for ``n_steps`` cycles, the ECU until the plant is done (or for
     ``ecu_duration_s`` of wall time, to let it die early)."""
     pn = plant_node(plant_bus, plant, n_steps, realtime=True)
@@ -92,8 +117,9 @@ def run_realtime_pair(plant: Any, ecu: Any, plant_bus: Any, ecu_bus: Any, n_step
     stop = threading.Event()
     box: dict[str, RunResult] = {}
     eo = RealtimeOptions(duration_s=ecu_duration_s, timeout_s=timeout_s)
-    th = threading.Thread(target=lambda: box.setdefault(
-        "r", run_realtime(en.app, en.endpoint, en.receiver, eo, stop, out=_quiet)))
+    th = threading.Thread(
+        target=lambda: box.setdefault("r", run_realtime(en.app, en.endpoint, en.receiver, eo, stop, out=_quiet))
+    )
     th.start()
     try:
         pr = run_realtime(pn.app, pn.endpoint, pn.receiver, RealtimeOptions(timeout_s=timeout_s), out=_quiet)

@@ -45,9 +45,7 @@ def test_missing_vcan0():
 
 
 def test_unreadable_and_invalid_dbc(tmp_path):
-    _one_line_error(
-        cli("ecu.cli", "run", "--bus", "virtual", "--dbc", str(tmp_path / "missing.dbc")), "not found"
-    )
+    _one_line_error(cli("ecu.cli", "run", "--bus", "virtual", "--dbc", str(tmp_path / "missing.dbc")), "not found")
     bad = tmp_path / "bad.dbc"
     bad.write_text('VERSION ""\nBO_ 256 Broken: 8 NOBODY\n SG_ X : 0|99@1+ (1,0) [0|1] "" ECU\n')
     _one_line_error(cli("plant_emulator.cli", "run", "--bus", "virtual", "--dbc", str(bad)), "dbc")
@@ -179,8 +177,9 @@ def test_ctrl_c_on_a_node_waiting_alone_is_a_clean_exit(udp_bus, tmp_path):
 def test_impossible_realtime_settings_are_one_line(module, tmp_path):
     _one_line_error(cli(module, "run", "--bus", "virtual", "--rt-priority", "0"), "--rt-priority 0", "1..99")
     _one_line_error(cli(module, "run", "--bus", "virtual", "--cpu", "999"), "--cpu 999")
-    _one_line_error(cli(module, "run", "--bus", "virtual", "--spin-us", "100", "--rt-priority", "10"),
-                    "--spin-us", "--rt-priority")
+    _one_line_error(
+        cli(module, "run", "--bus", "virtual", "--spin-us", "100", "--rt-priority", "10"), "--spin-us", "--rt-priority"
+    )
     bad = tmp_path / "t.toml"
     bad.write_text("[transport]\nseed = 1\n[[transport.rule]]\nmessage = 'PLANT_Speeds'\ndrop_probability = 2.0\n")
     _one_line_error(cli(module, "run", "--bus", "virtual", "--transport", str(bad)), "drop_probability")

@@ -21,7 +21,7 @@ from tests.nodes.pairs import run_lockstep_pair
 from tests.nodes.reference import run_reference
 
 pytestmark = pytest.mark.slow
-KPI_FIELDS = ("E_d", "dt_engagement", "dt_shift", "omega_e_min")   #: energies and times: the issue's 2 % budget
+KPI_FIELDS = ("E_d", "dt_engagement", "dt_shift", "omega_e_min")  #: energies and times: the issue's 2 % budget
 #: instantaneous figures at and after lock-up: d(omega_sl)/dt at t-bar reacts to a fraction of a N*m of
 #: clutch torque (J_e = 0.2 kg m^2: 0.2 N*m -> 1 rad/s^2), so the DBC's 0.125 rpm speed resolution, seen
 #: through the estimator's derivative (eq. 24), moves it by a few percent; measured and bounded apart

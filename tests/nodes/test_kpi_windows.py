@@ -36,11 +36,18 @@ def _recording() -> KpiRecorder:
     for k in range(round(T_END / DT) + 1):
         t = k * DT
         transmitting = T_TORQUE <= t < T_REQ12 or t >= T_TQ12
-        rec.record({
-            "t": t, "omega_e": 150.0, "T_c": 50.0 if transmitting else 0.0, "dissipated": dissipated,
-            "vehicle_accel": 0.0, "gear": 1 if t < T_IN12 else 2, "pedal": 0.3 if t >= T_PEDAL else 0.0,
-            "omega_w": 0.0 if t < T_TORQUE else 5.0,
-        })
+        rec.record(
+            {
+                "t": t,
+                "omega_e": 150.0,
+                "T_c": 50.0 if transmitting else 0.0,
+                "dissipated": dissipated,
+                "vehicle_accel": 0.0,
+                "gear": 1 if t < T_IN12 else 2,
+                "pedal": 0.3 if t >= T_PEDAL else 0.0,
+                "omega_w": 0.0 if t < T_TORQUE else 5.0,
+            }
+        )
         if _slipping(t):
             dissipated += P_SLIP_W * DT  # over [t, t + DT)
     return rec

@@ -159,8 +159,10 @@ def test_a_peer_that_sends_only_invalid_or_foreign_frames_counts_as_silent(who):
     marker = peer.encode("HIL_Step" if who == "ecu" else "HIL_StepAck", {})
     bad = bytearray(marker.data)
     bad[0] ^= 0xFF
-    frames = [can.Message(arbitration_id=marker.arbitration_id, data=bytes(bad), is_extended_id=False),
-              can.Message(arbitration_id=0x5A5, data=b"\x00" * 8, is_extended_id=False)]
+    frames = [
+        can.Message(arbitration_id=marker.arbitration_id, data=bytes(bad), is_extended_id=False),
+        can.Message(arbitration_id=0x5A5, data=b"\x00" * 8, is_extended_id=False),
+    ]
     stop = threading.Event()
 
     def spam():
@@ -203,7 +205,7 @@ class DeadAfter:
 SENT_TO_300 = 2 * 301 + 2 * 31
 
 
-@pytest.mark.parametrize("dies_after", [SENT_TO_300 + 1, SENT_TO_300 + 2])   # mid-answer of step 301, or after it
+@pytest.mark.parametrize("dies_after", [SENT_TO_300 + 1, SENT_TO_300 + 2])  # mid-answer of step 301, or after it
 def test_a_restarted_follower_is_taken_at_the_next_complete_step(dies_after):
     """The ECU dies (mid-answer or between steps) and a fresh one (its alive counters from 0 again, its
     state new) joins: the master resends the open step until the new follower answers, and the run ends
@@ -224,18 +226,20 @@ def test_a_restarted_follower_is_taken_at_the_next_complete_step(dies_after):
     th1 = threading.Thread(target=lambda: run_follower(e1.app, e1.endpoint, e1.receiver, options, stop1))
     th1.start()
     results = {}
-    pt = threading.Thread(target=lambda: results.setdefault(
-        "plant", run_master(pn.app, pn.endpoint, pn.receiver, options)))
+    pt = threading.Thread(
+        target=lambda: results.setdefault("plant", run_master(pn.app, pn.endpoint, pn.receiver, options))
+    )
     pt.start()
     try:
         while pt.is_alive() and not (first.steps >= 302 and pn.endpoint.counts.resent):
-            time.sleep(0.01)                    # the master is now resending the step the dead ECU left open
+            time.sleep(0.01)  # the master is now resending the step the dead ECU left open
         stop1.set()
         th1.join()
-        eb2 = open_bus(channel)                 # the new ECU joins the bus now, as a restarted process does
+        eb2 = open_bus(channel)  # the new ECU joins the bus now, as a restarted process does
         e2 = ecu_node(eb2, second)
-        th2 = threading.Thread(target=lambda: results.setdefault(
-            "ecu", run_follower(e2.app, e2.endpoint, e2.receiver, options, stop2)))
+        th2 = threading.Thread(
+            target=lambda: results.setdefault("ecu", run_follower(e2.app, e2.endpoint, e2.receiver, options, stop2))
+        )
         th2.start()
         pt.join(timeout=30)
     finally:

@@ -65,8 +65,7 @@ def test_in_lockstep_the_plant_holds_for_exactly_the_command_loss_time():
     """ECU_Actuation lost for 100 ms (transport model, deterministic): the drivers hold the last command
     from the DBC deadline on, de-energise at the command-loss time, and take commands again after."""
     start, length = 0.2, 0.1
-    spec = TransportSpec(seed=0, delay_cycles=0,
-                         rules=(FaultRule("ECU_Actuation", bursts=((start, length),)),))
+    spec = TransportSpec(seed=0, delay_cycles=0, rules=(FaultRule("ECU_Actuation", bursts=((start, length),)),))
     channel = "virtual:ls-hold"
     pb, eb = open_bus(channel), open_bus(channel)
     plant = FakePlant()
@@ -118,8 +117,8 @@ def test_e2e_fault_is_debounced_set_by_a_burst_and_cleared_after_ten_clean_cycle
     assert en.supervisor.counts["PLANT_Speeds"].rejected["crc"] == 3
     w = E2E_WINDOW_CYCLES
     assert bits[:5] == [0] * 5  # three rejects in one cycle set it at once, ...
-    assert bits[5:5 + w] == [1] * w  # ... it holds while they are in the window, ...
-    assert bits[5 + w:] == [0] * (25 - w)  # ... and clears on the w-th clean cycle after the burst
+    assert bits[5 : 5 + w] == [1] * w  # ... it holds while they are in the window, ...
+    assert bits[5 + w :] == [0] * (25 - w)  # ... and clears on the w-th clean cycle after the burst
 
 
 def test_e2e_fault_counts_rejects_within_the_window_only():

@@ -14,8 +14,18 @@ from plant_emulator.node import FLUSH_EVERY, TruthRecorder
 def _truth(k: int) -> dict:
     """A truth row shaped like the plant's: ~60 fields, floats, ints, bools, a string."""
     t = k * 1e-3
-    row = {"t": t, "omega_e": 100.0 + t / 3.0, "T_c": 40.0 * t, "dissipated": 7.0 * t, "vehicle_accel": 0.1,
-           "gear": 1 + k // 1000, "pedal": 0.3, "omega_w": t / 7.0, "locked": k % 2 == 0, "mode": "slipping"}
+    row = {
+        "t": t,
+        "omega_e": 100.0 + t / 3.0,
+        "T_c": 40.0 * t,
+        "dissipated": 7.0 * t,
+        "vehicle_accel": 0.1,
+        "gear": 1 + k // 1000,
+        "pedal": 0.3,
+        "omega_w": t / 7.0,
+        "locked": k % 2 == 0,
+        "mode": "slipping",
+    }
     row.update({f"x{i}": t * (i + 0.5) / 3.0 for i in range(50)})
     return row
 

@@ -21,7 +21,7 @@ import pytest
 from tests.nodes.nodetools import popen
 
 pytestmark = pytest.mark.slow
-KILL_AT_STEP = 7000          #: 7 s into the default drive: engaged in 2nd (6.2 s .. the 2-3 request at ~9.7 s)
+KILL_AT_STEP = 7000  #: 7 s into the default drive: engaged in 2nd (6.2 s .. the 2-3 request at ~9.7 s)
 DURATION_S = 16.0
 
 
@@ -35,15 +35,26 @@ def _rows(truth: Path) -> int:
 
 def _drive_with_a_restart(udp_bus: str, mode: str, out: Path) -> tuple[subprocess.Popen, list[str]]:
     common = ["--bus", udp_bus, "--mode", mode]
-    plant = popen("plant_emulator.cli", "run", *common, "--scenario", "default", "--duration", f"{DURATION_S:g}",
-                  "--report", str(out), "--timeout", "60")
+    plant = popen(
+        "plant_emulator.cli",
+        "run",
+        *common,
+        "--scenario",
+        "default",
+        "--duration",
+        f"{DURATION_S:g}",
+        "--report",
+        str(out),
+        "--timeout",
+        "60",
+    )
     ecu = popen("ecu.cli", "run", *common)
     deadline = time.monotonic() + 120
     try:
         while _rows(out / "truth.csv") < KILL_AT_STEP and time.monotonic() < deadline and plant.poll() is None:
             time.sleep(0.05)
         assert plant.poll() is None, "the plant ended before the kill"
-        ecu.kill()                                   # SIGKILL: no chance to say goodbye
+        ecu.kill()  # SIGKILL: no chance to say goodbye
         ecu.wait(timeout=10)
         time.sleep(0.3)
         ecu = popen("ecu.cli", "run", *common)

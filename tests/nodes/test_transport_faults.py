@@ -69,12 +69,12 @@ def nominal_1_2():
 
 def test_a_10_ms_speed_burst_in_mid_slip_holds_and_the_shift_completes(nominal_1_2):
     scenario = load_scenario("launch_1_2_speed_burst")
-    (start, length), = scenario.transport.rules[0].bursts
+    ((start, length),) = scenario.transport.rules[0].bursts
     kpis, ecu, plant, _ = _run("launch_1_2_speed_burst", scenario.transport, "burst")
     ref, *_ = nominal_1_2
     phases_in_burst = {ph for k, ph, *_ in ecu.trace if start <= k * DT < start + length}
-    assert phases_in_burst == {Phase.SLIPPING_CLOSING}                     # the burst is in mid-slip
-    assert not any(f & Fault.RX_TIMEOUT for _, _, f, _ in ecu.trace)     # below the fault-tolerant time
+    assert phases_in_burst == {Phase.SLIPPING_CLOSING}  # the burst is in mid-slip
+    assert not any(f & Fault.RX_TIMEOUT for _, _, f, _ in ecu.trace)  # below the fault-tolerant time
     assert all(ph != Phase.FAULT for _, ph, _, _ in ecu.trace)
     held = [k for k, _, _, h in ecu.trace if h]
     # 10 frames lost: ages 1..10 ms, of which those above the hold limit (1.5 ms) hold the outputs
@@ -94,10 +94,9 @@ def test_a_200_ms_loss_in_mid_slip_faults_and_the_drive_finishes(lost):
     """Every plant frame lost for 200 ms ("measurements": the ECU's commands still reach the plant, so its
     safe state is what the clutch does), or the whole bus ("both directions": the plant's drivers hold the
     last command, then de-energise). Either way: FAULT after the fault-tolerant time, no stall, recovery."""
-    start, length = 10.55, 0.2                    # mid-slip of the 2-3 upshift of the default drive
+    start, length = 10.55, 0.2  # mid-slip of the 2-3 upshift of the default drive
     names = MEASUREMENTS if lost == "measurements" else ("*",)
-    spec = TransportSpec(seed=1, delay_cycles=1,
-                         rules=tuple(FaultRule(n, bursts=((start, length),)) for n in names))
+    spec = TransportSpec(seed=1, delay_cycles=1, rules=tuple(FaultRule(n, bursts=((start, length),)) for n in names))
     kpis, ecu, plant, pn = _run("default", spec, f"loss-{lost.split()[0]}")
     trace = ecu.trace
     first_fault = next(k for k, ph, *_ in trace if ph == Phase.FAULT)
@@ -112,8 +111,11 @@ def test_a_200_ms_loss_in_mid_slip_faults_and_the_drive_finishes(lost):
         assert max(abs(r["T_c"]) for r in rows[-20:]) < 1.0 and rows[-1]["x_c"] > rows[0]["x_c"]
     else:
         # the plant's drivers: the last command held for the command-loss time, then 0 A (the valve vents)
-        events = [e for e in pn.app.watchdog.events if start <= e.t <= start + length + 0.02
-                  and e.detail.startswith("ECU_Actuation")]
+        events = [
+            e
+            for e in pn.app.watchdog.events
+            if start <= e.t <= start + length + 0.02 and e.detail.startswith("ECU_Actuation")
+        ]
         assert [e.kind for e in events] == ["COMMANDS_LATE", "COMMANDS_LOST", "COMMANDS_BACK"]
         # the last ECU_Actuation before the loss is handed over at `start` (one-cycle delay); the drivers
         # de-energise on the first cycle its age passes the command-loss time
@@ -132,15 +134,21 @@ def test_a_200_ms_loss_in_mid_slip_faults_and_the_drive_finishes(lost):
 
 
 def test_the_transport_model_gives_the_same_numbers_run_after_run():
-    spec = TransportSpec(seed=7, delay_cycles=1, rules=(
-        FaultRule("PLANT_Speeds", drop_probability=0.02, duplicate_probability=0.01, late_probability=0.01,
-                  late_cycles=2),
-        FaultRule("ECU_Actuation", drop_probability=0.02),
-    ))
+    spec = TransportSpec(
+        seed=7,
+        delay_cycles=1,
+        rules=(
+            FaultRule(
+                "PLANT_Speeds", drop_probability=0.02, duplicate_probability=0.01, late_probability=0.01, late_cycles=2
+            ),
+            FaultRule("ECU_Actuation", drop_probability=0.02),
+        ),
+    )
     a = _run("launch_1_2", spec, "det-a")
     b = _run("launch_1_2", spec, "det-b")
     assert [(s.name, s.E_d, s.t_lockup, s.jerk_peak) for s in a[0]] == [
-        (s.name, s.E_d, s.t_lockup, s.jerk_peak) for s in b[0]]
+        (s.name, s.E_d, s.t_lockup, s.jerk_peak) for s in b[0]
+    ]
     assert [r["x_c"] for r in a[3].recorder.rows] == [r["x_c"] for r in b[3].recorder.rows]
     assert a[3].receiver.model.counts == b[3].receiver.model.counts
     assert sum(c["dropped_random"] for c in a[3].receiver.model.counts.values()) > 50

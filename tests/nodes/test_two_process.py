@@ -77,9 +77,7 @@ def test_main_job_prints_kpis_and_writes_the_run_folder(main_job):
     info = json.loads((out / "runinfo.json").read_text())
     assert info["mode"] == "lockstep" and info["bus"].startswith("udp:")
     assert info["dbc"]["sha256"] == _sha(DBC)
-    assert info["scenario"]["sha256"] == _sha(
-        REPO / "plant_emulator" / "data" / "scenarios" / f"{SCENARIO}.toml"
-    )
+    assert info["scenario"]["sha256"] == _sha(REPO / "plant_emulator" / "data" / "scenarios" / f"{SCENARIO}.toml")
     assert info["calibration"]["sha256"] == _sha(REPO / "ecu" / "data" / "calibration.toml")
 
 

@@ -12,5 +12,8 @@ n = int(sys.argv[1]) if len(sys.argv) > 1 else 1500
 pl = Plant.create(scenario="launch_1_2")
 pl.x[0] = 150.0  # engine above idle so the launch locks up quickly
 Bench(pl, OpenLoopSequence(pl, launch_s=0.6)).run(n)
-print(json.dumps({"jit": JIT_ENABLED, "x": pl.x.tolist(), "z": pl.z.tolist(),
-                  "events": [(e.t, e.kind) for e in pl.events]}))
+print(
+    json.dumps(
+        {"jit": JIT_ENABLED, "x": pl.x.tolist(), "z": pl.z.tolist(), "events": [(e.t, e.kind) for e in pl.events]}
+    )
+)

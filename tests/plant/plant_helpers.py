@@ -14,8 +14,15 @@ from plant_emulator.scenario import InitialState, Scenario
 
 def make_scenario(duration=5.0, pedal=0.0, gear=1, v0=0.0, we0=83.776, xc0=0.020, grade=None, shifts=()):
     """A scenario with a constant pedal and the given initial state."""
-    return Scenario(name="test", duration_s=duration, pedal_time_s=(0.0,), pedal_value=(pedal,),
-                    shifts=tuple(shifts), initial=InitialState(v0, gear, we0, xc0), grade_rad=grade)
+    return Scenario(
+        name="test",
+        duration_s=duration,
+        pedal_time_s=(0.0,),
+        pedal_value=(pedal,),
+        shifts=tuple(shifts),
+        initial=InitialState(v0, gear, we0, xc0),
+        grade_rad=grade,
+    )
 
 
 def make_plant(clutch="new", params=None, **kw) -> Plant:
@@ -23,8 +30,16 @@ def make_plant(clutch="new", params=None, **kw) -> Plant:
     return Plant.create(clutch=clutch, scenario=make_scenario(**kw), params=params)
 
 
-def drive(plant: Plant, seconds: float, current: float, torque: float, gear: int, synchro: float = 0.0,
-          dt: float = 1e-3, record=None):
+def drive(
+    plant: Plant,
+    seconds: float,
+    current: float,
+    torque: float,
+    gear: int,
+    synchro: float = 0.0,
+    dt: float = 1e-3,
+    record=None,
+):
     """Step with constant commands; optionally append truth() every cycle to ``record``."""
     cmd = Commands(current, torque, synchro, gear)
     for _ in range(int(round(seconds / dt))):
@@ -52,12 +67,19 @@ def kinetic_energy(tr: dict, params) -> float:
 
 def damper_pe(dth: float, d) -> float:
     """Energy in the piecewise-linear clutch damper by numerical quadrature of its torque curve [J]."""
+
     def torque(a):
         s = abs(a)
-        k1, k2, k3, a1, b1 = (d.k_cm_pre_nm_rad, d.k_cm_main_nm_rad, d.k_cm_stop_nm_rad,
-                              d.dtheta_cm_pre_rad, d.dtheta_cm_stop_rad)
+        k1, k2, k3, a1, b1 = (
+            d.k_cm_pre_nm_rad,
+            d.k_cm_main_nm_rad,
+            d.k_cm_stop_nm_rad,
+            d.dtheta_cm_pre_rad,
+            d.dtheta_cm_stop_rad,
+        )
         t = k1 * min(s, a1) + k2 * min(max(s - a1, 0.0), b1 - a1) + k3 * max(s - b1, 0.0)
         return t
+
     pts = [p for p in (d.dtheta_cm_pre_rad, d.dtheta_cm_stop_rad) if p < abs(dth)]
     return quad(torque, 0.0, abs(dth), points=pts or None, limit=200)[0]
 

@@ -68,8 +68,8 @@ def test_held_current_steady_position_matches_balance(params, current):
     pl = make_plant(gear=0, xc0=0.0150)
     drive(pl, 8.0, current, 0.0, 0)
     tr = pl.truth()
-    assert tr["x_c"] == pytest.approx(x_exp, abs=2e-5)       # 20 um
-    assert tr["p_a"] == pytest.approx(pa_exp, abs=2e3)       # 0.02 bar
+    assert tr["x_c"] == pytest.approx(x_exp, abs=2e-5)  # 20 um
+    assert tr["p_a"] == pytest.approx(pa_exp, abs=2e3)  # 0.02 bar
     assert tr["y_v"] == pytest.approx(y_exp, abs=2e-7)
     assert abs(tr["v_c"]) < 1e-4
 
@@ -113,6 +113,6 @@ def _time_to(params, x_target, current, x0):
 def test_closed_end_stop_force_pushes_only(params):
     p = pack(params, "new")
     assert end_stop_force(-1e-4, 0.0, p) == pytest.approx(params.actuator.stop_stiffness_n_m * 1e-4)
-    assert end_stop_force(-1e-4, 10.0, p) == 0.0      # moving out fast: no sticky pull
-    assert end_stop_force(0.01, -1.0, p) == 0.0       # free travel: no force
+    assert end_stop_force(-1e-4, 10.0, p) == 0.0  # moving out fast: no sticky pull
+    assert end_stop_force(0.01, -1.0, p) == 0.0  # free travel: no force
     assert end_stop_force(0.0251, 0.0, p) < 0.0

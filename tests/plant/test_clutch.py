@@ -45,8 +45,7 @@ def test_release_load_matches_diaphragm_balance(params):
     """params.md section 10 correction 1: F = [5300 - T_c/(2*0.30*0.0955)]/3.7 in the engagement zone,
     tabulated there as 17/96/298/574/875/1152/1354/1432 N at 9..16 mm; 1400/1330/1250 N at 18/20/22 mm."""
     p = pack(params, "new")
-    expected = {9: 17, 10: 96, 11: 298, 12: 574, 13: 875, 14: 1152, 15: 1354, 16: 1432,
-                18: 1400, 20: 1330, 22: 1250}
+    expected = {9: 17, 10: 96, 11: 298, 12: 574, 13: 875, 14: 1152, 15: 1354, 16: 1432, 18: 1400, 20: 1330, 22: 1250}
     for mm, f in expected.items():
         assert release_load(mm * 1e-3, p) == pytest.approx(f, abs=4.0), mm
 

@@ -60,7 +60,7 @@ def test_simplified_model_power_balance(params):
     jcm = d.j_c_kgm2 + d.j_eq_kgm2(gear)
     dE = e.j_e_kgm2 * we * dx[0] + jcm * wc * dx[1] + v.j_w_kgm2 * ww * dx[2] + d.k_tw_nm_rad * dth * dx[3]
     rel = wc / i - ww
-    power = te * we - tc * (we - wc) - d.beta_tw_nms_rad * rel ** 2 - tl * ww
+    power = te * we - tc * (we - wc) - d.beta_tw_nms_rad * rel**2 - tl * ww
     assert dE == pytest.approx(power, rel=1e-12)
     dxe = simplified_rhs(state, te, tc, gear, params, t_l=tl, engaged=True)
     assert dxe[0] == dxe[1]

@@ -148,8 +148,9 @@ def test_clutch_acceleration_jump_at_lockup_follows_eq_21(params):
 
 def test_pedal_zero_and_full(params):
     sc = make_scenario(duration=2.0)
-    sc = type(sc)(name="p", duration_s=2.0, pedal_time_s=(0.0, 1.0, 1.5), pedal_value=(0.0, 0.0, 1.2),
-                  initial=sc.initial)
+    sc = type(sc)(
+        name="p", duration_s=2.0, pedal_time_s=(0.0, 1.0, 1.5), pedal_value=(0.0, 0.0, 1.2), initial=sc.initial
+    )
     pl = Plant.create(scenario=sc)
     assert pl.measurements().pedal == 0.0
     for _ in range(1600):

@@ -30,8 +30,9 @@ def test_energy_balance_over_slipping_interval(params):
     e_cl = np.trapezoid(as_array(rec, "T_c") * (w_e - w_c), t)
     e_load = np.trapezoid((as_array(rec, "T_L") + as_array(rec, "T_loss")) * w_w, t)
     i = params.driveline.total_ratio(1)
-    e_damp = np.trapezoid(params.driveline.beta_cm_nms_rad * (w_c - w_m) ** 2
-                          + params.driveline.beta_tw_nms_rad * (w_m / i - w_w) ** 2, t)
+    e_damp = np.trapezoid(
+        params.driveline.beta_cm_nms_rad * (w_c - w_m) ** 2 + params.driveline.beta_tw_nms_rad * (w_m / i - w_w) ** 2, t
+    )
     d_stored = kinetic_energy(rec[-1], params) - kinetic_energy(rec[0], params)
     balance = d_stored + e_cl + e_load + e_damp
     assert e_cl > 0.2 * e_eng  # a slipping interval that dissipates a lot

@@ -15,9 +15,9 @@ RPM = math.pi / 30.0
 
 def test_published_full_load_figures(params):
     p = pack(params)
-    assert full_load_torque(3500 * RPM, p) == pytest.approx(221.0)           # 221 N*m at 3500 rpm
+    assert full_load_torque(3500 * RPM, p) == pytest.approx(221.0)  # 221 N*m at 3500 rpm
     peak_power = max(full_load_torque(w, p) * w for w in [k * 0.5 for k in range(100, 1500)])
-    assert peak_power == pytest.approx(125e3, rel=0.01)                      # 125 kW (at an assumed 6000 rpm)
+    assert peak_power == pytest.approx(125e3, rel=0.01)  # 125 kW (at an assumed 6000 rpm)
     assert drag_torque(800 * RPM, p) < 0.0
 
 

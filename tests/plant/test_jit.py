@@ -15,8 +15,9 @@ PROBE = Path(__file__).with_name("jit_probe.py")
 
 def _run(jit: str) -> dict:
     env = dict(os.environ, PLANT_EMULATOR_JIT=jit)
-    out = subprocess.run([sys.executable, str(PROBE), "1500"], env=env, capture_output=True, text=True,
-                         timeout=120, check=True)
+    out = subprocess.run(
+        [sys.executable, str(PROBE), "1500"], env=env, capture_output=True, text=True, timeout=120, check=True
+    )
     return json.loads(out.stdout)
 
 

@@ -53,8 +53,7 @@ def _reference_starts(rec, events, pedal_on: float) -> list[tuple[str, int, floa
             continue
         g0 = int(e.detail.get("from_gear", 0))
         g1 = g0 + int(e.detail.get("direction", 1))
-        gin = next((x.t for x in events if x.kind == "GEAR_IN" and x.t >= e.t and x.detail.get("gear") == g1),
-                   math.nan)
+        gin = next((x.t for x in events if x.kind == "GEAR_IN" and x.t >= e.t and x.detail.get("gear") == g1), math.nan)
         starts.append((f"{g0}-{g1}", g1, e.t, gin))
     return starts
 
@@ -80,8 +79,9 @@ def _reference_jerk(rec, i_lk: int, i_end: int) -> float:
     return jerk
 
 
-def _reference_shift_kpis(rec, events, torque_threshold: float = 2.0,
-                          window: float = 1.0, pedal_on: float = 0.01) -> list[ShiftKpi]:
+def _reference_shift_kpis(
+    rec, events, torque_threshold: float = 2.0, window: float = 1.0, pedal_on: float = 0.01
+) -> list[ShiftKpi]:
     """KPIs of every shift found in the recording: the launch from rest, then each upshift request."""
     events = list(events)
     ts = rec.t
@@ -118,10 +118,9 @@ def _reference_shift_kpis(rec, events, torque_threshold: float = 2.0,
             t_win_end = t_next if math.isfinite(t_next) else ts[-1]
         i_a = _index_at(ts, t_req)
         i_b = min(_index_at(ts, min(t_win_end, t_next)), len(ts) - 1)
-        w_min = min(rec.omega_e[i_a:i_b + 1]) if i_b >= i_a else math.nan
+        w_min = min(rec.omega_e[i_a : i_b + 1]) if i_b >= i_a else math.nan
         stall = any(t_req <= s <= max(t_win_end, t_req) for s in stalls)
-        out.append(
-            ShiftKpi(name, g1, t_req, t_in, t_tq, t_lk, e_d, dte, dts, acc, w_min, jerk, stall, n_break))
+        out.append(ShiftKpi(name, g1, t_req, t_in, t_tq, t_lk, e_d, dte, dts, acc, w_min, jerk, stall, n_break))
     return out
 
 
@@ -180,8 +179,13 @@ def _drive(plant: Plant, controller: Controller, n: int) -> Drive:
     return Drive(tracker.finish(), rec, list(plant.events))
 
 
-def closed_loop_drive(scenario: str, clutch: str = "new", nominal_offset_mm: float = 0.0,
-                      kiss_initial_mm: float | None = None, duration: float | None = None) -> Drive:
+def closed_loop_drive(
+    scenario: str,
+    clutch: str = "new",
+    nominal_offset_mm: float = 0.0,
+    kiss_initial_mm: float | None = None,
+    duration: float | None = None,
+) -> Drive:
     cal = load_calibration(None)
     if nominal_offset_mm:
         cal = cal.with_nominal_offset(nominal_offset_mm * 1e-3)
@@ -198,8 +202,7 @@ CLOSED_LOOP = [
     pytest.param(dict(scenario="default", clutch="high"), id="default-wear-high"),
     pytest.param(dict(scenario="downshift"), id="downshift"),
     pytest.param(dict(scenario="pedal70", clutch="medium"), id="pedal70-wear-medium"),
-    pytest.param(dict(scenario="default", nominal_offset_mm=2.0, kiss_initial_mm=14.0),
-                 id="default-miscalibrated"),
+    pytest.param(dict(scenario="default", nominal_offset_mm=2.0, kiss_initial_mm=14.0), id="default-miscalibrated"),
 ]
 
 
@@ -209,7 +212,7 @@ def test_tracker_equals_the_batch_reference_on_closed_loop_drives(kw):
     ref = d.reference
     assert len(ref) >= 2 and ref[0].name == "N-1" and all(r.complete for r in ref), format_table(ref)
     assert_same_rows(d.live, ref)
-    assert_same_rows(shift_kpis(d.rec, d.events), ref)   # the replay wrapper: the same rows again
+    assert_same_rows(shift_kpis(d.rec, d.events), ref)  # the replay wrapper: the same rows again
 
 
 def test_downshift_drive_has_the_3_2_row():
@@ -217,16 +220,19 @@ def test_downshift_drive_has_the_3_2_row():
     assert [r.name for r in d.live] == [r.name for r in d.reference] == ["N-1", "1-2", "2-3", "3-2"]
 
 
-@pytest.mark.parametrize("scenario, clutch, launch_s, close_s", [
-    ("default", "new", 3.0, 0.8),       # the demo drive: five shifts, harsh lock-ups, break-aways
-    ("launch_1_2", "new", 0.6, 0.8),    # launch stalls the engine; the 1-2 then never completes
-    ("default", "high", 1.0, 0.3),      # a stall during the launch
-])
+@pytest.mark.parametrize(
+    "scenario, clutch, launch_s, close_s",
+    [
+        ("default", "new", 3.0, 0.8),  # the demo drive: five shifts, harsh lock-ups, break-aways
+        ("launch_1_2", "new", 0.6, 0.8),  # launch stalls the engine; the 1-2 then never completes
+        ("default", "high", 1.0, 0.3),  # a stall during the launch
+    ],
+)
 def test_tracker_equals_the_batch_reference_on_open_loop_drives(scenario, clutch, launch_s, close_s):
     """The demo's fixed command sequence (no ECU), also with abrupt clutch closing: harsher engagements
     (break-aways, slip reversals, stalls) than the ECU ever makes."""
     plant = Plant.create(clutch=clutch, scenario=scenario)
-    plant.x[0] = 150.0   # engine above idle, as tests/plant/jit_probe.py starts it
+    plant.x[0] = 150.0  # engine above idle, as tests/plant/jit_probe.py starts it
     seq = OpenLoopSequence(plant, launch_s=launch_s, close_s=close_s)
     d = _drive(plant, seq, cycles(plant.scenario.duration_s))
     ref = d.reference
@@ -244,8 +250,16 @@ class Ev:
 
 
 def _sample(t: float, **kw: Any) -> dict[str, Any]:
-    s = {"t": t, "omega_e": 150.0, "T_c": 0.0, "dissipated": 0.0, "vehicle_accel": 0.0, "gear": 1,
-         "pedal": 0.0, "omega_w": 0.0}
+    s = {
+        "t": t,
+        "omega_e": 150.0,
+        "T_c": 0.0,
+        "dissipated": 0.0,
+        "vehicle_accel": 0.0,
+        "gear": 1,
+        "pedal": 0.0,
+        "omega_w": 0.0,
+    }
     s.update(kw)
     return s
 
@@ -271,9 +285,16 @@ def _feed(samples: list[dict[str, Any]], events: list[Ev], **kw: Any) -> tuple[l
     return rows, ref
 
 
-def _stream(t_end: float, launch: float = 0.1, torque: tuple[tuple[float, float], ...] = ((0.3, 99.0),),
-            slip: tuple[tuple[float, float], ...] = (), gear_in: tuple[tuple[float, int], ...] = (),
-            omega_e=lambda t: 150.0, accel=lambda t: 0.0, moving_from: float = 0.3) -> list[dict[str, Any]]:
+def _stream(
+    t_end: float,
+    launch: float = 0.1,
+    torque: tuple[tuple[float, float], ...] = ((0.3, 99.0),),
+    slip: tuple[tuple[float, float], ...] = (),
+    gear_in: tuple[tuple[float, int], ...] = (),
+    omega_e=lambda t: 150.0,
+    accel=lambda t: 0.0,
+    moving_from: float = 0.3,
+) -> list[dict[str, Any]]:
     """1 ms samples: pedal from ``launch``, |T_c| = 50 inside the ``torque`` spans, 1 kW of slip power inside
     the ``slip`` spans (so E_d is power x time), gear changes at ``gear_in``."""
     out, diss, gear = [], 0.0, 1
@@ -283,8 +304,18 @@ def _stream(t_end: float, launch: float = 0.1, torque: tuple[tuple[float, float]
             if abs(t - tg) < DT / 2:
                 gear = g
         tc = 50.0 if any(a <= t < b for a, b in torque) else 0.0
-        out.append(_sample(t, omega_e=omega_e(t), T_c=tc, dissipated=diss, vehicle_accel=accel(t), gear=gear,
-                           pedal=0.3 if t >= launch else 0.0, omega_w=5.0 if t >= moving_from else 0.0))
+        out.append(
+            _sample(
+                t,
+                omega_e=omega_e(t),
+                T_c=tc,
+                dissipated=diss,
+                vehicle_accel=accel(t),
+                gear=gear,
+                pedal=0.3 if t >= launch else 0.0,
+                omega_w=5.0 if t >= moving_from else 0.0,
+            )
+        )
         if any(a <= t < b for a, b in slip):
             diss += 1000.0 * DT
     return out
@@ -292,18 +323,25 @@ def _stream(t_end: float, launch: float = 0.1, torque: tuple[tuple[float, float]
 
 def test_breakaway_and_relock_end_the_shift_at_the_last_lock():
     samples = _stream(3.0, slip=((0.1, 0.8), (1.0, 1.5)), accel=lambda t: 2.0 if t >= 1.5 + DT / 2 else 0.0)
-    events = [Ev(0.8, "LOCKUP", {"slip_accel_before": -50.0}), Ev(1.0, "BREAKAWAY"),
-              Ev(1.5, "LOCKUP", {"slip_accel_before": -120.0})]
+    events = [
+        Ev(0.8, "LOCKUP", {"slip_accel_before": -50.0}),
+        Ev(1.0, "BREAKAWAY"),
+        Ev(1.5, "LOCKUP", {"slip_accel_before": -120.0}),
+    ]
     (launch,), _ = _feed(samples, events)
     assert launch.t_lockup == 1.5 and launch.slip_accel_lockup == 120.0 and launch.breakaways == 1
     assert launch.E_d == pytest.approx(1000.0 * 1.2, abs=2.0)
-    assert launch.jerk_peak == pytest.approx(2.0 / DT)   # the accel step one sample after the final lock
+    assert launch.jerk_peak == pytest.approx(2.0 / DT)  # the accel step one sample after the final lock
     # (a step between the sample before the lock-up and the lock-up sample is outside (t_lockup, ...])
     samples = _stream(3.0, slip=((0.1, 0.8), (1.0, 1.5)), accel=lambda t: 2.0 if t >= 1.5 - DT / 2 else 0.0)
     assert _feed(samples, events)[0][0].jerk_peak == 0.0
     # the first lock-up's window is (0.8, 1.8]: the re-lock moves it to (1.5, 2.5]
-    samples = _stream(3.0, slip=((0.1, 0.8), (1.0, 1.5)), accel=lambda t: 2.0 if t >= 1.1 else 0.0,
-                      omega_e=lambda t: 60.0 if 2.2 <= t < 2.3 else 150.0)
+    samples = _stream(
+        3.0,
+        slip=((0.1, 0.8), (1.0, 1.5)),
+        accel=lambda t: 2.0 if t >= 1.1 else 0.0,
+        omega_e=lambda t: 60.0 if 2.2 <= t < 2.3 else 150.0,
+    )
     (launch,), _ = _feed(samples, events)
     assert launch.jerk_peak == 0.0 and launch.omega_e_min == 60.0
 
@@ -314,7 +352,7 @@ def test_a_shift_without_lockup_is_a_nan_row():
     assert not launch.complete and launch.t_torque == 0.3 and launch.breakaways == 2
     for name in ("t_lockup", "E_d", "dt_engagement", "dt_shift", "slip_accel_lockup", "jerk_peak"):
         assert math.isnan(getattr(launch, name)), name
-    assert launch.omega_e_min == 100.0 and not launch.stall   # over [t_request, end of run]
+    assert launch.omega_e_min == 100.0 and not launch.stall  # over [t_request, end of run]
     # a request that never gets its gear: NaN from the gear-in on, the previous shift ends at its request
     events = [Ev(0.6, "LOCKUP", {"slip_accel_before": 3.0}), Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1})]
     launch, up = _feed(_stream(2.0), events)[0]
@@ -324,8 +362,12 @@ def test_a_shift_without_lockup_is_a_nan_row():
 
 def test_a_stall_is_reported_for_the_shift_it_happens_in():
     samples = _stream(3.0, omega_e=lambda t: 40.0 if t >= 2.0 else 150.0)
-    events = [Ev(0.6, "LOCKUP"), Ev(1.5, "SHIFT_REQUEST", {"from_gear": 1}), Ev(1.8, "GEAR_IN", {"gear": 2}),
-              Ev(2.0 - 0.4 * DT, "STALL", {"omega_e": 49.0})]
+    events = [
+        Ev(0.6, "LOCKUP"),
+        Ev(1.5, "SHIFT_REQUEST", {"from_gear": 1}),
+        Ev(1.8, "GEAR_IN", {"gear": 2}),
+        Ev(2.0 - 0.4 * DT, "STALL", {"omega_e": 49.0}),
+    ]
     launch, up = _feed(samples, events)[0]
     assert not launch.stall and up.stall and math.isnan(launch.slip_accel_lockup)
     assert up.t_torque == pytest.approx(1.8) and math.isnan(up.t_lockup) and up.omega_e_min == 40.0
@@ -336,11 +378,20 @@ def test_a_stall_is_reported_for_the_shift_it_happens_in():
 
 
 def test_a_shift_request_inside_the_jerk_window_closes_it():
-    accel = lambda t: 0.0 if t < 1.2 else (1.0 if t < 1.5 else 3.0)   # noqa: E731
-    samples = _stream(3.0, accel=accel, omega_e=lambda t: 70.0 if 1.3 <= t < 1.4 else 150.0,
-                      torque=((0.3, 1.3), (1.6, 3.0)), gear_in=((1.55, 2),))
-    events = [Ev(0.9995, "LOCKUP", {"slip_accel_before": 10.0}), Ev(1.3, "SHIFT_REQUEST", {"from_gear": 1}),
-              Ev(1.55, "GEAR_IN", {"gear": 2}), Ev(1.7, "LOCKUP", {"slip_accel_before": 20.0})]
+    accel = lambda t: 0.0 if t < 1.2 else (1.0 if t < 1.5 else 3.0)  # noqa: E731
+    samples = _stream(
+        3.0,
+        accel=accel,
+        omega_e=lambda t: 70.0 if 1.3 <= t < 1.4 else 150.0,
+        torque=((0.3, 1.3), (1.6, 3.0)),
+        gear_in=((1.55, 2),),
+    )
+    events = [
+        Ev(0.9995, "LOCKUP", {"slip_accel_before": 10.0}),
+        Ev(1.3, "SHIFT_REQUEST", {"from_gear": 1}),
+        Ev(1.55, "GEAR_IN", {"gear": 2}),
+        Ev(1.7, "LOCKUP", {"slip_accel_before": 20.0}),
+    ]
     launch, up = _feed(samples, events)[0]
     # launch window (1.0, min(2.0, 1.3)]: sees the 1 m/s^2 step at 1.2, not the one at 1.5; omega_e_min up to
     # the request's sample (1.3) included
@@ -351,15 +402,16 @@ def test_a_shift_request_inside_the_jerk_window_closes_it():
 
 
 def test_a_launch_not_from_rest_has_no_N1_row():
-    samples = _stream(2.0, moving_from=0.0)   # already rolling when the pedal is pressed
-    rows, _ = _feed(samples, [Ev(0.6, "LOCKUP"), Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1}),
-                              Ev(1.2, "GEAR_IN", {"gear": 2})])
+    samples = _stream(2.0, moving_from=0.0)  # already rolling when the pedal is pressed
+    rows, _ = _feed(
+        samples, [Ev(0.6, "LOCKUP"), Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1}), Ev(1.2, "GEAR_IN", {"gear": 2})]
+    )
     assert [r.name for r in rows] == ["1-2"]
-    assert [r.name for r in _feed(_stream(1.0, launch=5.0), [])[0]] == []   # no press: no launch
+    assert [r.name for r in _feed(_stream(1.0, launch=5.0), [])[0]] == []  # no press: no launch
     # only the first press counts: in 2nd there, so no launch although it is in 1st at rest later
     samples = _stream(2.0, gear_in=((0.0, 2), (0.5, 1)))
     assert _feed(samples, [Ev(0.6, "LOCKUP")])[0] == []
-    assert _feed([], [Ev(0.6, "SHIFT_REQUEST")])[0] == []   # no samples: no rows
+    assert _feed([], [Ev(0.6, "SHIFT_REQUEST")])[0] == []  # no samples: no rows
 
 
 def test_lockups_just_before_torque_and_same_instant_events():
@@ -367,9 +419,14 @@ def test_lockups_just_before_torque_and_same_instant_events():
     first sub-step), a LOCKUP up to 1 ms before t_torque, a GEAR_IN at the request's instant."""
     samples = _stream(2.5, torque=((0.3, 0.9), (1.2, 2.5)))
     for t_lock in (0.299, 0.2995, 0.3, 0.2989):
-        events = [Ev(t_lock, "BREAKAWAY"), Ev(t_lock, "LOCKUP", {"slip_accel_before": 1.0}),
-                  Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1}), Ev(1.0, "GEAR_IN", {"gear": 2}),
-                  Ev(1.199, "LOCKUP"), Ev(1.2, "STALL")]
+        events = [
+            Ev(t_lock, "BREAKAWAY"),
+            Ev(t_lock, "LOCKUP", {"slip_accel_before": 1.0}),
+            Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1}),
+            Ev(1.0, "GEAR_IN", {"gear": 2}),
+            Ev(1.199, "LOCKUP"),
+            Ev(1.2, "STALL"),
+        ]
         _feed(samples, events)
         _feed(samples, events, window=1e-3)
         _feed(samples, events, window=0.3)
@@ -395,8 +452,15 @@ def _random_stream(seed: int) -> tuple[list[dict[str, Any]], list[list[Any]], di
         evs: list[Any] = []
         while rng.random() < p_ev:
             r = rng.random()
-            te = (t0 if r < 0.25 else t0 + nsub * h if r < 0.45 else math.nextafter(t0 + dt, math.inf)
-                  if r < 0.5 else t0 + rng.randint(1, nsub) * h)
+            te = (
+                t0
+                if r < 0.25
+                else t0 + nsub * h
+                if r < 0.45
+                else math.nextafter(t0 + dt, math.inf)
+                if r < 0.5
+                else t0 + rng.randint(1, nsub) * h
+            )
             kind = rng.choice(["LOCKUP", "LOCKUP", "BREAKAWAY", "BREAKAWAY", "GEAR_IN", "STALL", "GEAR_OUT"])
             detail: dict[str, Any] = {}
             if kind == "LOCKUP":
@@ -417,9 +481,18 @@ def _random_stream(seed: int) -> tuple[list[dict[str, Any]], list[list[Any]], di
         we = rng.choice([150.0, 120.0, 0.0, -0.0, 200.0 * rng.random()]) if rng.random() < 0.3 else 150.0
         held = samples[-1]["T_c"] if samples else 0.0
         tc = rng.choice([0.0, 1.0, 50.0, -40.0]) if rng.random() < 0.2 else held
-        samples.append({"t": t, "omega_e": we, "T_c": tc, "dissipated": diss, "vehicle_accel": va,
-                        "gear": gear, "pedal": 0.3 if k >= press else 0.0,
-                        "omega_w": rng.choice([0.0, 0.2, 3.0]) if k == press else 1.0})
+        samples.append(
+            {
+                "t": t,
+                "omega_e": we,
+                "T_c": tc,
+                "dissipated": diss,
+                "vehicle_accel": va,
+                "gear": gear,
+                "pedal": 0.3 if k >= press else 0.0,
+                "omega_w": rng.choice([0.0, 0.2, 3.0]) if k == press else 1.0,
+            }
+        )
         diss += rng.random()
         steps.append(evs)
     return samples, steps, kw
@@ -462,7 +535,7 @@ def test_tracker_memory_does_not_grow_while_cruising():
     """200 000 cruising samples (1 ms: 200 s) after a launch and a 1-2 shift: what the tracker holds stays
     under a small constant (the KpiRecorder would hold 60 B a sample, 12 MB here)."""
     tracker = ShiftKpiTracker()
-    for k in range(2000):   # launch at 0.1 s, lock-up at 0.6 s, 1-2 request at 1.0 s, gear in at 1.2 s
+    for k in range(2000):  # launch at 0.1 s, lock-up at 0.6 s, 1-2 request at 1.0 s, gear in at 1.2 s
         t = (k + 1) * DT
         if k == 599:
             tracker.on_events([Ev(t - 0.3 * DT, "LOCKUP", {"slip_accel_before": 5.0})])
@@ -472,8 +545,16 @@ def test_tracker_memory_does_not_grow_while_cruising():
             tracker.on_events([Ev(t - 0.5 * DT, "GEAR_IN", {"gear": 2})])
         if k == 1499:
             tracker.on_events([Ev(t - 0.5 * DT, "LOCKUP", {"slip_accel_before": 7.0})])
-        tracker._sample(t, 150.0, 50.0 if k > 300 else 0.0, k * 0.1, 0.0, 1 if k < 1200 else 2,
-                        0.3 if k >= 99 else 0.0, 0.0 if k < 300 else 5.0)
+        tracker._sample(
+            t,
+            150.0,
+            50.0 if k > 300 else 0.0,
+            k * 0.1,
+            0.0,
+            1 if k < 1200 else 2,
+            0.3 if k >= 99 else 0.0,
+            0.0 if k < 300 else 5.0,
+        )
     tracemalloc.start()
     try:
         _cruise(tracker, 2000, 20_000)

@@ -68,7 +68,7 @@ def test_every_declared_field_reads_back_at_its_index(params, flag):
             value = getattr(getattr(tree, sec), f.name)
             i = _index(s.name)
             if isinstance(value, tuple):
-                assert list(p[i:i + len(value)]) == list(value), f"{sec}.{f.name}"
+                assert list(p[i : i + len(value)]) == list(value), f"{sec}.{f.name}"
                 if s.count:
                     assert p[_index(s.count)] == len(value), f"{sec}.{f.name} point count"
             else:
@@ -100,7 +100,7 @@ def test_derived_slots_are_their_formulas(params):
     v, a, d, c = q.vehicle, q.actuator, q.driveline, q.clutch
     w = c.wear["medium"]
     kiss = c.x_kiss_new_m + c.wear_shift_sign * w.shift_m
-    assert p[_index("JW")] == approx(v.mass_kg * v.wheel_radius_m ** 2 + v.wheels_inertia_kgm2)
+    assert p[_index("JW")] == approx(v.mass_kg * v.wheel_radius_m**2 + v.wheels_inertia_kgm2)
     assert p[_index("CDA")] == approx(v.drag_coefficient * v.frontal_area_m2)
     assert p[_index("XKISS")] == approx(kiss)
     assert p[_index("XFULL")] == approx(kiss - w.span_m)
@@ -113,7 +113,7 @@ def test_derived_slots_are_their_formulas(params):
     assert p[_index("GRADEF")] == approx(v.mass_kg * v.gravity_m_s2 * math.sin(0.05))
     for g, ig in enumerate(d.gear_ratios, start=1):
         assert p[_index("ITOT") + g - 1] == approx(ig * d.final_drive)
-        jeq = d.j_m_kgm2 + (d.j_s1_kgm2 + d.j_s2_kgm2 + d.j_t_kgm2 / d.final_drive ** 2) / ig ** 2
+        jeq = d.j_m_kgm2 + (d.j_s1_kgm2 + d.j_s2_kgm2 + d.j_t_kgm2 / d.final_drive**2) / ig**2
         assert p[_index("JEQ") + g - 1] == approx(jeq)
 
 
@@ -122,8 +122,7 @@ def test_pack_rejects_tables_and_vectors_that_do_not_fit(params):
     with pytest.raises(ValueError, match="exactly 5"):
         pack(params.replace(driveline__gear_ratios=(3.0, 2.0, 1.5, 1.0)))
     with pytest.raises(ValueError, match="2..12 points"):
-        pack(params.replace(engine__full_load_speed_rad_s=tuple(range(13)),
-                            engine__full_load_torque_nm=(100.0,) * 13))
+        pack(params.replace(engine__full_load_speed_rad_s=tuple(range(13)), engine__full_load_torque_nm=(100.0,) * 13))
     with pytest.raises(ValueError, match="matching lengths"):
         pack(params.replace(engine__drag_torque_nm=e.drag_torque_nm[:-1]))
     with pytest.raises(ValueError, match="must increase"):
@@ -137,13 +136,16 @@ def test_an_undeclared_slot_is_an_import_error():
         exec("from plant_emulator.param_array import P_NO_SUCH_SLOT", {})
 
 
-@pytest.mark.parametrize("edit, message", [
-    (("j_e_kgm2 = 0.20", ""), r"\[engine\]: missing key\(s\) j_e_kgm2"),
-    (("j_e_kgm2 = 0.20", "j_e_kgm2 = 0.20\nj_x = 1.0"), r"\[engine\]: unknown key\(s\) j_x"),
-    (("idle_governor = true", "idle_governor = 1"), "idle_governor = 1 has the wrong type"),
-    (("[watchdog]", "[watchdog_]"), r"missing section\(s\) \[watchdog\]"),
-    (("[clutch.wear.new]", "[clutch.wear.newer]"), r"\[clutch.wear.new\] is required"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (("j_e_kgm2 = 0.20", ""), r"\[engine\]: missing key\(s\) j_e_kgm2"),
+        (("j_e_kgm2 = 0.20", "j_e_kgm2 = 0.20\nj_x = 1.0"), r"\[engine\]: unknown key\(s\) j_x"),
+        (("idle_governor = true", "idle_governor = 1"), "idle_governor = 1 has the wrong type"),
+        (("[watchdog]", "[watchdog_]"), r"missing section\(s\) \[watchdog\]"),
+        (("[clutch.wear.new]", "[clutch.wear.newer]"), r"\[clutch.wear.new\] is required"),
+    ],
+)
 def test_parameter_file_errors_are_one_line(tmp_path, edit, message):
     text = default_params_path().read_text()
     assert edit[0] in text
@@ -155,7 +157,9 @@ def test_parameter_file_errors_are_one_line(tmp_path, edit, message):
 
 
 def test_reading_parameters_and_scenarios_does_not_import_numba():
-    code = ("import sys; import plant_emulator.param_file as f, plant_emulator.scenario as s; "
-            "f.load_params(); s.load_scenario('default'); print('numba' in sys.modules)")
+    code = (
+        "import sys; import plant_emulator.param_file as f, plant_emulator.scenario as s; "
+        "f.load_params(); s.load_scenario('default'); print('numba' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == "False"

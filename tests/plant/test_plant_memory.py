@@ -13,7 +13,7 @@ from plant_emulator import Plant
 
 def _growth(plant: Plant, n: int, dt_of_step) -> int:
     cmd = Commands(0.8, 20.0, 0.0, 1)
-    for k in range(200):   # compile / warm caches first
+    for k in range(200):  # compile / warm caches first
         plant.step(cmd, dt_of_step(k))
         plant.truth()
     gc.collect()
@@ -29,7 +29,7 @@ def _growth(plant: Plant, n: int, dt_of_step) -> int:
         grown = tracemalloc.get_traced_memory()[0] - base
     finally:
         tracemalloc.stop()
-    return grown - 400 * (len(plant.events) - n_ev)   # an event (and its detail dict) is a record: allowed
+    return grown - 400 * (len(plant.events) - n_ev)  # an event (and its detail dict) is a record: allowed
 
 
 def test_plant_memory_is_flat_over_many_steps():
@@ -39,6 +39,6 @@ def test_plant_memory_is_flat_over_many_steps():
 
 def test_a_step_length_varying_every_step_does_not_grow_the_plant():
     plant = Plant.create(scenario="default")
-    grown = _growth(plant, 8_000, lambda k: 1e-3 * (1.0 + 1e-7 * k))   # e.g. a wall-clock dt
+    grown = _growth(plant, 8_000, lambda k: 1e-3 * (1.0 + 1e-7 * k))  # e.g. a wall-clock dt
     assert grown < 2000, f"{grown} B over 8 000 steps (was ~76 B a step: one cache entry per dt)"
     assert len(plant._nsub) <= 8

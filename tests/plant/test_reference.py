@@ -14,8 +14,16 @@ from tests.plant.plant_helpers import make_plant
 # piecewise-constant valve current (closing, hold, opening, closing) with fixed torque, 1st gear, slipping
 SEGMENTS = [(0.0, 0.20, 0.80), (0.20, 0.80, 0.76), (0.80, 1.20, 0.80), (1.20, 1.50, 0.84), (1.50, 2.00, 0.76)]
 TORQUE = 120.0
-CHECK = {"omega_e": L.X_WE, "omega_c": L.X_WC, "omega_m": L.X_WM, "omega_w": L.X_WW, "x_c": L.X_XC,
-         "p_a": L.X_PA, "y_v": L.X_YV, "dtheta_mw": L.X_DMW}
+CHECK = {
+    "omega_e": L.X_WE,
+    "omega_c": L.X_WC,
+    "omega_m": L.X_WM,
+    "omega_w": L.X_WW,
+    "x_c": L.X_XC,
+    "p_a": L.X_PA,
+    "y_v": L.X_YV,
+    "dtheta_mw": L.X_DMW,
+}
 
 
 def _start():

@@ -39,14 +39,13 @@ def test_pedal_piecewise_linear():
 
 
 def test_shift_request_held_until_gear_changes():
-    sc = make_scenario(shifts=(ShiftRule(from_gear=1, above_speed_rad_s=300.0),
-                               ShiftRule(from_gear=2, at_time_s=5.0)))
+    sc = make_scenario(shifts=(ShiftRule(from_gear=1, above_speed_rad_s=300.0), ShiftRule(from_gear=2, at_time_s=5.0)))
     d = Driver(sc)
     assert d.update(0.0, 310.0, 1, 100.0) is None and d.shift_request == 0  # clutch slipping: no request
     assert d.update(1.0, 310.0, 1, 310.0) is not None and d.shift_request == 1
     assert d.update(1.1, 200.0, 0, 200.0) is None and d.shift_request == 1  # out of gear: still held
     d.update(1.2, 200.0, 2, 200.0)
-    assert d.shift_request == 0                                           # 2nd engaged: released
+    assert d.shift_request == 0  # 2nd engaged: released
     assert d.update(4.0, 200.0, 2, 200.0) is None and d.shift_request == 0
     assert d.update(5.0, 200.0, 2, 200.0) is not None and d.shift_request == 1
 
@@ -74,8 +73,9 @@ def test_speed_burst_scenario_is_launch_1_2_plus_a_transport_burst():
     sc, base = load_scenario("launch_1_2_speed_burst"), load_scenario("launch_1_2")
     assert sc.name == "launch_1_2_speed_burst"
     assert replace(sc, name=base.name, description=base.description, transport=None) == base
-    assert sc.transport == TransportSpec(seed=1, delay_cycles=1, rules=(
-        FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)),))
+    assert sc.transport == TransportSpec(
+        seed=1, delay_cycles=1, rules=(FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)),)
+    )
     assert sc.transport.source.endswith("launch_1_2_speed_burst.toml")
     # valid for both nodes: the ECU receives PLANT_Speeds, the plant skips the rule
     ecu_model = TransportModel.from_codec(sc.transport, Codec("ECU"))
@@ -90,7 +90,7 @@ def test_speed_burst_lies_mid_slip_of_the_1_2_engagement():
     from amt_hil.closed_loop import run_closed_loop
     from hilbus.contract.signals import Phase
 
-    (start, duration), = load_scenario("launch_1_2_speed_burst").transport.rules[0].bursts
+    ((start, duration),) = load_scenario("launch_1_2_speed_burst").transport.rules[0].bursts
     res = run_closed_loop("launch_1_2", "new")
     gear_in = next(e.t for e in res.events if e.kind == "GEAR_IN" and e.detail["gear"] == 2)
     lockup = next(e.t for e in res.events if e.kind == "LOCKUP" and e.t > gear_in)
@@ -102,8 +102,9 @@ def test_speed_burst_lies_mid_slip_of_the_1_2_engagement():
 def test_bad_transport_table_in_scenario_is_one_line_error(tmp_path):
     src = scenarios_dir() / "launch_1_2.toml"
     bad = tmp_path / "bad_transport.toml"
-    bad.write_text(src.read_text() + '\n[transport]\n[[transport.rule]]\nmessage = "PLANT_Speeds"\n'
-                   "drop_probability = 1.5\n")
+    bad.write_text(
+        src.read_text() + '\n[transport]\n[[transport.rule]]\nmessage = "PLANT_Speeds"\ndrop_probability = 1.5\n'
+    )
     with pytest.raises(ValueError) as exc:
         load_scenario(bad)
     msg = str(exc.value)
@@ -114,5 +115,5 @@ def test_bad_transport_table_in_scenario_is_one_line_error(tmp_path):
         load_scenario(typo)
     # unknown top-level keys are ignored, as before (only [transport] itself is checked)
     other = tmp_path / "other.toml"
-    other.write_text(src.read_text().replace('duration_s = 8.0', 'duration_s = 8.0\nnot_a_key = 1'))
+    other.write_text(src.read_text().replace("duration_s = 8.0", "duration_s = 8.0\nnot_a_key = 1"))
     assert load_scenario(other).transport is None

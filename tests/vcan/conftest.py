@@ -18,9 +18,9 @@ import pytest
 
 from tests.vcan.vcan_helpers import CHANNEL, REPO, SCENARIO, SCENARIOS, VcanRun, bad_frames, vcan_problem, vcan_required
 
-BASE_CYCLE_S = 1e-3       #: lockstep base step = the fastest GenMsgCycleTime in dbc/amt.dbc
-NODE_TIMEOUT_S = 300      #: each node gives up when its peer is silent this long (start-up in a TCG VM is slow)
-RUN_LIMIT_S = 600         #: the whole run must finish within this (else the fixture kills it and tests fail)
+BASE_CYCLE_S = 1e-3  #: lockstep base step = the fastest GenMsgCycleTime in dbc/amt.dbc
+NODE_TIMEOUT_S = 300  #: each node gives up when its peer is silent this long (start-up in a TCG VM is slow)
+RUN_LIMIT_S = 600  #: the whole run must finish within this (else the fixture kills it and tests fail)
 INJECT_AFTER_LINES = 4000  #: inject once candump has written this many frames (the run is well under way)
 CAPTURE_STASH = pytest.StashKey[dict]()
 
@@ -74,16 +74,56 @@ def vcan_run(vcan0: str, tmp_path_factory: pytest.TempPathFactory, request: pyte
         # -r: a large receive buffer (candump is one of four processes on two vCPUs); -d: report drops
         candump = subprocess.Popen(["candump", "-L", "-d", "-r", "8388608", vcan0], stdout=cap, stderr=cap_err)
     time.sleep(0.3)
-    reference = subprocess.Popen([sys.executable, "-m", "tests.vcan.vcan_reference", str(folder / "virtual"), SCENARIO],
-                                 cwd=REPO, env=env,
-                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    ecu = subprocess.Popen([_bin("ecu"), "run", "--bus", vcan0, "--mode", "lockstep", "--log", str(folder / "ecu.log"),
-                            "--timeout", str(NODE_TIMEOUT_S)], cwd=folder, env=env,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    plant = subprocess.Popen([_bin("plant-emulator"), "run", "--bus", vcan0, "--mode", "lockstep",
-                              "--scenario", SCENARIO, "--report", str(folder / "report"),
-                              "--log", str(folder / "plant.log"), "--timeout", str(NODE_TIMEOUT_S)],
-                             cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    reference = subprocess.Popen(
+        [sys.executable, "-m", "tests.vcan.vcan_reference", str(folder / "virtual"), SCENARIO],
+        cwd=REPO,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    ecu = subprocess.Popen(
+        [
+            _bin("ecu"),
+            "run",
+            "--bus",
+            vcan0,
+            "--mode",
+            "lockstep",
+            "--log",
+            str(folder / "ecu.log"),
+            "--timeout",
+            str(NODE_TIMEOUT_S),
+        ],
+        cwd=folder,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    plant = subprocess.Popen(
+        [
+            _bin("plant-emulator"),
+            "run",
+            "--bus",
+            vcan0,
+            "--mode",
+            "lockstep",
+            "--scenario",
+            SCENARIO,
+            "--report",
+            str(folder / "report"),
+            "--log",
+            str(folder / "plant.log"),
+            "--timeout",
+            str(NODE_TIMEOUT_S),
+        ],
+        cwd=folder,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
     injected: list[str] = []
     injected_while_running = False
     try:
@@ -111,10 +151,20 @@ def vcan_run(vcan0: str, tmp_path_factory: pytest.TempPathFactory, request: pyte
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    run = VcanRun(folder=folder, n_steps=n_steps, capture=capture, ecu_out=ecu_out, plant_out=plant_out,
-                  ecu_rc=ecu_rc, plant_rc=plant_rc, reference_rc=reference.returncode, reference_out=reference_out,
-                  injected=injected, injected_while_running=injected_while_running,
-                  wall_s=time.monotonic() - t0)
+    run = VcanRun(
+        folder=folder,
+        n_steps=n_steps,
+        capture=capture,
+        ecu_out=ecu_out,
+        plant_out=plant_out,
+        ecu_rc=ecu_rc,
+        plant_rc=plant_rc,
+        reference_rc=reference.returncode,
+        reference_out=reference_out,
+        injected=injected,
+        injected_while_running=injected_while_running,
+        wall_s=time.monotonic() - t0,
+    )
     (folder / "ecu.out").write_text(ecu_out)
     (folder / "plant.out").write_text(plant_out)
     request.config.stash[CAPTURE_STASH] = run.stats
@@ -130,10 +180,12 @@ def pytest_terminal_summary(terminalreporter, exitstatus, config) -> None:
     tr = terminalreporter
     tr.section("real SocketCAN (vcan0) run")
     if "captured" in stats:
-        tr.write_line(f"candump -L vcan0 captured {stats['captured']} frames; {stats.get('decoded', 0)} decoded "
-                      f"with cantools against dbc/amt.dbc with counter and CRC verified "
-                      f"({stats.get('injected', 0)} injected bad frames excluded, "
-                      f"{stats.get('resends', 0)} lockstep resends)")
+        tr.write_line(
+            f"candump -L vcan0 captured {stats['captured']} frames; {stats.get('decoded', 0)} decoded "
+            f"with cantools against dbc/amt.dbc with counter and CRC verified "
+            f"({stats.get('injected', 0)} injected bad frames excluded, "
+            f"{stats.get('resends', 0)} lockstep resends)"
+        )
     if "per_message" in stats:
         tr.write_line("frames per message: " + ", ".join(f"{k} {v}" for k, v in stats["per_message"].items()))
     if "phases" in stats:

@@ -137,8 +137,9 @@ def test_ecu_status_shows_the_paper_phase_sequence(capture, db, vcan_run: VcanRu
     vcan_run.stats["phases"] = phases
     assert phases == PAPER_PHASES_LAUNCH_AND_ONE_UPSHIFT
     assert decoded[-1]["TargetGear"] == 2  # the upshift went to 2nd
-    assert not any(d[s.name] for d in decoded for s in status.signals if s.name.startswith("Fault")), \
+    assert not any(d[s.name] for d in decoded for s in status.signals if s.name.startswith("Fault")), (
         "an ECU fault bit was set during the run"
+    )
 
 
 def test_kpis_equal_the_virtual_bus_run(vcan_run: VcanRun) -> None:
@@ -152,7 +153,8 @@ def test_kpis_equal_the_virtual_bus_run(vcan_run: VcanRun) -> None:
     assert [r[head.index("name")] for r in shifts] == ["N-1", "1-2"], f"{SCENARIO}: launch and one upshift"
     vcan_run.stats["kpis"] = "; ".join(
         f"{r[0]}: E_d {float(r[head.index('E_d')]):.1f} J, dt {float(r[head.index('dt_engagement')]):.3f} s"
-        for r in shifts)
+        for r in shifts
+    )
     vcan_truth = (vcan_run.folder / "report" / "truth.csv").read_bytes()
     virtual_truth = (vcan_run.folder / "virtual" / "truth.csv").read_bytes()
     assert vcan_truth == virtual_truth, "true-state trajectories differ between vcan and the virtual bus"
@@ -172,8 +174,10 @@ def test_injected_bad_frames_are_rejected_and_counted(capture, db, vcan_run: Vca
     undefined = {f"{UNDEFINED_ID:#x}": 1}
     assert ecu_rows.get("unknown ids") == undefined, vcan_run.ecu_out[-2500:]
     assert plant_rows.get("unknown ids") == undefined, vcan_run.plant_out[-2500:]
-    for rows, bad_message, out in ((ecu_rows, "PLANT_Speeds", vcan_run.ecu_out),
-                                   (plant_rows, "ECU_Actuation", vcan_run.plant_out)):
+    for rows, bad_message, out in (
+        (ecu_rows, "PLANT_Speeds", vcan_run.ecu_out),
+        (plant_rows, "ECU_Actuation", vcan_run.plant_out),
+    ):
         crc = {name: r["crc"] for name, r in rows.items() if "crc" in r}
         assert crc == {name: int(name == bad_message) for name in crc}, out[-2500:]
         assert all(r["len"] == 0 and r["lost"] == 0 for name, r in rows.items() if "len" in r), out[-2500:]

@@ -20,8 +20,8 @@ REPO = Path(__file__).resolve().parents[2]
 DBC = REPO / "dbc" / "amt.dbc"
 SCENARIOS = REPO / "plant_emulator" / "data" / "scenarios"
 CHANNEL = "vcan0"
-SCENARIO = "launch_1_2"     #: launch and one upshift, 8 s
-UNDEFINED_ID = 0x5A5        #: an 11-bit id dbc/amt.dbc does not define (the test checks it)
+SCENARIO = "launch_1_2"  #: launch and one upshift, 8 s
+UNDEFINED_ID = 0x5A5  #: an 11-bit id dbc/amt.dbc does not define (the test checks it)
 
 _LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3}|[0-9A-Fa-f]{8})#([0-9A-Fa-f]*)$")
 
@@ -123,10 +123,10 @@ class VcanRun:
     plant_rc: int | None
     reference_rc: int | None
     reference_out: str
-    injected: list[str] = field(default_factory=list)   #: cansend arguments, in order
+    injected: list[str] = field(default_factory=list)  #: cansend arguments, in order
     injected_while_running: bool = False
     wall_s: float = 0.0
-    stats: dict = field(default_factory=dict)           #: filled by the tests, printed in the summary
+    stats: dict = field(default_factory=dict)  #: filled by the tests, printed in the summary
 
 
 def bad_frames() -> list[tuple[str, str]]:

@@ -28,7 +28,8 @@ def run(out: Path, scenario: str = "launch_1_2") -> int:
     plant_bus, ecu_bus = open_bus(channel), open_bus(channel)
     try:
         plant_result, ecu_result, plant_node, _ = run_lockstep_pair(
-            plant, Ecu.create(), plant_bus, ecu_bus, n_steps, csv_path=out / "truth.csv", timeout_s=120)
+            plant, Ecu.create(), plant_bus, ecu_bus, n_steps, csv_path=out / "truth.csv", timeout_s=120
+        )
     finally:
         plant_bus.shutdown()
         ecu_bus.shutdown()

@@ -33,10 +33,10 @@ from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, shift_kpis
 class ClosedLoopResult:
     kpis: list[ShiftKpi]
     events: list[PlantEvent]
-    phases: list[tuple[float, int]]          #: (t, phase) at every phase change, in order
-    kiss: list[tuple[float, float, float]]   #: (t, estimate, raw observation) at every kiss observation
-    true_kiss: float                         #: m, the plant's kiss point
-    faults: int                              #: OR of all ECU fault bits seen
+    phases: list[tuple[float, int]]  #: (t, phase) at every phase change, in order
+    kiss: list[tuple[float, float, float]]  #: (t, estimate, raw observation) at every kiss observation
+    true_kiss: float  #: m, the plant's kiss point
+    faults: int  #: OR of all ECU fault bits seen
     trace: list[dict[str, Any]] = field(default_factory=list)
 
 
@@ -68,13 +68,18 @@ class EcuRecorder:
             cmd = step.commands
             row = {f"true_{k}": v for k, v in truth.items()}
             row.update({f"ecu_{k}": v for k, v in sig.items()})
-            row.update(cmd_current=cmd.solenoid_current, cmd_engine_torque=cmd.engine_torque_request,
-                       cmd_synchro_torque=cmd.synchro_torque, cmd_gear=cmd.gear_request)
+            row.update(
+                cmd_current=cmd.solenoid_current,
+                cmd_engine_torque=cmd.engine_torque_request,
+                cmd_synchro_torque=cmd.synchro_torque,
+                cmd_gear=cmd.gear_request,
+            )
             self.rows.append(row)
 
 
-def _calibration(calibration: Calibration | str | Path | None, nominal_offset_mm: float,
-                 kiss_initial_mm: float | None) -> Calibration:
+def _calibration(
+    calibration: Calibration | str | Path | None, nominal_offset_mm: float, kiss_initial_mm: float | None
+) -> Calibration:
     cal = calibration if isinstance(calibration, Calibration) else load_calibration(calibration)
     if nominal_offset_mm:
         cal = cal.with_nominal_offset(nominal_offset_mm * 1e-3)
@@ -83,10 +88,16 @@ def _calibration(calibration: Calibration | str | Path | None, nominal_offset_mm
     return cal
 
 
-def run_closed_loop(scenario: str = "default", clutch: str = "new", nominal_offset_mm: float = 0.0,
-                    duration: float | None = None, calibration: Calibration | str | Path | None = None,
-                    kiss_initial_mm: float | None = None, trace: bool = False,
-                    dbc_effects: bool = False) -> ClosedLoopResult:
+def run_closed_loop(
+    scenario: str = "default",
+    clutch: str = "new",
+    nominal_offset_mm: float = 0.0,
+    duration: float | None = None,
+    calibration: Calibration | str | Path | None = None,
+    kiss_initial_mm: float | None = None,
+    trace: bool = False,
+    dbc_effects: bool = False,
+) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
     (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
@@ -98,8 +109,9 @@ def run_closed_loop(scenario: str = "default", clutch: str = "new", nominal_offs
     bench = Bench(plant, ecu, link=link, observers=[rec])
     bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
     true_kiss = float(plant.params.clutch.curve(clutch).x_kiss_m)
-    return ClosedLoopResult(shift_kpis(rec.kpi, plant.events), list(plant.events), rec.phases, rec.kiss, true_kiss,
-                            rec.faults, rec.rows)
+    return ClosedLoopResult(
+        shift_kpis(rec.kpi, plant.events), list(plant.events), rec.phases, rec.kiss, true_kiss, rec.faults, rec.rows
+    )
 
 
 def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
@@ -116,14 +128,21 @@ def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description="ECU + plant closed loop in one process at 1 ms (Table I KPIs)")
     ap.add_argument("--scenario", default="default", help="scenario name or TOML path (default: default)")
     ap.add_argument("--clutch", default="new", help="clutch wear: new, medium, high (default: new)")
-    ap.add_argument("--nominal-offset-mm", type=float, default=0.0,
-                    help="shift the ECU's nominal clutch characteristic by this many mm (deliberately wrong)")
+    ap.add_argument(
+        "--nominal-offset-mm",
+        type=float,
+        default=0.0,
+        help="shift the ECU's nominal clutch characteristic by this many mm (deliberately wrong)",
+    )
     ap.add_argument("--kiss-initial-mm", type=float, default=None, help="initial kiss-point estimate (mm)")
     ap.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     ap.add_argument("--calibration", default=None, help="ECU calibration TOML (default: the packaged one)")
     ap.add_argument("--csv", default=None, help="write true states + ECU signals to this CSV file")
-    ap.add_argument("--dbc-effects", action="store_true",
-                    help="quantise and hold the exchanged values as dbc/amt.dbc does (what a bus run sees)")
+    ap.add_argument(
+        "--dbc-effects",
+        action="store_true",
+        help="quantise and hold the exchanged values as dbc/amt.dbc does (what a bus run sees)",
+    )
     return ap
 
 
@@ -144,8 +163,16 @@ def main(argv: list[str] | None = None) -> int:
         print("closed_loop: --duration must be a positive number of seconds", file=sys.stderr)
         return 2
     try:
-        res = run_closed_loop(args.scenario, args.clutch, args.nominal_offset_mm, args.duration, args.calibration,
-                              args.kiss_initial_mm, trace=args.csv is not None, dbc_effects=args.dbc_effects)
+        res = run_closed_loop(
+            args.scenario,
+            args.clutch,
+            args.nominal_offset_mm,
+            args.duration,
+            args.calibration,
+            args.kiss_initial_mm,
+            trace=args.csv is not None,
+            dbc_effects=args.dbc_effects,
+        )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)
         return 2

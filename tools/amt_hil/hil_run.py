@@ -47,9 +47,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--clutch", choices=("new", "medium", "high"), default="new", help="clutch wear state")
     p.add_argument("--calibration", default=None, metavar="FILE", help="ECU calibration TOML")
-    p.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="simulated seconds (default: scenario)"
-    )
+    p.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds (default: scenario)")
     p.add_argument(
         "--mode",
         choices=("lockstep", "realtime"),
@@ -65,13 +63,21 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="the plant gives up when the ECU is silent this long (default 20)",
     )
-    p.add_argument("--transport", default=None, metavar="FILE",
-                   help="transport faults for both nodes: a TOML file with a [transport] table (default: the "
-                   "scenario's own [transport] table, if it has one)")
+    p.add_argument(
+        "--transport",
+        default=None,
+        metavar="FILE",
+        help="transport faults for both nodes: a TOML file with a [transport] table (default: the "
+        "scenario's own [transport] table, if it has one)",
+    )
     rt = p.add_argument_group("realtime host settings (passed to both nodes)")
-    rt.add_argument("--cpus", default="auto", metavar="P,E|auto|none",
-                    help="CPUs for the plant and the ECU (default auto: two different ones where at least four are "
-                    "available, else left to the scheduler; none: never pin)")
+    rt.add_argument(
+        "--cpus",
+        default="auto",
+        metavar="P,E|auto|none",
+        help="CPUs for the plant and the ECU (default auto: two different ones where at least four are "
+        "available, else left to the scheduler; none: never pin)",
+    )
     rt.add_argument("--rt-priority", type=int, default=None, metavar="N", help="SCHED_FIFO priority for both nodes")
     rt.add_argument("--mlock", action="store_true", help="lock both nodes' memory")
     return p
@@ -103,9 +109,7 @@ def _pump(stream, sinks: list, prefix: str = "") -> None:
     stream.close()
 
 
-def _start(
-    cmd: list[str], console: IO[str], echo: bool, prefix: str
-) -> tuple[subprocess.Popen, threading.Thread]:
+def _start(cmd: list[str], console: IO[str], echo: bool, prefix: str) -> tuple[subprocess.Popen, threading.Thread]:
     """Start ``cmd`` with its output copied to ``console`` (and to our stdout with ``echo``)."""
     proc = subprocess.Popen(
         cmd,
@@ -157,9 +161,11 @@ def _packaged_files(args: argparse.Namespace, scenario: str) -> tuple[FileRef, F
     """The run info's references to the scenario, the calibration and the plant parameters (the packaged
     files where no other was given), wherever the packages are installed."""
     scenario_file = scenario if Path(scenario).suffix else scenarios_dir() / f"{args.scenario}.toml"
-    return (FileRef.of(args.scenario, scenario_file),
-            FileRef.of(args.calibration or "packaged", args.calibration or CALIBRATION),
-            FileRef.of("packaged", default_params_path()))
+    return (
+        FileRef.of(args.scenario, scenario_file),
+        FileRef.of(args.calibration or "packaged", args.calibration or CALIBRATION),
+        FileRef.of("packaged", default_params_path()),
+    )
 
 
 def _node_commands(args: argparse.Namespace, run_dir: Path, bus: str) -> tuple[list[str], list[str]]:
@@ -179,9 +185,23 @@ def _node_commands(args: argparse.Namespace, run_dir: Path, bus: str) -> tuple[l
     ecu_cmd = [py, "-m", "ecu.cli", "run", *common] + (["--cpu", str(cpus[1])] if cpus else [])
     if args.calibration:
         ecu_cmd += ["--calibration", str(Path(args.calibration).resolve())]
-    plant_cmd = [py, "-m", "plant_emulator.cli", "run", *common, "--timeout", f"{args.timeout:g}",
-                 "--scenario", _scenario_arg(args.scenario), "--clutch", args.clutch,
-                 "--log", str(run_dir / "bus.log"), "--report", str(run_dir)]
+    plant_cmd = [
+        py,
+        "-m",
+        "plant_emulator.cli",
+        "run",
+        *common,
+        "--timeout",
+        f"{args.timeout:g}",
+        "--scenario",
+        _scenario_arg(args.scenario),
+        "--clutch",
+        args.clutch,
+        "--log",
+        str(run_dir / "bus.log"),
+        "--report",
+        str(run_dir),
+    ]
     plant_cmd += ["--cpu", str(cpus[0])] if cpus else []
     if args.duration:
         plant_cmd += ["--duration", f"{args.duration:g}"]
@@ -273,8 +293,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hil_run: stopped by Ctrl-C; logs complete in {run_dir}")
         return 0
     if plant_rc != 0 or ecu_rc not in (0, -signal.SIGINT):
-        print(f"hil_run: failed (plant exit {plant_rc}, ecu exit {ecu_rc}: {' '.join(ecu_lines[-1:])}); see {run_dir}",
-              file=sys.stderr)
+        print(
+            f"hil_run: failed (plant exit {plant_rc}, ecu exit {ecu_rc}: {' '.join(ecu_lines[-1:])}); see {run_dir}",
+            file=sys.stderr,
+        )
         return plant_rc or EXIT_USAGE
     print(f"hil_run: done; bus log {run_dir / 'bus.log'}, true states {run_dir / 'truth.csv'}")
     return 0
