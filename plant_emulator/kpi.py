@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import math
 from array import array
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from typing import Any
 
 from .kpi_tracker import ShiftKpiTracker
@@ -78,7 +78,7 @@ class KpiRecorder:
         self.pedal = array("d")
         self.omega_w = array("d")
 
-    def record(self, truth: dict[str, Any]) -> None:
+    def record(self, truth: Mapping[str, Any]) -> None:
         self.t.append(truth["t"])
         self.omega_e.append(truth["omega_e"])
         self.T_c.append(truth["T_c"])

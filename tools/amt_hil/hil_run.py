@@ -31,7 +31,7 @@ from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.runtime.host import Cyclictest
-from plant_emulator.params import default_params_path
+from plant_emulator.param_file import default_params_path
 from plant_emulator.scenario import load_scenario, scenarios_dir
 
 EXIT_USAGE = 2
@@ -100,7 +100,7 @@ def _cpus(spec: str) -> tuple[int, int] | None:
     return plant, ecu
 
 
-def _pump(stream, sinks: list, prefix: str = "") -> None:
+def _pump(stream: IO[str], sinks: list[IO[str]], prefix: str = "") -> None:
     """Copy a child's output line by line to the sinks (our stdout and/or its console file)."""
     for line in iter(stream.readline, ""):
         for sink in sinks:
