@@ -1,5 +1,9 @@
 """The streaming Table I KPI tracker: the definitions of :mod:`plant_emulator.kpi`, computed online from the
-plant's events and true states after each step, with memory that does not grow with the run."""
+plant's events and true states after each step, with memory that does not grow with the run.
+
+Size (over 400 lines): one state machine over one shift's windows (engagement, lock-up, jerk, stall); its
+handlers share that state, and splitting them would pass it through every call.
+"""
 
 from __future__ import annotations
 

@@ -13,12 +13,10 @@ The hooks, in the order the bench applies them at cycle k (see :mod:`hilbus.benc
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import Any, Protocol
 
+from hilbus.contract.protocols import Controller, PlantModel
 from hilbus.contract.signals import Commands, EcuStatus, InputAges, Measurements
-
-if TYPE_CHECKING:
-    from hilbus.bench.loop import Bench
 
 #: ``(t_k, measurements) -> measurements``: a sensor model on the plant's Measurements at t_k [s]
 SensorModel = Callable[[float, Measurements], Measurements]
@@ -44,6 +42,14 @@ class InputModel(Protocol):
         ...
 
 
+class StepSource(Protocol):
+    """What a :class:`Step` reads lazily from the loop that made it (``hilbus.bench.loop.Bench``)."""
+
+    k: int
+    plant: PlantModel
+    controller: Controller
+
+
 class Step:
     """One bench cycle k as it happened: ``t`` = t_k [s]; the controller's inputs (``measurements``, ``ages``),
     its outputs (``commands`` as the plant applied them, ``status``).
@@ -57,7 +63,7 @@ class Step:
 
     def __init__(
         self,
-        bench: Bench,
+        bench: StepSource,
         k: int,
         t: float,
         measurements: Measurements,

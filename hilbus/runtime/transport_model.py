@@ -44,6 +44,10 @@ indices in messages are 0-based (``rule[0]`` is the first ``[[transport.rule]]``
     bursts = [[5.125, 0.010]]
 
 An absent spec means no model: the runtime constructs none, and frames pass untouched and undelayed.
+
+
+Size (over 400 lines): the spec (TOML table, validation with one-line errors) and the model that applies it
+are one noun and change together; split, each half would only re-export the other.
 """
 
 from __future__ import annotations

@@ -1,5 +1,8 @@
 """Deterministic transport-fault model (hilbus.runtime.transport_model): seed, delay, bursts, late frames,
-duplicates, per-message independence, drop statistics, spec validation and TOML loading."""
+duplicates, per-message independence, drop statistics, spec validation and TOML loading.
+
+Size (over 400 lines): one test per rule of the model's semantics, kept beside each other.
+"""
 
 from __future__ import annotations
 

@@ -3,7 +3,10 @@ replaced, kept here verbatim as the independent reference (``_reference_shift_kp
 equal field by field, bit for bit (NaN where the reference has NaN), for real closed-loop and open-loop
 drives of the plant, for small synthetic streams with known answers (break-away and re-lock, no lock-up,
 stall, a shift request inside the jerk window, a launch not from rest) and for randomised streams full of
-same-instant events; and the tracker's memory does not grow with the run."""
+same-instant events; and the tracker's memory does not grow with the run.
+
+Size (over 400 lines): it carries the batch reference verbatim, which is the point of it.
+"""
 
 from __future__ import annotations
 
