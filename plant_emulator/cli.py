@@ -52,6 +52,15 @@ def _parser():
         help="simulated seconds to run (default: the scenario's own length)",
     )
     run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 or --set clutch.wear.high.t_max_nm=700 "
+        "(VALUE in TOML syntax; repeatable; applied after the scenario's [plant] table; see docs/plant.md)",
+    )
+    run.add_argument(
         "--catch-up",
         action="store_true",
         help="realtime: after an overrun of the plant's own, step the missed cycles with the same commands "
@@ -65,20 +74,22 @@ def _parser():
     )
     sub.add_parser(  # its options are plant_emulator.demo's own: main() hands them over
         "demo",
-        help="open-loop plant demo (no ECU, no bus): [--scenario NAME] [--clutch WEAR] [--duration S]",
+        help="open-loop plant demo (no ECU, no bus): [--scenario NAME] [--clutch WEAR] [--duration S] [--set K=V]",
         add_help=False,
     )
     common.add_doctor_parser(sub)
     return p
 
 
-def _create_plant(scenario: str, clutch: str) -> tuple[Plant, Path]:
-    """The plant for ``scenario`` (name or TOML path) and the scenario file used; bad input -> UserError."""
+def _create_plant(scenario: str, clutch: str, overrides: list[str] | None = None) -> tuple[Plant, Path]:
+    """The plant for ``scenario`` (name or TOML path) with the ``--set KEY=VALUE`` ``overrides``, and the
+    scenario file used; bad input -> UserError."""
     from plant_emulator import Plant
+    from plant_emulator.param_overrides import parse_set
     from plant_emulator.scenario import scenarios_dir
 
     try:
-        plant = Plant.create(clutch=clutch, scenario=scenario)
+        plant = Plant.create(clutch=clutch, scenario=scenario, overrides=parse_set(overrides or []))
     except (ValueError, OSError) as exc:
         raise UserError(" ".join(str(exc).split())) from None
     path = Path(scenario) if Path(scenario).suffix else scenarios_dir() / f"{scenario}.toml"
@@ -92,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, write_report, write_summary
 
     codec = common.load_codec("PLANT", args.dbc)
-    plant, scenario_file = _create_plant(args.scenario, args.clutch)
+    plant, scenario_file = _create_plant(args.scenario, args.clutch, args.overrides)
     duration = args.duration if args.duration is not None else plant.scenario.duration_s
     n_steps = round(duration / BASE_PERIOD_S)
     host_options(args)
@@ -121,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
                 "seed_note": "the plant and driver have no random inputs; the seed is the transport model's",
                 "transport": spec.to_mapping() if spec is not None else None,
                 "plant_params": FileRef.of("packaged", default_params_path()).as_dict(),
+                "plant_overrides": plant.overrides,  # the scenario's [plant] table, then --set (later wins)
             },
         )
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:

@@ -186,10 +186,12 @@ def run_open_loop(
     dt: float = BASE_PERIOD_S,
     verbose: bool = True,
     out: IO[str] = sys.stdout,
+    overrides: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Drive the scenario's plant with :class:`OpenLoopSequence` on the bench; returns a summary (events,
-    speeds, wall time) and prints it when ``verbose``."""
-    plant = Plant.create(clutch=clutch, scenario=scenario)
+    speeds, wall time) and prints it when ``verbose``. ``overrides``: plant parameters, ``"section.field":
+    value`` (after the scenario's [plant] table)."""
+    plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides)
     seq = OpenLoopSequence(plant, dt=dt)
     samples = _Samples()
     bench = Bench(plant, seq, dt=dt, observers=[samples])
@@ -253,9 +255,19 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
         metavar="S",
         help="simulated seconds (default: the scenario's own length)",
     )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 (repeatable)",
+    )
     a = ap.parse_args(argv)
     try:
-        run_open_loop(a.scenario, a.clutch, a.duration)
+        from plant_emulator.param_overrides import parse_set
+
+        run_open_loop(a.scenario, a.clutch, a.duration, overrides=parse_set(a.overrides))
     except (ValueError, OSError) as exc:
         print(f"{ap.prog}: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

@@ -4,6 +4,7 @@ driver scenario, the signal types of :mod:`hilbus.contract.signals`, and an even
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -17,6 +18,7 @@ from .driveline import main_inertia
 from .kernel import step_cycle_mem
 from .param_array import pack
 from .param_file import load_params
+from .param_overrides import apply_overrides
 from .params import PlantParams
 from .rhs import evaluate, stored_energy
 from .scenario import Driver, Scenario, load_scenario
@@ -57,9 +59,16 @@ class Plant:
     Build with :meth:`create`; each :meth:`step` applies one ECU :class:`Commands` over one bus cycle.
     """
 
-    def __init__(self, params: PlantParams, wear: str, scenario: Scenario):
+    def __init__(self, params: PlantParams, wear: str, scenario: Scenario, overrides: Mapping[str, Any] | None = None):
         if scenario.grade_rad is not None:
             params = params.replace(vehicle__grade_rad=float(scenario.grade_rad))
+        # scenario [plant] table, then the caller's (CLI --set) overrides: the later wins
+        params = apply_overrides(
+            params, dict(scenario.plant), f"scenario file {scenario.source or scenario.name} [plant]"
+        )
+        params = apply_overrides(params, overrides or {}, "--set")
+        #: the overrides in effect (scenario's then caller's; later keys replace earlier), for the run info
+        self.overrides: dict[str, Any] = {**dict(scenario.plant), **(overrides or {})}
         self.params: PlantParams = params
         self.wear = wear
         self.scenario = scenario
@@ -91,15 +100,21 @@ class Plant:
 
     @classmethod
     def create(
-        cls, clutch: str = "new", scenario: str | Scenario = "default", params: PlantParams | None = None
+        cls,
+        clutch: str = "new",
+        scenario: str | Scenario = "default",
+        params: PlantParams | None = None,
+        overrides: Mapping[str, Any] | None = None,
     ) -> Plant:
         """A plant with the shipped parameters (or ``params``), wear curve ``clutch`` ("new", "medium",
-        "high") and a scenario by name, TOML path or :class:`Scenario`."""
+        "high") and a scenario by name, TOML path or :class:`Scenario`; ``overrides`` (``"section.field":
+        value``, :func:`plant_emulator.param_overrides.apply_overrides`) apply after the scenario's ``[plant]``
+        table, and name ``--set`` in their errors."""
         if params is None:
             params = load_params()
         if clutch not in params.clutch.wear:
             raise ValueError(f"unknown clutch wear {clutch!r}: use one of {', '.join(params.clutch.wear_names())}")
-        return cls(params, clutch, load_scenario(scenario))
+        return cls(params, clutch, load_scenario(scenario), overrides)
 
     # -- state ----------------------------------------------------------------------------------------
     def _init_state(self) -> None:

@@ -5,7 +5,13 @@ gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/
 A scenario may carry a ``[transport]`` table (seed, delay_cycles, ``[[transport.rule]]``): deterministic
 transport faults for the bus run, validated by :meth:`hilbus.runtime.transport_model.TransportSpec.from_mapping`
 and exposed as :attr:`Scenario.transport` (None without the table). As for every other top-level key, the
-loader ignores top-level keys it does not know; inside ``[transport]`` unknown keys are errors."""
+loader ignores top-level keys it does not know; inside ``[transport]`` unknown keys are errors.
+
+A scenario may carry a ``[plant]`` table of plant-parameter overrides, one quoted dotted key each
+(``"vehicle.mass_kg" = 1600``, ``"clutch.wear.high.t_max_nm" = 700``; see
+:mod:`plant_emulator.param_overrides`), applied when a plant is created from the scenario (after its
+``grade_rad``, before any ``--set``). Nested tables (``[plant.vehicle]``, or an unquoted dotted key) are
+rejected with the fix. The loader checks the names and values against the shipped parameters."""
 
 from __future__ import annotations
 
@@ -15,6 +21,7 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 from hilbus.runtime.transport_model import TransportSpec
 
@@ -57,6 +64,8 @@ class Scenario:
     grade_rad: float | None = None
     description: str = ""
     transport: TransportSpec | None = None  #: ``[transport]`` table: transport faults (None: no model)
+    plant: tuple[tuple[str, Any], ...] = ()  #: ``[plant]`` table: (dotted key, value) overrides, in order
+    source: str = field(default="", compare=False)  #: the file it was read from ("" if built in code)
 
     def pedal(self, t: float) -> float:
         """Accelerator pedal [0..1] at time t [s] (piecewise linear, held beyond the ends)."""
@@ -161,8 +170,29 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
         raise ValueError(f"scenario file {p}: bad or missing entry ({exc})") from None
     if "transport" in d:  # TransportSpecError is a ValueError with a one-line message naming the file
         sc = replace(sc, transport=TransportSpec.from_mapping(d["transport"], where=str(p)))
+    if "plant" in d:
+        sc = replace(sc, plant=_plant_table(d["plant"], p))
+    sc = replace(sc, source=str(p))
     if len(sc.pedal_time_s) != len(sc.pedal_value) or len(sc.pedal_time_s) < 1:
         raise ValueError(f"scenario file {p}: pedal.time_s and pedal.value need the same length")
     if not 0 <= sc.initial.gear <= 5:
         raise ValueError(f"scenario file {p}: initial.gear must be 0..5")
     return sc
+
+
+def _plant_table(table: Any, p: Path) -> tuple[tuple[str, Any], ...]:
+    """The ``[plant]`` table as (key, value) pairs, checked against the shipped parameters (ValueError)."""
+    from .param_file import load_params
+    from .param_overrides import OverrideError, apply_overrides
+
+    if not isinstance(table, dict):
+        raise OverrideError(f'scenario file {p}: plant: not a table; write [plant] with "section.field" = value')
+    for key, val in table.items():
+        if isinstance(val, dict):
+            inner = next(iter(val), "field")
+            raise OverrideError(
+                f"scenario file {p}: [plant] {key}: a nested table; quote the dotted key under [plant], "
+                f'e.g. "{key}.{inner}" = ...'
+            )
+    apply_overrides(load_params(), table, f"scenario file {p} [plant]")
+    return tuple(table.items())

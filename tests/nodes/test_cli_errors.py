@@ -183,3 +183,62 @@ def test_impossible_realtime_settings_are_one_line(module, tmp_path):
     bad = tmp_path / "t.toml"
     bad.write_text("[transport]\nseed = 1\n[[transport.rule]]\nmessage = 'PLANT_Speeds'\ndrop_probability = 2.0\n")
     _one_line_error(cli(module, "run", "--bus", "virtual", "--transport", str(bad)), "drop_probability")
+
+
+@pytest.mark.parametrize(
+    ("module", "prefix"),
+    [
+        ("plant_emulator.cli", ["run", "--bus", "virtual"]),
+        ("amt_hil.hil_run", []),
+        ("plant_emulator.cli", ["demo"]),
+        ("amt_hil.closed_loop", []),
+    ],
+)
+def test_bad_set_is_one_line(module, prefix):
+    err = _one_line_error(
+        cli(module, *prefix, "--set", "vehicle.mas_kg=1600"), "--set: vehicle.mas_kg", "vehicle.mass_kg"
+    )
+    assert "did you mean" in err
+    _one_line_error(cli(module, *prefix, "--set", "vehicle.mass_kg=nan"), "vehicle.mass_kg", "not finite")
+    _one_line_error(cli(module, *prefix, "--set", "driveline.gear_ratios=[3.6, 2.2]"), "gear_ratios", "5")
+
+
+def test_bad_scenario_plant_table_exits_2(tmp_path):
+    bad = tmp_path / "variant.toml"
+    bad.write_text('duration_s = 1.0\n[pedal]\ntime_s = [0.0]\nvalue = [0.0]\n[plant]\n"vehicle.mass_kg" = 0\n')
+    _one_line_error(
+        cli("plant_emulator.cli", "run", "--bus", "virtual", "--scenario", str(bad)),
+        "[plant]",
+        "vehicle.mass_kg",
+        "> 0",
+    )
+    nested = tmp_path / "nested.toml"
+    nested.write_text("duration_s = 1.0\n[pedal]\ntime_s = [0.0]\nvalue = [0.0]\n[plant.vehicle]\nmass_kg = 1600\n")
+    _one_line_error(
+        cli("plant_emulator.cli", "run", "--bus", "virtual", "--scenario", str(nested)), "quote the dotted key"
+    )
+
+
+def test_set_is_recorded_in_the_plant_runinfo_and_passed_on_by_hil_run(udp_bus, tmp_path):
+    import json
+
+    from amt_hil import hil_run
+
+    sets = ["vehicle.mass_kg=1600", "engine.torque_lag_s=0.08"]
+    proc = cli(
+        "plant_emulator.cli",
+        "run",
+        "--bus",
+        udp_bus,
+        "--timeout",
+        "1",
+        "--report",
+        str(tmp_path),
+        *[a for s in sets for a in ("--set", s)],
+    )
+    _one_line_error(proc, "no ECU")
+    info = json.loads((tmp_path / "runinfo-plant.json").read_text())
+    assert info["extra"]["plant_overrides"] == {"vehicle.mass_kg": 1600, "engine.torque_lag_s": 0.08}
+    args = hil_run._parser().parse_args([a for s in sets for a in ("--set", s)])
+    _, plant_cmd = hil_run._node_commands(args, tmp_path, "udp:239.0.0.1:5000")
+    assert plant_cmd[-4:] == ["--set", sets[0], "--set", sets[1]]

@@ -27,6 +27,7 @@ from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import Codec, DbcError
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, shift_kpis
+from plant_emulator.param_overrides import parse_set
 
 
 @dataclass
@@ -97,13 +98,14 @@ def run_closed_loop(
     kiss_initial_mm: float | None = None,
     trace: bool = False,
     dbc_effects: bool = False,
+    overrides: dict[str, Any] | None = None,
 ) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
     (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
-    calibration) raises ValueError or CalibrationError."""
+    calibration, a plant ``overrides`` entry ``"section.field": value``) raises ValueError or CalibrationError."""
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
-    plant = Plant.create(clutch=clutch, scenario=scenario)
+    plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides)
     rec = EcuRecorder(trace)
     link = DbcLink(Codec("PLANT")) if dbc_effects else None
     bench = Bench(plant, ecu, link=link, observers=[rec])
@@ -137,6 +139,14 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--kiss-initial-mm", type=float, default=None, help="initial kiss-point estimate (mm)")
     ap.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     ap.add_argument("--calibration", default=None, help="ECU calibration TOML (default: the packaged one)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 (repeatable; after the scenario's [plant])",
+    )
     ap.add_argument("--csv", default=None, help="write true states + ECU signals to this CSV file")
     ap.add_argument(
         "--dbc-effects",
@@ -148,6 +158,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _print_result(res: ClosedLoopResult, args: argparse.Namespace) -> None:
     title = f"scenario={args.scenario} clutch={args.clutch} nominal_offset={args.nominal_offset_mm:g} mm"
+    if args.overrides:
+        title += " set " + " ".join(args.overrides)
     title += " (DBC quantisation and hold)" if args.dbc_effects else ""
     print(format_table(res.kpis, title))
     kiss = ", ".join(f"{e * 1e3:.2f}" for _, e, _ in res.kiss)
@@ -172,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             args.kiss_initial_mm,
             trace=args.csv is not None,
             dbc_effects=args.dbc_effects,
+            overrides=parse_set(args.overrides),
         )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)

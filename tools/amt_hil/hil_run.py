@@ -31,7 +31,8 @@ from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.runtime.host import Cyclictest
-from plant_emulator.param_file import default_params_path
+from plant_emulator.param_file import default_params_path, load_params
+from plant_emulator.param_overrides import apply_overrides, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
 
 EXIT_USAGE = 2
@@ -53,6 +54,14 @@ def _parser() -> argparse.ArgumentParser:
         choices=("lockstep", "realtime"),
         default="lockstep",
         help="timing mode of both nodes (default: lockstep, deterministic and as fast as possible)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 (repeatable; passed to the plant)",
     )
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<UTC timestamp>)")
     p.add_argument("--port", type=int, default=None, help="udp port (default: a free one)")
@@ -146,6 +155,7 @@ def _check_inputs(args: argparse.Namespace) -> str:
     """One-line reason why the scenario or calibration cannot be used, or "" (before any process starts)."""
     try:
         load_scenario(args.scenario)
+        apply_overrides(load_params(), parse_set(args.overrides), "--set")
         if args.calibration:
             load_calibration(args.calibration)
     except (CalibrationError, ValueError, OSError) as exc:
@@ -205,6 +215,8 @@ def _node_commands(args: argparse.Namespace, run_dir: Path, bus: str) -> tuple[l
     plant_cmd += ["--cpu", str(cpus[0])] if cpus else []
     if args.duration:
         plant_cmd += ["--duration", f"{args.duration:g}"]
+    for item in args.overrides:
+        plant_cmd += ["--set", item]
     return ecu_cmd, plant_cmd
 
 
