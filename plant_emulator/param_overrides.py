@@ -12,10 +12,12 @@ the names of :mod:`plant_emulator.params`. A scenario's ``[plant]`` table holds 
 - the range: every number finite; then by the field's unit suffix, ``> 0`` where a zero divides or is
   unphysical (masses ``_kg``, inertias ``_kgm2``, areas ``_m2``, volumes ``_m3``, densities ``_kg_m3``,
   gravity ``_m_s2``, the step ``substep_s``, radii, ratios, gains and stiffnesses the kernel divides by:
-  :data:`POSITIVE`), ``>= 0`` for every other field with a unit (lengths ``_m``, times ``_s``, stiffnesses,
-  dampings, torques, forces, pressures, speeds, currents), free sign only for :data:`SIGNED` (drag torque,
-  the wear-shift sign, the grade, which must stay within +-pi/2); ``efficiency`` and ``air_fraction`` in
-  [0, 1]; the abscissa of a table (its first column) strictly increasing.
+  :data:`POSITIVE`), ``>= 0`` for every other field (lengths ``_m``, times ``_s``, stiffnesses, dampings,
+  torques, forces, pressures, speeds, currents, and the unitless coefficients f0, Cd, phi, C_v), free sign
+  only for :data:`SIGNED` (drag torque, the wear-shift sign, the grade, which must stay within +-pi/2);
+  ``efficiency`` and ``air_fraction`` in
+  [0, 1]; the abscissa of a table (its first column) strictly increasing. Relations between fields (idle
+  above stall speed, the kiss point inside the stroke) are not checked: each key is checked on its own.
 """
 
 from __future__ import annotations
@@ -54,7 +56,6 @@ POSITIVE = frozenset(
     }
 )
 UNIT_INTERVAL = frozenset({"efficiency", "air_fraction"})
-_UNITLESS = frozenset({"rolling_resistance", "drag_coefficient", "discharge_coefficient", "velocity_coefficient"})
 
 
 class OverrideError(ValueError):
