@@ -12,6 +12,7 @@ from hilbus.cli import common
 from hilbus.cli.common import UserError, fail
 from hilbus.contract.messages import BASE_PERIOD_S
 from plant_emulator.param_file import default_params_path
+from plant_emulator.param_overrides import add_set_option
 
 # The plant, the node runtime and the demo are imported inside the commands that use them, on purpose:
 # they bring in Numba and the bus stack, which ``--help`` and a mistyped argument should not wait for.
@@ -51,15 +52,7 @@ def _parser():
         metavar="S",
         help="simulated seconds to run (default: the scenario's own length)",
     )
-    run.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 or --set clutch.wear.high.t_max_nm=700 "
-        "(VALUE in TOML syntax; repeatable; applied after the scenario's [plant] table; see docs/plant.md)",
-    )
+    add_set_option(run)
     run.add_argument(
         "--catch-up",
         action="store_true",

@@ -23,6 +23,7 @@ from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase
 
 from .engine import full_load_torque
+from .param_overrides import add_set_option
 from .plant import Plant, kmh, rpm
 
 #: the sequence's phases as the ECU's phases (for the status a bench observer sees)
@@ -255,14 +256,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
         metavar="S",
         help="simulated seconds (default: the scenario's own length)",
     )
-    ap.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 (repeatable)",
-    )
+    add_set_option(ap)
     a = ap.parse_args(argv)
     try:
         from plant_emulator.param_overrides import parse_set

@@ -22,6 +22,7 @@ the names of :mod:`plant_emulator.params`. A scenario's ``[plant]`` table holds 
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import difflib
 import math
@@ -56,6 +57,20 @@ POSITIVE = frozenset(
     }
 )
 UNIT_INTERVAL = frozenset({"efficiency", "air_fraction"})
+
+
+def add_set_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup, note: str = "") -> None:
+    """The ``--set KEY=VALUE`` option (repeatable, into ``args.overrides``) as every command spells it; ``note``
+    ends its help (what the command does with the values)."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        dest="overrides",
+        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 or --set clutch.wear.high.t_max_nm=700 "
+        f"(VALUE in TOML syntax; repeatable; applied after the scenario's [plant] table{note}; see docs/plant.md)",
+    )
 
 
 class OverrideError(ValueError):

@@ -27,7 +27,7 @@ from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import Codec, DbcError
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, shift_kpis
-from plant_emulator.param_overrides import parse_set
+from plant_emulator.param_overrides import add_set_option, parse_set
 
 
 @dataclass
@@ -139,14 +139,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--kiss-initial-mm", type=float, default=None, help="initial kiss-point estimate (mm)")
     ap.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     ap.add_argument("--calibration", default=None, help="ECU calibration TOML (default: the packaged one)")
-    ap.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 (repeatable; after the scenario's [plant])",
-    )
+    add_set_option(ap)
     ap.add_argument("--csv", default=None, help="write true states + ECU signals to this CSV file")
     ap.add_argument(
         "--dbc-effects",

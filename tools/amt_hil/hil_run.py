@@ -32,7 +32,7 @@ from hilbus.bus.interface import free_udp_port
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.runtime.host import Cyclictest
 from plant_emulator.param_file import default_params_path, load_params
-from plant_emulator.param_overrides import apply_overrides, parse_set
+from plant_emulator.param_overrides import add_set_option, apply_overrides, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
 
 EXIT_USAGE = 2
@@ -55,14 +55,7 @@ def _parser() -> argparse.ArgumentParser:
         default="lockstep",
         help="timing mode of both nodes (default: lockstep, deterministic and as fast as possible)",
     )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        dest="overrides",
-        help="override one plant parameter, e.g. --set vehicle.mass_kg=1600 (repeatable; passed to the plant)",
-    )
+    add_set_option(p, "; passed to the plant")
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<UTC timestamp>)")
     p.add_argument("--port", type=int, default=None, help="udp port (default: a free one)")
     p.add_argument(
