@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 from ecu.calibration import N_GEARS, Calibration, load_calibration
 from ecu.derived import Derived, derive
 from ecu.engine_torque import EngineTorqueState, engine_torque
-from ecu.estimator import EstimatorState, estimator_init, estimator_step
+from ecu.estimator import EstimatorState, estimator_init, estimator_step, sample_interval
 from ecu.faults import fault_word
 from ecu.input_monitor import MonitorState, Verdict, held_outputs, monitor_step, safe_state_outputs
 from ecu.kiss_point import KissState, kiss_init, kiss_step
@@ -97,22 +97,27 @@ def ecu_init(d: Derived, m: Measurements) -> EcuState:
 
 
 def ecu_step(
-    d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False
+    d: Derived, s: EcuState, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False, elapsed: int = 1
 ) -> tuple[EcuState, Commands, EcuStatus]:
-    """Exactly one base cycle. ``ages``: how old each measurement message's latest value is (from the
+    """One computed base cycle. ``ages``: how old each measurement message's latest value is (from the
     node's receive supervision): late fast inputs hold the outputs, lost ones lead to the safe state
     (Phase.FAULT) and their return to a recovery (``ecu/input_monitor.py``). ``e2e_error``: the node's
-    debounced E2E fault, reported in the status."""
+    debounced E2E fault, reported in the status. ``elapsed``: base cycles since the last call (more than
+    1 after a realtime overrun: the ECU's clock, its phase times and the estimator's sample interval
+    follow the time that passed; its loops and ramps take one step)."""
     cal = d.cal
     dt = cal.cycle.dt
-    mon, verdict = monitor_step(s.mon, ages, cal.rx, dt)
+    mon, verdict = monitor_step(s.mon, ages, cal.rx, elapsed * dt)
     if verdict is Verdict.HELD and s.cmd is not None and s.status is not None:
-        return _hold(d, s, mon, s.cmd, s.status)
+        return _hold(d, s, mon, s.cmd, s.status, elapsed)
     lost = verdict is Verdict.LOST
-    m, slow_in, slow_tick = _slow_task(s, m, cal.cycle.slow_every)
-    k = s.k + 1
+    m, slow_in, slow_tick = _slow_task(s, m, cal.cycle.slow_every, elapsed)
+    k = s.k + elapsed
     t = k * dt
-    est, tc_hat = estimator_step(s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, dt)
+    h = sample_interval(s.est, ages.speeds, elapsed * dt)
+    est, tc_hat = estimator_step(
+        s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h if h >= 0.5 * dt else 0.0, ages.speeds
+    )
     kiss, observed, started = _learn_kiss(d, s, m, tc_hat)
     ph = next_phase(s.ph, m, PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED), cal)
     c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, tc_hat, kiss)
@@ -140,20 +145,23 @@ def ecu_step(
 
 
 def _hold(
-    d: Derived, s: EcuState, mon: MonitorState, cmd: Commands, status: EcuStatus
+    d: Derived, s: EcuState, mon: MonitorState, cmd: Commands, status: EcuStatus, elapsed: int = 1
 ) -> tuple[EcuState, Commands, EcuStatus]:
     """Inputs late but within the fault-tolerant time: every loop and phase clock paused (the phase entry
     time moves with the clock, so references and timeouts do not advance), the outputs held
     (:func:`ecu.input_monitor.held_outputs`)."""
     cmd, status = held_outputs(d.cal.position_loop, s.i_pos, cmd, status)
-    ph = s.ph._replace(t_entry=s.ph.t_entry + d.cal.cycle.dt)
-    return s._replace(k=s.k + 1, ph=ph, mon=mon, status=status), cmd, status
+    ph = s.ph._replace(t_entry=s.ph.t_entry + elapsed * d.cal.cycle.dt)
+    return s._replace(k=s.k + elapsed, ph=ph, mon=mon, status=status), cmd, status
 
 
-def _slow_task(s: EcuState, m: Measurements, slow_every: int) -> tuple[Measurements, SlowInputs, bool]:
+def _slow_task(
+    s: EcuState, m: Measurements, slow_every: int, elapsed: int = 1
+) -> tuple[Measurements, SlowInputs, bool]:
     """The 10 ms slow task: its signals are sampled on every slow_every-th cycle and held in between, as
-    the bus delivers them. Returns (measurements as the cycle sees them, the sample, slow task runs now)."""
-    slow_tick = s.k % slow_every == 0
+    the bus delivers them (after an overrun, at the first call past a due cycle). Returns (measurements
+    as the cycle sees them, the sample, slow task runs now)."""
+    slow_tick = (s.k + elapsed - 1) // slow_every > (s.k - 1) // slow_every
     slow_in: SlowInputs = (m.gear, m.synchro, m.pedal, m.shift_request)
     if not slow_tick and slow_in != s.slow_in:
         slow_in = s.slow_in
@@ -219,11 +227,14 @@ class Ecu:
         """The state after the last cycle (None before the first)."""
         return self._s
 
-    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
-        """One 1 ms cycle on ``m``; ``ages`` and ``e2e_error`` from the node's receive supervision."""
+    def step(
+        self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False, elapsed: int = 1
+    ) -> tuple[Commands, EcuStatus]:
+        """One 1 ms cycle on ``m``; ``ages`` and ``e2e_error`` from the node's receive supervision, ``elapsed``
+        base cycles since the last call (from the node's clock)."""
         if self._s is None:
             self._s = ecu_init(self._d, m)
-        self._s, cmd, status = ecu_step(self._d, self._s, m, ages, e2e_error)
+        self._s, cmd, status = ecu_step(self._d, self._s, m, ages, e2e_error, max(1, elapsed))
         return cmd, status
 
     def signals(self) -> dict[str, Any]:

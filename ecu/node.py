@@ -70,7 +70,7 @@ class EcuApp:
     def cycle(self, k: int, t_s: float, rx: RxSupervisor, elapsed: int) -> Outputs | None:
         """One controller cycle on the latest valid inputs and their ages; message -> signals to send."""
         m = mapping.signals_to_measurements(rx.view(t_s))
-        commands, status = self.ecu.step(m, mapping.input_ages(rx, t_s), self.e2e_error(rx))
+        commands, status = self.ecu.step(m, mapping.input_ages(rx, t_s), self.e2e_error(rx), max(1, elapsed))
         self.computed += 1
         self.last_status = status
         return _Outputs(commands, status)

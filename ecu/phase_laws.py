@@ -117,7 +117,7 @@ def _enter_slipping_closing(d: Derived, c: CycleInputs, s: LawState) -> LawState
     tc0 = max(c.tc_hat - kiss.bias, 0.0)
     # the disc speed jumps when the damper takes up torque: start from the wheel-side speed instead
     omega_c0 = omega_sync(d.cal.model, m.omega_w, m.gear) if m.gear >= 1 else m.omega_c
-    plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0)
+    plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0, r.omega_e_ref)
     shift = s.slip.shift
     slip = SlipLoops(
         plan, omega_c0, C3State(0.0, 0.0), c.tc_hat - kiss.bias, r.x_ref - d.inverse.position(tc0, shift), shift

@@ -17,7 +17,13 @@ from hilbus.contract.signals import Measurements
 
 
 def plan_at_entry(
-    cal: Calibration, m: Measurements, gear: int, d_omega_e: float, tc_start: float, omega_c0: float
+    cal: Calibration,
+    m: Measurements,
+    gear: int,
+    d_omega_e: float,
+    tc_start: float,
+    omega_c0: float,
+    omega_e0: float | None = None,
 ) -> EngagementPlan:
     """The plan made on entering slipping-closing into ``gear``: a launch (gear 1 below launch_speed, rad/s)
     or a shift. d_omega_e: engine-speed reference slope (rad/s^2), tc_start: torque already transmitted
@@ -27,7 +33,7 @@ def plan_at_entry(
     load = road_load_at_clutch(cal.model, m.omega_w, gear)
     launch = gear == 1 and omega_c0 < r.launch_speed
     common = {
-        "omega_e": m.omega_e,
+        "omega_e": m.omega_e if omega_e0 is None else omega_e0,
         "d_omega_e": d_omega_e,
         "omega_c": omega_c0,
         "tc_start": tc_start,

@@ -150,7 +150,9 @@ class OpenLoopSequence:
             self.integ += self.ki * err * dt
         return min(max(cur, 0.0), self.i_max)
 
-    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
+    def step(
+        self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False, elapsed: int = 1
+    ) -> tuple[Commands, EcuStatus]:
         """One bench cycle at the controller's clock (inputs are taken as fresh: an open-loop script)."""
         cmd = self(m, self.t, self.dt)
         self.t += self.dt

@@ -67,7 +67,9 @@ class EcuOverCodec:
         self.k = 0
         self.timings: list[tuple[float, float, float]] = []
 
-    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
+    def step(
+        self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False, elapsed: int = 1
+    ) -> tuple[Commands, EcuStatus]:
         k, now = self.k, self.k * BASE_PERIOD_S
         sig = mapping.measurements_to_signals(m)
         frames = [self.pc.encode(n, sig[n]) for n in self.plant_tx.due(k)]  # plant side, untimed

@@ -65,9 +65,12 @@ class PlantModel(Protocol):
 class Controller(Protocol):
     """An ECU as its base cycle is called: one call per cycle, measured inputs in, commands out."""
 
-    def step(self, m: Measurements, ages: InputAges = ..., e2e_error: bool = ...) -> tuple[Commands, EcuStatus]:
+    def step(
+        self, m: Measurements, ages: InputAges = ..., e2e_error: bool = ..., elapsed: int = ...
+    ) -> tuple[Commands, EcuStatus]:
         """One base cycle on ``m``; ``ages`` says how old each input group is, ``e2e_error`` that a frame
-        was rejected by the end-to-end checks this cycle."""
+        was rejected by the end-to-end checks this cycle, ``elapsed`` how many base cycles passed since the
+        last call (1, or more when a realtime node overran its deadlines)."""
         ...
 
     def signals(self) -> Mapping[str, Any]:

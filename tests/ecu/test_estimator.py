@@ -2,7 +2,7 @@
 
 import math
 
-from ecu.estimator import estimator_init, estimator_step
+from ecu.estimator import EstimatorState, estimator_init, estimator_step
 
 J_E = 0.20
 TAU = 0.015
@@ -49,3 +49,39 @@ def test_sinusoidal_clutch_torque_amplitude_matches_filter():
     amp = (max(late) - min(late)) / 2
     expected = 40.0 / math.sqrt(1.0 + (2 * math.pi * f * TAU) ** 2)
     assert abs(amp - expected) < 0.03 * 40.0
+
+
+def _decelerating(samples_every: int, n: int, decel: float = -150.0, omega0: float = 250.0):
+    """The engine falling freely (T_e = J_e*decel, T_c = 0): the estimator called every ``samples_every`` ms
+    with the sample of that moment and h = the time between its samples; returns the T_c hat of each call."""
+    te = J_E * decel
+    s = EstimatorState(omega0, decel, te)  # in the steady fall already: no start-up transient
+    out = []
+    for i in range(1, n + 1):
+        t = i * samples_every * DT
+        s, tc_hat = estimator_step(s, omega0 + decel * t, te, J_E, TAU, samples_every * DT)
+        out.append(tc_hat)
+    return out
+
+
+def test_a_call_after_several_cycles_uses_the_time_between_the_samples():
+    # a realtime ECU that computes once after a 6 ms stall sees 6 ms of engine deceleration in one call:
+    # over h = 6 ms that is the same deceleration (T_c hat stays at the true 0), not six times it
+    every_ms = _decelerating(1, 60)
+    stalled = _decelerating(6, 10)
+    assert max(abs(x) for x in every_ms) < 1e-9
+    assert max(abs(x) for x in stalled) < 1e-9
+    # what h = 1 ms would have made of the same samples: a clutch torque of 5 * J_e * 150 / (1 + tau/dt)
+    s = EstimatorState(250.0, -150.0, J_E * -150.0)
+    _, wrong = estimator_step(s, 250.0 - 150.0 * 6 * DT, J_E * -150.0, J_E, TAU, DT)
+    assert wrong > 5.0 * J_E * 150.0 * DT / (TAU + DT) - 1e-9
+
+
+def test_no_new_sample_keeps_the_estimate():
+    # the same sample again (h = 0: no frame arrived this cycle): the derivative must not decay towards zero
+    s = estimator_init(250.0, -30.0)
+    for i in range(1, 40):
+        s, _ = estimator_step(s, 250.0 - 0.15 * i, -30.0, J_E, TAU, DT)
+    s2, tc2 = estimator_step(s, s.omega_prev, -30.0, J_E, TAU, 0.0, age=DT)
+    assert s2.d_omega == s.d_omega and s2.torque_f == s.torque_f and s2.lag == DT
+    assert tc2 == s.torque_f - J_E * s.d_omega

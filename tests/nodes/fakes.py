@@ -53,7 +53,9 @@ class FakeEcu:
         self.inputs: list[Measurements] = []
         self.ages: list[InputAges] = []
 
-    def step(self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False) -> tuple[Commands, EcuStatus]:
+    def step(
+        self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False, elapsed: int = 1
+    ) -> tuple[Commands, EcuStatus]:
         self.steps += 1
         self.inputs.append(m)
         self.ages.append(ages)

@@ -38,7 +38,7 @@ class RecordingEcu:
         self.ecu = Ecu.create()
         self.trace: list[tuple[int, Phase, Fault, bool]] = []
 
-    def step(self, m, ages, e2e_error=False):
+    def step(self, m, ages, e2e_error=False, elapsed=1):
         cmd, st = self.ecu.step(m, ages, e2e_error)
         self.trace.append((self.ecu.state.k, st.phase, st.faults, st.inputs_held))
         return cmd, st
