@@ -136,6 +136,7 @@ class References:
     slip_pre: tuple[float, ...]  #: rad/s per gear
     engine_rate: float  #: rad/s^2
     drag_use: float  #: -, share of the drag torque a falling engine-speed ramp may use
+    engine_arrive_tau: float  #: s, the engine-speed ramp ends in a first-order approach of this time constant
     launch_speed: float  #: rad/s
     launch_pedal: tuple[float, ...]  #: -, pedal breakpoints of the launch tables
     launch_lock_speed: tuple[float, ...]  #: rad/s

@@ -330,11 +330,15 @@ def _synchronization(d: Derived, c: CycleInputs, s: LawState) -> LawState:
 
 def _engine_ramp(cal: Calibration, omega_ref: float, target: float) -> tuple[float, float]:
     """Engine-speed reference moved towards target at the calibrated rate, and downwards no faster than
-    a margin of the engine's own drag allows (clutch open: J_e domega = T_drag): (reference, derivative)."""
+    a margin of the engine's own drag allows (clutch open: J_e domega = T_drag), ending in a first-order
+    approach (engine_arrive_tau) so that the lagging engine arrives without undershoot: (reference, derivative)."""
     dt = cal.cycle.dt
-    rate = cal.references.engine_rate
+    r = cal.references
+    rate = r.engine_rate
     if target < omega_ref:
-        rate = min(rate, -cal.references.drag_use * drag(cal.engine, omega_ref) / cal.model.J_e)
+        rate = min(rate, -r.drag_use * drag(cal.engine, omega_ref) / cal.model.J_e)
+    if r.engine_arrive_tau > 0.0:
+        rate = min(rate, abs(target - omega_ref) / r.engine_arrive_tau)
     w = ramp_toward(omega_ref, target, rate, dt)
     return w, (w - omega_ref) / dt
 

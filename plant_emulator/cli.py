@@ -13,6 +13,7 @@ from hilbus.cli.common import UserError, fail
 from hilbus.contract.messages import BASE_PERIOD_S
 from plant_emulator.param_file import default_params_path
 from plant_emulator.param_overrides import add_set_option
+from plant_emulator.sensors import add_sensors_option
 
 # The plant, the node runtime and the demo are imported inside the commands that use them, on purpose:
 # they bring in Numba and the bus stack, which ``--help`` and a mistyped argument should not wait for.
@@ -53,6 +54,7 @@ def _parser():
         help="simulated seconds to run (default: the scenario's own length)",
     )
     add_set_option(run)
+    add_sensors_option(run)
     run.add_argument(
         "--catch-up",
         action="store_true",
@@ -74,7 +76,9 @@ def _parser():
     return p
 
 
-def _create_plant(scenario: str, clutch: str, overrides: list[str] | None = None) -> tuple[Plant, Path]:
+def _create_plant(
+    scenario: str, clutch: str, overrides: list[str] | None = None, sensors: str | None = None
+) -> tuple[Plant, Path]:
     """The plant for ``scenario`` (name or TOML path) with the ``--set KEY=VALUE`` ``overrides``, and the
     scenario file used; bad input -> UserError."""
     from plant_emulator import Plant
@@ -82,7 +86,7 @@ def _create_plant(scenario: str, clutch: str, overrides: list[str] | None = None
     from plant_emulator.scenario import scenarios_dir
 
     try:
-        plant = Plant.create(clutch=clutch, scenario=scenario, overrides=parse_set(overrides or []))
+        plant = Plant.create(clutch=clutch, scenario=scenario, overrides=parse_set(overrides or []), sensors=sensors)
     except (ValueError, OSError) as exc:
         raise UserError(" ".join(str(exc).split())) from None
     path = Path(scenario) if Path(scenario).suffix else scenarios_dir() / f"{scenario}.toml"
@@ -96,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, write_report, write_summary
 
     codec = common.load_codec("PLANT", args.dbc)
-    plant, scenario_file = _create_plant(args.scenario, args.clutch, args.overrides)
+    plant, scenario_file = _create_plant(args.scenario, args.clutch, args.overrides, args.sensors)
     duration = args.duration if args.duration is not None else plant.scenario.duration_s
     n_steps = round(duration / BASE_PERIOD_S)
     host_options(args)
@@ -126,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
                 "transport": spec.to_mapping() if spec is not None else None,
                 "plant_params": FileRef.of("packaged", default_params_path()).as_dict(),
                 "plant_overrides": plant.overrides,  # the scenario's [plant] table, then --set (later wins)
+                "sensors": plant.sensor_spec.describe(),
             },
         )
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.contract.signals import Commands, Measurements, Synchro
 
 from . import layout as L
@@ -17,11 +18,13 @@ from .clutch import clutch_torque_p, release_load
 from .driveline import main_inertia
 from .kernel import step_cycle_mem
 from .param_array import pack
-from .param_file import load_params
+from .param_file import default_params_path, load_params
 from .param_overrides import apply_overrides
 from .params import PlantParams
 from .rhs import evaluate, stored_energy
 from .scenario import Driver, Scenario, load_scenario
+from .sensors import SIGNALS as SENSED
+from .sensors import Sensors, SensorSpec, file_sensors, load_sensor_set
 
 _IN_GEAR, _SYNCHRONIZING, _NEUTRAL_IDLE = Synchro.IN_GEAR, Synchro.SYNCHRONIZING, Synchro.NEUTRAL_IDLE
 _NSUB_CACHE = 8  #: distinct step lengths whose sub-step count Plant.step keeps (then starts over)
@@ -59,7 +62,14 @@ class Plant:
     Build with :meth:`create`; each :meth:`step` applies one ECU :class:`Commands` over one bus cycle.
     """
 
-    def __init__(self, params: PlantParams, wear: str, scenario: Scenario, overrides: Mapping[str, Any] | None = None):
+    def __init__(
+        self,
+        params: PlantParams,
+        wear: str,
+        scenario: Scenario,
+        overrides: Mapping[str, Any] | None = None,
+        sensors: SensorSpec | None = None,
+    ):
         if scenario.grade_rad is not None:
             params = params.replace(vehicle__grade_rad=float(scenario.grade_rad))
         # scenario [plant] table, then the caller's (CLI --set) overrides: the later wins
@@ -94,6 +104,11 @@ class Plant:
         self._t = 0.0
         self._h = params.integration.substep_s
         self._init_state()
+        #: the sensor models in effect: the caller's, else the scenario's [sensors], else the parameter file's
+        self.sensor_spec = sensors or scenario.sensors or file_sensors(params.source or default_params_path())
+        self._sensors = (
+            None if self.sensor_spec.ideal else Sensors(self.sensor_spec, self._true_sensed(), BASE_PERIOD_S)
+        )
         self._pedal_hold_t, self._pedal_hold = scenario.pedal_hold()
         self._pedal = scenario.pedal(0.0)
         self.driver.update(0.0, self.x[L.X_WE], int(self.z[L.Z_GEAR]), self.x[L.X_WC])
@@ -105,16 +120,19 @@ class Plant:
         scenario: str | Scenario = "default",
         params: PlantParams | None = None,
         overrides: Mapping[str, Any] | None = None,
+        sensors: SensorSpec | str | None = None,
     ) -> Plant:
         """A plant with the shipped parameters (or ``params``), wear curve ``clutch`` ("new", "medium",
         "high") and a scenario by name, TOML path or :class:`Scenario`; ``overrides`` (``"section.field":
         value``, :func:`plant_emulator.param_overrides.apply_overrides`) apply after the scenario's ``[plant]``
-        table, and name ``--set`` in their errors."""
+        table, and name ``--set`` in their errors. ``sensors``: a sensor set by name or TOML path (or a
+        :class:`SensorSpec`) instead of the scenario's or plant.toml's ``[sensors]``."""
         if params is None:
             params = load_params()
         if clutch not in params.clutch.wear:
             raise ValueError(f"unknown clutch wear {clutch!r}: use one of {', '.join(params.clutch.wear_names())}")
-        return cls(params, clutch, load_scenario(scenario), overrides)
+        spec = load_sensor_set(sensors) if isinstance(sensors, str) else sensors
+        return cls(params, clutch, load_scenario(scenario), overrides, spec)
 
     # -- state ----------------------------------------------------------------------------------------
     def _init_state(self) -> None:
@@ -152,9 +170,27 @@ class Plant:
         return self._t
 
     # -- bus interface --------------------------------------------------------------------------------
+    def _true_sensed(self) -> dict[str, float]:
+        """The true values of the signals the sensors measure (:data:`plant_emulator.sensors.SIGNALS`)."""
+        mv = self._mv
+        return {
+            "omega_e": mv[_M_WE],
+            "omega_c": mv[_M_WC],
+            "omega_w": mv[_M_WW],
+            "x_c": mv[_M_XC],
+            "p_a": mv[_M_PA],
+            "engine_torque": mv[_M_TE],
+        }
+
     def measurements(self) -> Measurements:
-        """Sensor values and the driver's pedal / shift request at :attr:`t`."""
+        """What the sensors (:mod:`plant_emulator.sensors`; ideal by default) and the driver's pedal / shift
+        request report at :attr:`t`."""
         mv, zv = self._mv, self._zv
+        if self._sensors is not None:
+            r = {**self._true_sensed(), **self._sensors.readings}
+            we, wc, ww, xc, pa, te = (r[n] for n in SENSED)
+        else:
+            we, wc, ww, xc, pa, te = mv[_M_WE], mv[_M_WC], mv[_M_WW], mv[_M_XC], mv[_M_PA], mv[_M_TE]
         gear = zv[L.Z_GEAR]
         if gear > 0 or zv[L.Z_TARGET] == 0:
             syn = _IN_GEAR
@@ -163,12 +199,12 @@ class Plant:
         else:
             syn = _NEUTRAL_IDLE
         return Measurements(
-            mv[_M_WE],
-            mv[_M_WC],
-            mv[_M_WW],
-            mv[_M_XC],
-            mv[_M_PA],
-            mv[_M_TE],
+            we,
+            wc,
+            ww,
+            xc,
+            pa,
+            te,
             gear,
             syn,
             self._pedal,
@@ -190,6 +226,8 @@ class Plant:
         t = self._t = t0 + dt
         if nev:
             self._log_events(nev)
+        if self._sensors is not None:
+            self._sensors.sample(t0, dt, self._true_sensed())
         self._pedal = self._pedal_hold if t >= self._pedal_hold_t else self.scenario.pedal(t)
         rule = self.driver.update(t, mv[_M_WE], self._zv[L.Z_GEAR], mv[_M_WC])
         if rule is not None:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from hilbus.runtime.transport_model import TransportSpec
+from plant_emulator.sensors import SensorSpec
 
 
 @dataclass(frozen=True, slots=True)
@@ -65,6 +66,7 @@ class Scenario:
     description: str = ""
     transport: TransportSpec | None = None  #: ``[transport]`` table: transport faults (None: no model)
     plant: tuple[tuple[str, Any], ...] = ()  #: ``[plant]`` table: (dotted key, value) overrides, in order
+    sensors: SensorSpec | None = None  #: ``[sensors]`` table: the sensor models (None: plant.toml's)
     source: str = field(default="", compare=False)  #: the file it was read from ("" if built in code)
 
     def pedal(self, t: float) -> float:
@@ -172,6 +174,8 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
         sc = replace(sc, transport=TransportSpec.from_mapping(d["transport"], where=str(p)))
     if "plant" in d:
         sc = replace(sc, plant=_plant_table(d["plant"], p))
+    if "sensors" in d:  # SensorSpecError: a ValueError with one line naming the file and the key
+        sc = replace(sc, sensors=SensorSpec.from_mapping(d["sensors"], f"scenario file {p}"))
     sc = replace(sc, source=str(p))
     if len(sc.pedal_time_s) != len(sc.pedal_value) or len(sc.pedal_time_s) < 1:
         raise ValueError(f"scenario file {p}: pedal.time_s and pedal.value need the same length")

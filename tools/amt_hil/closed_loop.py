@@ -28,6 +28,7 @@ from hilbus.bus.codec import Codec, DbcError
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, shift_kpis
 from plant_emulator.param_overrides import add_set_option, parse_set
+from plant_emulator.sensors import add_sensors_option
 
 
 @dataclass
@@ -99,13 +100,15 @@ def run_closed_loop(
     trace: bool = False,
     dbc_effects: bool = False,
     overrides: dict[str, Any] | None = None,
+    sensors: str | None = None,
 ) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
     (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
-    calibration, a plant ``overrides`` entry ``"section.field": value``) raises ValueError or CalibrationError."""
+    calibration, a plant ``overrides`` entry ``"section.field": value``, a ``sensors`` set name or file) raises
+    ValueError or CalibrationError."""
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
-    plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides)
+    plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides, sensors=sensors)
     rec = EcuRecorder(trace)
     link = DbcLink(Codec("PLANT")) if dbc_effects else None
     bench = Bench(plant, ecu, link=link, observers=[rec])
@@ -140,6 +143,7 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
     ap.add_argument("--calibration", default=None, help="ECU calibration TOML (default: the packaged one)")
     add_set_option(ap)
+    add_sensors_option(ap)
     ap.add_argument("--csv", default=None, help="write true states + ECU signals to this CSV file")
     ap.add_argument(
         "--dbc-effects",
@@ -153,6 +157,8 @@ def _print_result(res: ClosedLoopResult, args: argparse.Namespace) -> None:
     title = f"scenario={args.scenario} clutch={args.clutch} nominal_offset={args.nominal_offset_mm:g} mm"
     if args.overrides:
         title += " set " + " ".join(args.overrides)
+    if args.sensors:
+        title += f" sensors {args.sensors}"
     title += " (DBC quantisation and hold)" if args.dbc_effects else ""
     print(format_table(res.kpis, title))
     kiss = ", ".join(f"{e * 1e3:.2f}" for _, e, _ in res.kiss)
@@ -178,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
             trace=args.csv is not None,
             dbc_effects=args.dbc_effects,
             overrides=parse_set(args.overrides),
+            sensors=args.sensors,
         )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)

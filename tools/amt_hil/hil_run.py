@@ -34,6 +34,7 @@ from hilbus.runtime.host import Cyclictest
 from plant_emulator.param_file import default_params_path, load_params
 from plant_emulator.param_overrides import add_set_option, apply_overrides, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
+from plant_emulator.sensors import add_sensors_option, load_sensor_set
 
 EXIT_USAGE = 2
 
@@ -56,6 +57,7 @@ def _parser() -> argparse.ArgumentParser:
         help="timing mode of both nodes (default: lockstep, deterministic and as fast as possible)",
     )
     add_set_option(p, "; passed to the plant")
+    add_sensors_option(p, "; passed to the plant")
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<UTC timestamp>)")
     p.add_argument("--port", type=int, default=None, help="udp port (default: a free one)")
     p.add_argument(
@@ -149,6 +151,8 @@ def _check_inputs(args: argparse.Namespace) -> str:
     try:
         load_scenario(args.scenario)
         apply_overrides(load_params(), parse_set(args.overrides), "--set")
+        if args.sensors:
+            load_sensor_set(args.sensors)
         if args.calibration:
             load_calibration(args.calibration)
     except (CalibrationError, ValueError, OSError) as exc:
@@ -210,6 +214,11 @@ def _node_commands(args: argparse.Namespace, run_dir: Path, bus: str) -> tuple[l
         plant_cmd += ["--duration", f"{args.duration:g}"]
     for item in args.overrides:
         plant_cmd += ["--set", item]
+    if args.sensors:
+        plant_cmd += [
+            "--sensors",
+            str(Path(args.sensors).resolve()) if args.sensors.endswith(".toml") else args.sensors,
+        ]
     return ecu_cmd, plant_cmd
 
 
