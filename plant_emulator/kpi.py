@@ -9,6 +9,9 @@ Per shift (N-1 launch, then each upshift):
 - ``dt_engagement`` = t_lockup - t_torque, t_torque = first instant after the new gear is in (launch:
   after the pedal press) at which the true |T_c| exceeds ``torque_threshold`` (s);
 - ``dt_shift`` = t_lockup - t_request (driver's shift request; launch: pedal press) (s);
+- ``ShiftKpi.dt_gear_in`` = t_lockup - t_gear_in (launch: pedal press), the strict reading of Table I's dt
+  and the headline of every table; ``dt_engagement`` (from the first torque) is the most favourable one;
+- ``ShiftKpi.status``: ``complete`` or why not (stalled, gear not in, no clutch torque, no lock-up);
 - ``slip_accel_lockup`` = |d omega_sl/dt| just before lock-up, from the LOCKUP event (model derivative);
 - ``omega_e_min`` over [t_request, t_lockup + window]; ``stall`` = a STALL event happened during the shift;
 - ``jerk_peak`` = max |d a_vehicle/dt| over (t_lockup, min(t_lockup + window, next shift request)] (m/s^3),
@@ -26,7 +29,8 @@ t_torque - 1 ms; the jerk takes the differences ending at the samples after the 
 including the sample at min(t_lockup + window, t_next); omega_e_min runs from the request's sample to the
 sample at min(t_lockup + window, t_next) included (no lock-up: to the sample at t_next, or the end of run);
 a STALL counts in [t_request, t_lockup + window] (no lock-up: [t_request, t_next or the last sample]), not
-cut at t_next. A launch is the first sample with pedal > pedal_on, if the car is then in 1st at rest.
+cut at t_next. A launch is the first sample with pedal > pedal_on, if the car is then in 1st, at rest
+(|omega_w| < 0.5 rad/s) or with the clutch open (|T_c| <= torque_threshold: rolling back on a grade).
 
 Two ways to get the rows, one implementation: :class:`ShiftKpiTracker`, fed online after each step (the
 step's events, then the truth), holds O(1) per shift in progress; :class:`KpiRecorder` keeps the KPI
@@ -54,9 +58,31 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from .kpi_tracker import ShiftKpiTracker
-from .shift_kpi import PAPER_TABLE_I, ShiftKpi, format_table
+from .shift_kpi import PAPER_TABLE_I, ShiftKpi, format_table, with_unreached
 
-__all__ = ["PAPER_TABLE_I", "KpiRecorder", "ShiftKpi", "ShiftKpiTracker", "format_table", "shift_kpis"]
+__all__ = [
+    "PAPER_TABLE_I",
+    "KpiRecorder",
+    "ShiftKpi",
+    "ShiftKpiTracker",
+    "format_table",
+    "planned_shifts",
+    "shift_kpis",
+    "with_unreached",
+]
+
+
+def planned_shifts(scenario: Any) -> list[tuple[str, int]]:
+    """The shifts a scenario plans, as (row name, to_gear): the launch when it starts at rest in 1st with the
+    pedal pressed later on, then one per shift rule."""
+    out: list[tuple[str, int]] = []
+    ini = scenario.initial
+    if ini.gear == 1 and abs(ini.vehicle_speed_m_s) < 1e-9 and max(scenario.pedal_value) > 0.0:
+        out.append(("N-1", 1))
+    for rule in scenario.shifts:
+        to = rule.from_gear + rule.direction
+        out.append((f"{rule.from_gear}-{to}", to))
+    return out
 
 
 class KpiRecorder:

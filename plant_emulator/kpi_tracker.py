@@ -319,8 +319,10 @@ class ShiftKpiTracker:
     def _process(self, cur: tuple) -> None:
         prev = self._prev
         if not self._launch_checked and cur[_PEDAL] > self.pedal_on:
-            self._launch_checked = True  # the launch: the first pedal press, with the car at rest in 1st
-            if cur[_GEAR] == 1 and abs(cur[_WW]) < 0.5:
+            # the launch: the first pedal press with 1st in and the car at rest or the clutch open (a car
+            # rolling back on a grade, or creeping, is still launched)
+            self._launch_checked = True
+            if cur[_GEAR] == 1 and (abs(cur[_WW]) < 0.5 or abs(cur[_TC]) <= self.torque_threshold):
                 s = _Shift(-1, "N-1", 1, cur[_T])
                 s.t_in, s.need_gin = cur[_T], False
                 s.t_next = self._first_request

@@ -26,7 +26,7 @@ from hilbus.contract.protocols import PlantModel
 from hilbus.contract.signals import Commands
 from hilbus.runtime.app import Outputs
 from plant_emulator.command_watchdog import CommandWatchdog
-from plant_emulator.kpi import ShiftKpi, ShiftKpiTracker, format_table
+from plant_emulator.kpi import ShiftKpi, ShiftKpiTracker, format_table, with_unreached
 
 
 def _cell(value: Any) -> Any:
@@ -160,8 +160,11 @@ class PlantApp:
         bus_spec: str = "",
         realtime: bool = False,
         catch_up: bool = False,
+        planned: list[tuple[str, int]] | None = None,
     ) -> None:
         self.plant = plant
+        #: the shifts the scenario plans (``kpi.planned_shifts``): a row each, "not reached" if never requested
+        self.planned = planned or []
         self.recorder = recorder
         self.n_steps = n_steps
         self.watchdog = CommandWatchdog(command_loss_s)
@@ -277,7 +280,8 @@ def shift_kpis(node: PlantApp) -> list[ShiftKpi]:
     """Per-shift KPIs (paper Table I) from the true states after each step and the plant's events, fed to
     the node's tracker as they came (the same rows as the in-process runner's)."""
     node.after_send()
-    return [] if node.kpi is None else node.kpi.finish()
+    rows = [] if node.kpi is None else node.kpi.finish()
+    return with_unreached(rows, node.planned)
 
 
 def _json_value(v: Any) -> Any:
@@ -299,10 +303,15 @@ def ecu_seen(rx: RxSupervisor) -> dict[str, Any]:
     }
 
 
+def kpi_row(r: ShiftKpi) -> dict[str, Any]:
+    """One KPI row for the files: its fields, then the strict engagement time and the status."""
+    return {**asdict(r), "dt_gear_in": r.dt_gear_in, "status": r.status}
+
+
 def write_summary(node: PlantApp, folder: Path, run: dict[str, Any]) -> None:
     """run.json: how the run ended, its timing and protocol figures and the per-shift KPIs, for scripts
     (the benchmarks read it) next to the human-readable kpi.txt."""
-    kpis = [{k: _json_value(v) for k, v in asdict(r).items()} | {"complete": r.complete} for r in shift_kpis(node)]
+    kpis = [{k: _json_value(v) for k, v in kpi_row(r).items()} | {"complete": r.complete} for r in shift_kpis(node)]
     (folder / "run.json").write_text(json.dumps({**run, "plant_steps": node.steps, "kpis": kpis}, indent=1) + "\n")
 
 
@@ -318,9 +327,9 @@ def write_report(node: PlantApp, folder: Path | None) -> str:
         w.writerow(["t_s", "kind", "detail"])
         w.writerows([(repr(t), kind, detail) for t, kind, detail in all_events(node)])
     with open(folder / "kpi.csv", "w", newline="") as f:
-        fields = list(asdict(kpis[0])) if kpis else ["name"]
+        fields = list(kpi_row(kpis[0])) if kpis else ["name"]
         dw = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
         dw.writeheader()
-        dw.writerows([{k: _cell(v) for k, v in asdict(r).items()} for r in kpis])
+        dw.writerows([{k: _cell(v) for k, v in kpi_row(r).items()} for r in kpis])
     (folder / "kpi.txt").write_text(table + "\n")
     return table

@@ -6,7 +6,8 @@ lockstep, then ``--runs`` times in realtime, and prints per run: the five shifts
 beside lockstep, completion, stalls, the ECU's receive fault episodes (as it reported them in ECU_Status),
 the plant's and the ECU's 1 ms lateness p50/p99/max, overruns and skipped cycles, and cyclictest beside
 it where rt-tests is installed. A run passes when all five shifts complete, nothing stalls, and every
-shift's E_d and engagement time are within ``--tolerance`` (default 10 %) of lockstep.
+shift's E_d and engagement time are within ``--tolerance`` (default 10 %) of lockstep, the engagement time
+in both readings (strict: new gear in -> lock-up, printed; and from the first clutch torque).
 
 ``--neighbour`` starts one unrelated CPU-bound process for the length of each realtime run (stopped by
 its PID afterwards): the case of a laptop compiling something beside the bench.
@@ -64,13 +65,29 @@ def _rel(a: float | None, b: float | None) -> float:
     return abs(a - b) / max(abs(b), 1e-9)
 
 
+def _strict(k: dict) -> float | None:
+    """The strict engagement time [s]: new gear in (launch: pedal press) -> lock-up, from a run.json row."""
+    t_in, t_lk = k.get("t_gear_in"), k.get("t_lockup")
+    return None if t_in is None or t_lk is None else t_lk - t_in
+
+
+def _dt_dev(kpis: dict[str, dict], ref: dict[str, dict]) -> float:
+    """The worst relative deviation from lockstep of either engagement-time reading (strict and from the
+    first clutch torque), over the shifts."""
+    worst = 0.0
+    for s in SHIFTS:
+        k, r = kpis.get(s, {}), ref[s]
+        worst = max(worst, _rel(_strict(k), _strict(r)), _rel(k.get("dt_engagement"), r["dt_engagement"]))
+    return worst
+
+
 def _row(i: int, out: Path, text: str, ref: dict[str, dict], tol: float) -> tuple[str, bool]:
     run = json.loads((out / "run.json").read_text()) if (out / "run.json").exists() else {}
     kpis = _kpis(out)
     complete = sum(1 for s in SHIFTS if kpis.get(s, {}).get("complete"))
     stalls = sum(1 for s in SHIFTS if kpis.get(s, {}).get("stall"))
     e_d = max((_rel(kpis.get(s, {}).get("E_d"), ref[s]["E_d"]) for s in SHIFTS), default=math.inf)
-    dt = max((_rel(kpis.get(s, {}).get("dt_engagement"), ref[s]["dt_engagement"]) for s in SHIFTS), default=math.inf)
+    dt = _dt_dev(kpis, ref) if kpis else math.inf
     episodes = run.get("ecu", {}).get("fault_episodes", "?")
     plant_late = _lateness(text.split("plant-emulator: done")[0]) or (0,) * 5
     ecu_line = next((ln for ln in text.splitlines() if ln.startswith("ecu cycle")), "")
@@ -78,7 +95,7 @@ def _row(i: int, out: Path, text: str, ref: dict[str, dict], tol: float) -> tupl
     cyc = _CYCLIC.search(text)
     ok = complete == len(SHIFTS) and stalls == 0 and e_d <= tol and dt <= tol
     rows = [kpis.get(s, {}) for s in SHIFTS]
-    per_shift = " ".join(f"{r.get('E_d') or math.nan:5.0f}/{r.get('dt_engagement') or math.nan:.3f}" for r in rows)
+    per_shift = " ".join(f"{r.get('E_d') or math.nan:5.0f}/{_strict(r) or math.nan:.3f}" for r in rows)
     line = (
         f"{i:>3} {per_shift}  {complete}/5 {stalls:>3} {episodes!s:>4} {e_d * 100:6.1f} {dt * 100:6.1f}  "
         f"{plant_late[0]:>4}/{plant_late[1]:>5}/{plant_late[2]:>6} {plant_late[3]:>5} {plant_late[4]:>5}  "
@@ -118,8 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lockstep reference failed (exit {code}): {text[-500:]}")
         return 1
     print(
-        "lockstep E_d [J] / dt [s]: "
-        + "  ".join(f"{s} {ref[s]['E_d']:.0f}/{ref[s]['dt_engagement']:.3f}" for s in SHIFTS)
+        "lockstep E_d [J] / dt (gear in -> lock-up) [s]: "
+        + "  ".join(f"{s} {ref[s]['E_d']:.0f}/{_strict(ref[s]) or math.nan:.3f}" for s in SHIFTS)
     )
     print(
         f"{'run':>3} {'E_d [J] / dt [s] per shift: ' + ' '.join(SHIFTS):<64}  done stl epis  dE_d%   dt%  "

@@ -64,3 +64,17 @@ def test_zero_handover_time_is_rejected():
     raw["engine"]["handover_time"] = 0.0
     with pytest.raises(CalibrationError, match="handover_time"):
         calibration_from_dict(raw)
+
+
+def test_every_calibration_value_names_its_source():
+    """[sources] gives each value of the shipped calibration one of the documented kinds, and names no
+    value that does not exist (a renamed key would otherwise keep a stale source)."""
+    raw = tomllib.loads(DEFAULT_PATH.read_text())
+    sources = raw.pop("sources")
+    kinds = {"nominal", "design", "learned", "contract"}
+    values = {(s, k) for s, table in raw.items() for k in table}
+    named = {(s, k) for s, table in sources.items() for k in table}
+    assert values - named == set(), "values without a source"
+    assert named - values == set(), "sources of values that do not exist"
+    assert {v for table in sources.values() for v in table.values()} <= kinds
+    assert sources["clutch"]["kiss_initial"] == "learned"  # the ECU's own measurement replaces it

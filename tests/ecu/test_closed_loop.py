@@ -43,7 +43,9 @@ def test_phases_follow_fig5_in_the_papers_order(default_run):
     assert default_run.faults == 0
 
 
-def test_default_drive_beats_table_I(default_run):
+def test_default_drive_beats_table_I_from_the_first_clutch_torque(default_run):
+    """Table I with dt read in the most favourable way (first 2 N*m of clutch torque -> lock-up): shown beside
+    the strict reading below, which is the headline."""
     rows = _by_name(default_run)
     assert list(rows) == SHIFTS
     for name in SHIFTS:
@@ -55,6 +57,41 @@ def test_default_drive_beats_table_I(default_run):
         assert r.E_d <= e_d, name
         assert r.omega_e_min > 60.0, name  # no-kill (eq. 20); the plant stalls below 50 rad/s
     assert not any(e.kind == "STALL" for e in default_run.events)
+
+
+#: the upshifts that do not yet meet the strict reading (measured on the default drive; docs/ecu.md, "Table I
+#: under the strict reading"): the go-to-slipping wait for the engine's drag-limited fall is inside it
+STRICT_MISSES = {
+    "2-3": "gear in -> lock-up 0.89 s against the paper's 0.77 s",
+    "3-4": "gear in -> lock-up 0.82 s against the paper's 0.78 s",
+    "4-5": "gear in -> lock-up 0.92 s against the paper's 0.51 s: at gear in the engine is 68 rad/s above 5th's "
+    "speed and falls on its drag at 123 rad/s^2 for 0.58 s before the clutch takes up",
+}
+
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=STRICT_MISSES[n])) if n in STRICT_MISSES else n
+        for n in SHIFTS
+    ],
+)
+def test_default_drive_beats_table_I_under_the_strict_reading(default_run, name):
+    """The headline: dt = new gear in (launch: pedal press) -> lock-up, with E_d, lurch and no stall."""
+    r = _by_name(default_run)[name]
+    e_d, dt, acc = PAPER_TABLE_I[name]
+    assert r.complete and not r.stall
+    assert r.dt_gear_in <= dt, round(r.dt_gear_in, 3)
+    assert r.slip_accel_lockup <= 0.5 * acc
+    assert r.E_d <= e_d
+
+
+def test_a_launch_rolling_back_on_a_grade_is_still_a_launch_row():
+    # 8 % grade, no brake: the car rolls back before the clutch takes up; the launch must still be a row,
+    # complete or saying why not (it was silently dropped when the launch detector needed the car at rest)
+    res = run_closed_loop("launch_1_2", "new", overrides={"vehicle.grade_rad": math.atan(0.08)})
+    assert res.kpis and res.kpis[0].name == "N-1"
+    assert all(r.status in ("complete", "stalled", "gear not in", "no clutch torque", "no lock-up") for r in res.kpis)
 
 
 def test_lockup_is_smooth_for_the_occupants(default_run):

@@ -85,11 +85,12 @@ def test_single_lock_is_unchanged_and_the_table_keeps_its_format():
     launch, _ = shift_kpis(_recording(), single)
     assert launch.t_lockup == pytest.approx(T_LOCK2) and launch.breakaways == 0
     plain = format_table(shift_kpis(_recording(), single)).splitlines()
-    assert "breaks" not in plain[0] and len(plain[0]) == 6 + 10 + 10 + 10 + 9 + 9 + 14 + 13 + 9 + 8 + 7
+    assert "breaks" not in plain[0] and len(plain[0]) == 6 + 10 + 10 + 10 + 9 + 9 + 9 + 14 + 13 + 9 + 8 + 7
     relocked = format_table(shift_kpis(_recording(), EVENTS)).splitlines()
     assert relocked[0] == plain[0] + f"{'breaks':>8}"
     assert relocked[2].split()[-1] == "1" and relocked[3].split()[-1] == "0"
-    assert all(len(a) + 8 == len(b) for a, b in zip(plain, relocked, strict=True))
+    assert all(len(a) + 8 == len(b) for a, b in zip(plain[:-1], relocked[:-1], strict=True))
+    assert plain[-1] == relocked[-1] and plain[-1].startswith("dt ours: new gear in")  # the readings, named
 
 
 def test_no_lock_in_the_window_leaves_the_shift_incomplete():

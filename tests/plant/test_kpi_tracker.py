@@ -42,13 +42,13 @@ def _index_at(ts: Any, t: float) -> int:
     return lo
 
 
-def _reference_starts(rec, events, pedal_on: float) -> list[tuple[str, int, float, float]]:
+def _reference_starts(rec, events, pedal_on: float, torque_threshold: float) -> list[tuple[str, int, float, float]]:
     """(name, to_gear, t_request, t_gear_in) of the launch (if any) and of each shift request."""
     starts: list[tuple[str, int, float, float]] = []
-    # launch: the pedal is pressed with the car at rest in 1st
+    # launch: the pedal is pressed in 1st with the car at rest or the clutch open (a rolling launch)
     for i, p in enumerate(rec.pedal):
         if p > pedal_on:
-            if rec.gear[i] == 1 and abs(rec.omega_w[i]) < 0.5:
+            if rec.gear[i] == 1 and (abs(rec.omega_w[i]) < 0.5 or abs(rec.T_c[i]) <= torque_threshold):
                 starts.append(("N-1", 1, rec.t[i], rec.t[i]))
             break
     for e in events:
@@ -93,7 +93,7 @@ def _reference_shift_kpis(
     lockups = [e for e in events if e.kind == "LOCKUP"]
     breakaways = [e.t for e in events if e.kind == "BREAKAWAY"]
     stalls = [e.t for e in events if e.kind == "STALL"]
-    starts = _reference_starts(rec, events, pedal_on)
+    starts = _reference_starts(rec, events, pedal_on, torque_threshold)
     out = []
     for n, (name, g1, t_req, t_in) in enumerate(starts):
         t_next = starts[n + 1][2] if n + 1 < len(starts) else math.inf
@@ -404,11 +404,13 @@ def test_a_shift_request_inside_the_jerk_window_closes_it():
     assert up.jerk_peak == 0.0 and up.omega_e_min == 70.0
 
 
-def test_a_launch_not_from_rest_has_no_N1_row():
-    samples = _stream(2.0, moving_from=0.0)  # already rolling when the pedal is pressed
-    rows, _ = _feed(
-        samples, [Ev(0.6, "LOCKUP"), Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1}), Ev(1.2, "GEAR_IN", {"gear": 2})]
-    )
+def test_a_rolling_launch_is_a_launch_but_a_press_with_the_clutch_closed_is_not():
+    events = [Ev(0.6, "LOCKUP"), Ev(1.0, "SHIFT_REQUEST", {"from_gear": 1}), Ev(1.2, "GEAR_IN", {"gear": 2})]
+    # already rolling (rolled back on a grade, say) with the clutch open when the pedal is pressed: a launch
+    rows, _ = _feed(_stream(2.0, moving_from=0.0), events)
+    assert [r.name for r in rows] == ["N-1", "1-2"] and rows[0].t_request == pytest.approx(0.1)
+    # rolling and the clutch already transmitting at the press: driving on, not a launch
+    rows, _ = _feed(_stream(2.0, moving_from=0.0, torque=((0.0, 99.0),)), events)
     assert [r.name for r in rows] == ["1-2"]
     assert [r.name for r in _feed(_stream(1.0, launch=5.0), [])[0]] == []  # no press: no launch
     # only the first press counts: in 2nd there, so no launch although it is in 1st at rest later

@@ -26,7 +26,7 @@ from ecu.calibration import Calibration
 from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import Codec, DbcError
 from plant_emulator import Plant, PlantEvent
-from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, shift_kpis
+from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, planned_shifts, shift_kpis, with_unreached
 from plant_emulator.param_overrides import add_set_option, parse_set
 from plant_emulator.sensors import add_sensors_option
 
@@ -115,7 +115,13 @@ def run_closed_loop(
     bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
     true_kiss = float(plant.params.clutch.curve(clutch).x_kiss_m)
     return ClosedLoopResult(
-        shift_kpis(rec.kpi, plant.events), list(plant.events), rec.phases, rec.kiss, true_kiss, rec.faults, rec.rows
+        with_unreached(shift_kpis(rec.kpi, plant.events), planned_shifts(plant.scenario)),
+        list(plant.events),
+        rec.phases,
+        rec.kiss,
+        true_kiss,
+        rec.faults,
+        rec.rows,
     )
 
 
