@@ -22,6 +22,7 @@ if TYPE_CHECKING:
     from plant_emulator.plant import Plant
 
 PROG = "plant-emulator"
+EXIT_UNFINISHED = 1  #: the run ended normally, but a shift did not complete (the KPI table says why)
 
 
 def _parser():
@@ -97,8 +98,8 @@ def run(args: argparse.Namespace) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
     from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
-    from plant_emulator.kpi import planned_shifts
-    from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, write_report, write_summary
+    from plant_emulator.kpi import planned_shifts, unfinished, unfinished_line
+    from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, shift_kpis, write_report, write_summary
 
     codec = common.load_codec("PLANT", args.dbc)
     plant, scenario_file = _create_plant(args.scenario, args.clutch, args.overrides, args.sensors)
@@ -196,7 +197,13 @@ def run(args: argparse.Namespace) -> int:
                 },
             },
         )
-    return common.finish(PROG, node.result)
+    code = common.finish(PROG, node.result)
+    whole = app.steps * BASE_PERIOD_S >= plant.scenario.duration_s - 0.5 * BASE_PERIOD_S  # ran the whole drive
+    bad = unfinished(shift_kpis(app)) if whole else []
+    if code == 0 and bad:
+        print(f"{PROG}: {len(bad)} shift(s) did not complete: {unfinished_line(bad)}", file=sys.stderr)
+        return EXIT_UNFINISHED
+    return code
 
 
 def demo(argv: list[str]) -> int:

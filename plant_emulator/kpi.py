@@ -58,7 +58,7 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 from .kpi_tracker import ShiftKpiTracker
-from .shift_kpi import PAPER_TABLE_I, ShiftKpi, format_table, with_unreached
+from .shift_kpi import PAPER_TABLE_I, ShiftKpi, format_table, unfinished, unfinished_line, with_unreached
 
 __all__ = [
     "PAPER_TABLE_I",
@@ -68,6 +68,8 @@ __all__ = [
     "format_table",
     "planned_shifts",
     "shift_kpis",
+    "unfinished",
+    "unfinished_line",
     "with_unreached",
 ]
 

@@ -77,6 +77,17 @@ def with_unreached(rows: list[ShiftKpi], planned: list[tuple[str, int]]) -> list
     return out
 
 
+def unfinished(rows: list[ShiftKpi]) -> list[ShiftKpi]:
+    """The shifts that did not complete: in a run over the whole scenario, each counts against it (a run
+    cut short on purpose, or stopped, is judged by nobody: its table still says where each shift got)."""
+    return [r for r in rows if not r.complete]
+
+
+def unfinished_line(rows: list[ShiftKpi]) -> str:
+    """One line naming the shifts that did not complete and why."""
+    return ", ".join(f"{r.name} {r.status}" for r in rows)
+
+
 DT_READINGS = (
     "dt ours: new gear in (launch: pedal press) -> lock-up, the headline; "
     "shift t: shift request -> lock-up; from Tc: first clutch torque -> lock-up"

@@ -53,3 +53,14 @@ def test_ecu_never_imports_the_plant():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             assert not any(n.split(".")[0] in ("plant_emulator", "tools", "amt_hil") for n in names), (path, names)
+
+
+def test_a_drive_whose_shifts_do_not_all_complete_exits_1_and_says_which():
+    # realistic sensors: the ECU does not yet see the launch lock up through their noise (a phase timeout),
+    # so the 1-2 upshift the scenario asks for never completes; a cut-short run (--duration) is not a failure
+    r = _run("--scenario", "launch_1_2", "--sensors", "realistic")
+    assert r.returncode == 1, r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("closed_loop: ") and "1-2 " in last and "did not complete" in last
+    assert "status" in r.stdout  # the table says why, row by row
+    assert _run("--scenario", "launch_1_2", "--duration", "3").returncode == 0

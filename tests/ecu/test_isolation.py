@@ -1,4 +1,5 @@
-"""The ECU knows the car only through its calibration and the bus: it never reads the plant's code or data.
+"""The ECU knows the car only through its calibration and the bus: it never reads the plant's code or data
+(beside the import check of tests/ecu/test_bench_cli.py).
 
 Two independent checks: the ``ecu`` package's sources name neither the plant package nor its data files,
 and an ECU built and stepped in a fresh interpreter where ``plant_emulator`` cannot be imported at all

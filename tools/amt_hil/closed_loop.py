@@ -26,8 +26,18 @@ from ecu.calibration import Calibration
 from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import Codec, DbcError
 from plant_emulator import Plant, PlantEvent
-from plant_emulator.kpi import KpiRecorder, ShiftKpi, format_table, planned_shifts, shift_kpis, with_unreached
+from plant_emulator.kpi import (
+    KpiRecorder,
+    ShiftKpi,
+    format_table,
+    planned_shifts,
+    shift_kpis,
+    unfinished,
+    unfinished_line,
+    with_unreached,
+)
 from plant_emulator.param_overrides import add_set_option, parse_set
+from plant_emulator.scenario import load_scenario
 from plant_emulator.sensors import add_sensors_option
 
 
@@ -203,6 +213,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"closed_loop: cannot write {args.csv}: {exc.strerror}", file=sys.stderr)
             return 2
         print(f"trace written to {args.csv}")
+    whole = args.duration is None or args.duration >= load_scenario(args.scenario).duration_s
+    bad = unfinished(res.kpis) if whole else []
+    if bad:
+        print(
+            f"closed_loop: {len(bad)} of {len(res.kpis)} shifts did not complete: {unfinished_line(bad)}",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

@@ -306,6 +306,9 @@ def main(argv: list[str] | None = None) -> int:
     if interrupted:
         print(f"hil_run: stopped by Ctrl-C; logs complete in {run_dir}")
         return 0
+    if plant_rc == 1 and ecu_rc in (0, -signal.SIGINT):
+        print(f"hil_run: the drive ended, but not every shift completed (kpi.txt says why); see {run_dir}")
+        return 1
     if plant_rc != 0 or ecu_rc not in (0, -signal.SIGINT):
         print(
             f"hil_run: failed (plant exit {plant_rc}, ecu exit {ecu_rc}: {' '.join(ecu_lines[-1:])}); see {run_dir}",
