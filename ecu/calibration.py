@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import math
 import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -242,6 +243,16 @@ _PER_GEAR = {
 }
 
 
+def _check_value(section: str, name: str, v: Any) -> None:
+    """Every number finite; a loop's gains not negative (a negative gain turns feedback into positive
+    feedback)."""
+    items = v if isinstance(v, tuple) else (v,)
+    if not all(math.isfinite(x) for x in items):
+        raise CalibrationError(f"calibration [{section}].{name} must be finite (got {v!r})")
+    if section.endswith("_loop") and name in ("kp", "ki") and any(x < 0 for x in items):
+        raise CalibrationError(f"calibration [{section}].{name} must be >= 0 (got {v!r}): a gain's sign is fixed")
+
+
 def _build(section: str, cls: type, raw: dict[str, Any]) -> Any:
     names = {f.name: f for f in fields(cls)}
     missing = sorted(set(names) - set(raw))
@@ -261,12 +272,13 @@ def _build(section: str, cls: type, raw: dict[str, Any]) -> Any:
             if (section, name) in _PER_GEAR and len(v) != N_GEARS:
                 raise CalibrationError(f"calibration [{section}].{name} needs {N_GEARS} values (gears 1..5)")
         elif f.type == "int":
-            if not isinstance(v, int):
-                raise CalibrationError(f"calibration [{section}].{name} must be an integer")
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise CalibrationError(f"calibration [{section}].{name} must be a whole number >= 1 (got {v!r})")
         else:
             if not isinstance(v, (int, float)) or isinstance(v, bool):
                 raise CalibrationError(f"calibration [{section}].{name} must be a number")
             v = float(v)
+        _check_value(section, name, v)
         values[name] = v
     return cls(**values)
 
@@ -346,7 +358,11 @@ def load_calibration(path: str | Path | None = None) -> Calibration:
         raise CalibrationError(f"calibration file {p} not found: pass an existing TOML path") from None
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationError(f"calibration file {p} is not valid TOML: {exc}") from None
-    return calibration_from_dict(raw)
+    try:
+        return calibration_from_dict(raw)
+    except CalibrationError as exc:  # name the file: "calibration file F: [section].key ..."
+        msg = str(exc).removeprefix("calibration ")
+        raise CalibrationError(f"calibration file {p}: {msg}") from None
 
 
 _T = TypeVar("_T")

@@ -11,14 +11,13 @@ command source.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from collections.abc import Mapping
 from typing import IO, Any
 
 from hilbus.bench import Bench, Step, cycles
-from hilbus.cli.common import make_parser
+from hilbus.cli.common import make_parser, positive
 from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.contract.signals import FRESH, Commands, EcuStatus, Fault, InputAges, Measurements, Phase
 
@@ -233,13 +232,6 @@ def run_open_loop(
     return summary
 
 
-def _positive_seconds(text: str) -> float:
-    value = float(text)
-    if not (value > 0.0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive number of seconds")
-    return value
-
-
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     """``python -m plant_emulator.demo`` (and ``plant-emulator demo``) ``[--scenario NAME] [--clutch WEAR]
     [--duration S]``: bad input is one line on stderr, exit 2."""
@@ -253,7 +245,7 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     ap.add_argument("--clutch", default="new", choices=["new", "medium", "high"], help="clutch wear (default: new)")
     ap.add_argument(
         "--duration",
-        type=_positive_seconds,
+        type=positive,
         default=None,
         metavar="S",
         help="simulated seconds (default: the scenario's own length)",

@@ -4,8 +4,9 @@ gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/
 
 A scenario may carry a ``[transport]`` table (seed, delay_cycles, ``[[transport.rule]]``): deterministic
 transport faults for the bus run, validated by :meth:`hilbus.runtime.transport_model.TransportSpec.from_mapping`
-and exposed as :attr:`Scenario.transport` (None without the table). As for every other top-level key, the
-loader ignores top-level keys it does not know; inside ``[transport]`` unknown keys are errors.
+and exposed as :attr:`Scenario.transport` (None without the table). Every key and value of the file is
+checked (:mod:`plant_emulator.scenario_file`): an unknown key, a wrong type or a value out of range is one
+line naming the file and the key.
 
 A scenario may carry a ``[plant]`` table of plant-parameter overrides, one quoted dotted key each
 (``"vehicle.mass_kg" = 1600``, ``"clutch.wear.high.t_max_nm" = 700``; see
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from hilbus.runtime.transport_model import TransportSpec
+from plant_emulator import scenario_file as sf
 from plant_emulator.sensors import SensorSpec
 
 
@@ -154,34 +156,26 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
         d = tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"scenario file {p} is not valid TOML ({exc})") from None
-    try:
-        pedal = d["pedal"]
-        shifts = tuple(ShiftRule(**s) for s in d.get("shift", []))
-        init = InitialState(**d.get("initial", {}))
-        sc = Scenario(
-            name=d.get("name", p.stem),
-            duration_s=float(d["duration_s"]),
-            pedal_time_s=tuple(float(v) for v in pedal["time_s"]),
-            pedal_value=tuple(float(v) for v in pedal["value"]),
-            shifts=shifts,
-            initial=init,
-            grade_rad=d.get("grade_rad"),
-            description=d.get("description", ""),
-        )
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"scenario file {p}: bad or missing entry ({exc})") from None
+    where = f"scenario file {p}"
+    sf.check_top(d, where)
+    times, values = sf.pedal(d, where)
+    sc = Scenario(
+        name=sf.text(d, "name", where, p.stem),
+        duration_s=sf.duration(d, where),
+        pedal_time_s=times,
+        pedal_value=values,
+        shifts=tuple(ShiftRule(**r) for r in sf.shifts(d, where)),
+        initial=InitialState(**sf.initial(d, where)),
+        grade_rad=sf.grade(d, where),
+        description=sf.text(d, "description", where, ""),
+    )
     if "transport" in d:  # TransportSpecError is a ValueError with a one-line message naming the file
         sc = replace(sc, transport=TransportSpec.from_mapping(d["transport"], where=str(p)))
     if "plant" in d:
         sc = replace(sc, plant=_plant_table(d["plant"], p))
     if "sensors" in d:  # SensorSpecError: a ValueError with one line naming the file and the key
         sc = replace(sc, sensors=SensorSpec.from_mapping(d["sensors"], f"scenario file {p}"))
-    sc = replace(sc, source=str(p))
-    if len(sc.pedal_time_s) != len(sc.pedal_value) or len(sc.pedal_time_s) < 1:
-        raise ValueError(f"scenario file {p}: pedal.time_s and pedal.value need the same length")
-    if not 0 <= sc.initial.gear <= 5:
-        raise ValueError(f"scenario file {p}: initial.gear must be 0..5")
-    return sc
+    return replace(sc, source=str(p))
 
 
 def _plant_table(table: Any, p: Path) -> tuple[tuple[str, Any], ...]:

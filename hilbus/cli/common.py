@@ -10,6 +10,7 @@ structure).
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import threading
@@ -113,13 +114,13 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def positive(value: str) -> float:
-    """argparse type: a positive number of seconds."""
+    """argparse type: a positive, finite number of seconds (``inf`` and ``nan`` are refused too)."""
     try:
         x = float(value)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
-    if not x > 0:
-        raise argparse.ArgumentTypeError(f"{value!r} must be > 0")
+    if not (x > 0 and math.isfinite(x)):
+        raise argparse.ArgumentTypeError(f"{value!r} must be a finite number > 0")
     return x
 
 

@@ -78,3 +78,27 @@ def test_every_calibration_value_names_its_source():
     assert named - values == set(), "sources of values that do not exist"
     assert {v for table in sources.values() for v in table.values()} <= kinds
     assert sources["clutch"]["kiss_initial"] == "learned"  # the ECU's own measurement replaces it
+
+
+@pytest.mark.parametrize(
+    ("section", "key", "value", "names"),
+    [
+        ("position_loop", "kp", "nan", "[position_loop].kp must be finite"),
+        ("estimator", "tau", "inf", "[estimator].tau must be finite"),
+        ("cycle", "slow_every", "0", "[cycle].slow_every must be a whole number >= 1"),
+        ("engine_speed_loop", "ki", "-0.5", "[engine_speed_loop].ki must be >= 0"),
+    ],
+)
+def test_a_value_that_cannot_work_is_one_line_naming_the_file_and_the_key(tmp_path, section, key, value, names):
+    """NaN, infinite, a zero task divider or a negative feedback gain: refused at load, not met as a crash
+    or a runaway loop mid-drive."""
+    lines = DEFAULT_PATH.read_text().splitlines()
+    start = lines.index(f"[{section}]")
+    i = next(i for i in range(start + 1, len(lines)) if lines[i].split("=")[0].strip() == key)
+    lines[i] = f"{key} = {value}"
+    bad = tmp_path / "cal.toml"
+    bad.write_text("\n".join(lines) + "\n")
+    with pytest.raises(CalibrationError) as exc:
+        load_calibration(bad)
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith(f"calibration file {bad}: ") and names in msg, msg

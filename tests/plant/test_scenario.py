@@ -29,8 +29,60 @@ def test_bad_scenario_is_one_line_error(tmp_path):
         load_scenario("no-such-scenario")
     bad = tmp_path / "bad.toml"
     bad.write_text("duration_s = 1\n")
-    with pytest.raises(ValueError, match="bad or missing"):
+    with pytest.raises(ValueError, match="pedal: missing"):
         load_scenario(bad)
+
+
+GOOD = """name = "t"
+duration_s = 2.0
+[initial]
+gear = 1
+[pedal]
+time_s = [0.0, 0.5]
+value = [0.0, 0.4]
+[[shift]]
+from_gear = 1
+at_time_s = 1.0
+"""
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "names"),
+    [
+        ("duration_s = 2.0", "duration_s = nan", "duration_s: nan must be a finite number of seconds > 0"),
+        ("duration_s = 2.0", "duration_s = inf", "duration_s: inf must be"),
+        ("duration_s = 2.0", "duration_s = 0", "duration_s: 0 must be"),
+        ("duration_s = 2.0", "duration_s = -3.0", "duration_s: -3.0 must be"),
+        ("duration_s = 2.0", 'duration_s = "long"', "duration_s: 'long' must be"),
+        ("[initial]\ngear = 1", '[initial]\ngear = "first"', "[initial]: gear: 'first' is not a number"),
+        ("[initial]\ngear = 1", "[initial]\ngear = 1.5", "[initial]: gear: 1.5 is not a whole number"),
+        ("[initial]\ngear = 1", "[initial]\ngera = 1", "[initial]: gera: unknown key; did you mean gear?"),
+        ("[initial]\ngear = 1", "[initial]\nclutch_position_m = 3.2", "clutch_position_m: 3.2 is outside [0.0, 0.03]"),
+        ("at_time_s = 1.0", 'at_time_s = "soon"', "[[shift]] 0: at_time_s: 'soon' is not a number"),
+        ("from_gear = 1", "from_gear = 9", "[[shift]] 0: from_gear: 9 is outside [1, 5]"),
+        ("from_gear = 1", "from_gear = 5", "from_gear 5 and direction 1 go to gear 6"),
+        ("at_time_s = 1.0", "", "[[shift]] 0: no trigger"),
+        ("time_s = [0.0, 0.5]", "time_s = [0.5, 0.0]", "time_s[1] = 0.0 comes before time_s[0] = 0.5"),
+        ("value = [0.0, 0.4]", "value = [0.0, 40]", "[pedal]: value[1]: 40 is outside [0.0, 1.0]"),
+        ("value = [0.0, 0.4]", "value = [0.0]", "time_s and value must be lists of the same length"),
+        ('name = "t"', 'name = "t"\nduraton_s = 3', "duraton_s: unknown key; did you mean duration_s?"),
+    ],
+)
+def test_every_bad_value_is_one_line_naming_the_file_and_the_key(tmp_path, old, new, names):
+    f = tmp_path / "s.toml"
+    assert old in GOOD
+    f.write_text(GOOD.replace(old, new))
+    with pytest.raises(ValueError) as exc:
+        load_scenario(f)
+    msg = str(exc.value)
+    assert "\n" not in msg and str(f) in msg and names in msg, msg
+
+
+def test_the_good_file_of_those_cases_loads(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(GOOD)
+    sc = load_scenario(f)
+    assert sc.duration_s == 2.0 and sc.initial.gear == 1 and sc.shifts[0].at_time_s == 1.0
 
 
 def test_pedal_piecewise_linear():
@@ -113,7 +165,8 @@ def test_bad_transport_table_in_scenario_is_one_line_error(tmp_path):
     typo.write_text(src.read_text() + "\n[transport]\nsed = 1\n")
     with pytest.raises(ValueError, match="unknown key 'sed'"):
         load_scenario(typo)
-    # unknown top-level keys are ignored, as before (only [transport] itself is checked)
+    # an unknown top-level key is an error too now (issue 11), naming the key
     other = tmp_path / "other.toml"
     other.write_text(src.read_text().replace("duration_s = 8.0", "duration_s = 8.0\nnot_a_key = 1"))
-    assert load_scenario(other).transport is None
+    with pytest.raises(ValueError, match="not_a_key: unknown key"):
+        load_scenario(other)

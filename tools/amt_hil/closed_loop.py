@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import math
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,6 +24,7 @@ from ecu import CalibrationError, Ecu, load_calibration
 from ecu.calibration import Calibration
 from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import Codec, DbcError
+from hilbus.cli.common import make_parser, positive
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import (
     KpiRecorder,
@@ -146,7 +146,7 @@ def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(description="ECU + plant closed loop in one process at 1 ms (Table I KPIs)")
+    ap = make_parser("closed_loop", "ECU + plant closed loop in one process at 1 ms (Table I KPIs)")
     ap.add_argument("--scenario", default="default", help="scenario name or TOML path (default: default)")
     ap.add_argument("--clutch", default="new", help="clutch wear: new, medium, high (default: new)")
     ap.add_argument(
@@ -156,7 +156,7 @@ def _parser() -> argparse.ArgumentParser:
         help="shift the ECU's nominal clutch characteristic by this many mm (deliberately wrong)",
     )
     ap.add_argument("--kiss-initial-mm", type=float, default=None, help="initial kiss-point estimate (mm)")
-    ap.add_argument("--duration", type=float, default=None, help="seconds to run (default: the scenario's)")
+    ap.add_argument("--duration", type=positive, default=None, help="seconds to run (default: the scenario's)")
     ap.add_argument("--calibration", default=None, help="ECU calibration TOML (default: the packaged one)")
     add_set_option(ap)
     add_sensors_option(ap)
@@ -186,9 +186,6 @@ def _print_result(res: ClosedLoopResult, args: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m amt_hil.closed_loop``: run, print the table; bad input is one line on stderr, exit 2."""
     args = _parser().parse_args(argv)
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        print("closed_loop: --duration must be a positive number of seconds", file=sys.stderr)
-        return 2
     try:
         res = run_closed_loop(
             args.scenario,

@@ -29,6 +29,7 @@ from ecu import CalibrationError, load_calibration
 from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
+from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.runtime.host import Cyclictest
 from plant_emulator.param_file import default_params_path, load_params
@@ -40,7 +41,7 @@ EXIT_USAGE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hil_run", description=__doc__.split("\n\n")[0])
+    p = make_parser("hil_run", __doc__.split("\n\n")[0])
     p.add_argument(
         "--scenario",
         default="default",
@@ -49,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--clutch", choices=("new", "medium", "high"), default="new", help="clutch wear state")
     p.add_argument("--calibration", default=None, metavar="FILE", help="ECU calibration TOML")
-    p.add_argument("--duration", type=float, default=None, metavar="S", help="simulated seconds (default: scenario)")
+    p.add_argument("--duration", type=positive, default=None, metavar="S", help="simulated seconds (default: scenario)")
     p.add_argument(
         "--mode",
         choices=("lockstep", "realtime"),
