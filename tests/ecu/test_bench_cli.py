@@ -56,11 +56,11 @@ def test_ecu_never_imports_the_plant():
 
 
 def test_a_drive_whose_shifts_do_not_all_complete_exits_1_and_says_which():
-    # realistic sensors: the ECU does not yet see the launch lock up through their noise (a phase timeout),
-    # so the 1-2 upshift the scenario asks for never completes; a cut-short run (--duration) is not a failure
-    r = _run("--scenario", "launch_1_2", "--sensors", "realistic")
+    # a synchronizer with no torque cannot bring the gearbox to 2nd's speed: the 1-2 upshift the scenario asks
+    # for can physically not engage (whatever the ECU does); a cut-short run (--duration) is not a failure
+    r = _run("--scenario", "launch_1_2", "--set", "gearbox.synchro_max_torque_nm=0")
     assert r.returncode == 1, r.stderr
     last = r.stderr.strip().splitlines()[-1]
-    assert last.startswith("closed_loop: ") and "1-2 " in last and "did not complete" in last
+    assert last.startswith("closed_loop: ") and "1-2 gear not in" in last and "did not complete" in last
     assert "status" in r.stdout  # the table says why, row by row
     assert _run("--scenario", "launch_1_2", "--duration", "3").returncode == 0
