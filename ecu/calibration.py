@@ -48,7 +48,6 @@ class Engine:
     omega_ref_floor: float  #: rad/s, lowest planned engine-speed reference
     drag_omega: tuple[float, ...]  #: rad/s, closed-throttle (drag) torque table
     drag_torque: tuple[float, ...]  #: N*m (negative)
-    decoupling_lead: float  #: s, look-ahead of the planned clutch torque in the decoupling
     full_load_omega: tuple[float, ...]  #: rad/s
     full_load_torque: tuple[float, ...]  #: N*m
     pedal_breakpoints: tuple[float, ...]  #: -, pedal position 0..1
@@ -96,6 +95,20 @@ class PositionLoop:
 
 
 @dataclass(frozen=True, slots=True)
+class EngineLag:
+    """Identification of the engine's torque-response lag (ecu/engine_lag.py)."""
+
+    nominal_s: float  #: s, the engine supplier's torque-response time constant
+    min_s: float  #: s, plausibility range of the estimate ...
+    max_s: float  #: s, ... (the supplier's tolerance with margin)
+    memory_s: float  #: s, forgetting time of the fit
+    prior_cycles: float  #: -, weight of the nominal value, in cycles of `excitation`
+    excitation: float  #: N*m, request step the prior weight is counted in
+    min_step: float  #: N*m, smallest |request - reported torque| a cycle must show to be used
+    crossover_lag: float  #: -, engine-speed loop crossover (rad/s) times the lag (s) at most this
+
+
+@dataclass(frozen=True, slots=True)
 class EngineSpeedLoop:
     kp: tuple[float, ...]  #: N*m*s/rad per gear (C2)
     ki: tuple[float, ...]  #: N*m/rad per gear
@@ -135,6 +148,7 @@ class References:
     ramp_margin: float  #: s, design time left after the ramp (upshifts)
     slip_ready: tuple[float, ...]  #: rad/s per gear
     slip_pre: tuple[float, ...]  #: rad/s per gear
+    upshift_torque_share: tuple[float, ...]  #: -, per gear: share of the driver's torque carried while slipping
     engine_rate: float  #: rad/s^2
     drag_use: float  #: -, share of the drag torque a falling engine-speed ramp may use
     engine_arrive_tau: float  #: s, the engine-speed ramp ends in a first-order approach of this time constant
@@ -192,6 +206,7 @@ class Calibration:
     estimator: Estimator
     kiss_point: KissPoint
     position_loop: PositionLoop
+    engine_lag: EngineLag
     engine_speed_loop: EngineSpeedLoop
     clutch_speed_loop: ClutchSpeedLoop
     torque_loop: TorqueLoop
@@ -219,6 +234,7 @@ _SECTIONS: dict[str, type] = {
     "estimator": Estimator,
     "kiss_point": KissPoint,
     "position_loop": PositionLoop,
+    "engine_lag": EngineLag,
     "engine_speed_loop": EngineSpeedLoop,
     "clutch_speed_loop": ClutchSpeedLoop,
     "torque_loop": TorqueLoop,
@@ -240,6 +256,7 @@ _PER_GEAR = {
     ("references", "torque_ramp_time"),
     ("references", "slip_ready"),
     ("references", "slip_pre"),
+    ("references", "upshift_torque_share"),
 }
 
 
@@ -308,6 +325,8 @@ def _check_tables(e: Engine, r: References) -> None:
     if len(e.full_load_torque) != len(e.full_load_omega) or len(e.pedal_fraction) != len(e.pedal_breakpoints):
         raise CalibrationError("calibration [engine] table lengths do not match their breakpoints")
     _ascending("[references].launch_pedal", r.launch_pedal)
+    if not all(0.0 < x <= 1.0 for x in r.upshift_torque_share):
+        raise CalibrationError("calibration [references].upshift_torque_share must be in (0, 1] per gear")
     if not (len(r.launch_lock_speed) == len(r.launch_time) == len(r.launch_pedal)):
         raise CalibrationError("calibration [references] launch tables must match launch_pedal")
 
@@ -322,6 +341,11 @@ def _check_times_and_limits(cal: Calibration) -> None:
     p = cal.position_loop
     if not p.i_min < p.i_null < p.i_max:
         raise CalibrationError("calibration [position_loop] needs i_min < i_null < i_max")
+    lag = cal.engine_lag
+    if not 0.0 < lag.min_s <= lag.nominal_s <= lag.max_s or lag.memory_s <= 0.0 or lag.crossover_lag <= 0.0:
+        raise CalibrationError(
+            "calibration [engine_lag] needs 0 < min_s <= nominal_s <= max_s, memory_s > 0 and crossover_lag > 0"
+        )
     rx = cal.rx
     if not 0.0 < rx.hold_after < rx.fault_time_fast:
         raise CalibrationError("calibration [rx] needs 0 < hold_after < fault_time_fast")

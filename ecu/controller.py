@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 
 from ecu.calibration import N_GEARS, Calibration, load_calibration
 from ecu.derived import Derived, derive
+from ecu.driver_demand import drag, full_load
+from ecu.engine_lag import LagState, lag_init, lag_step
 from ecu.engine_torque import EngineTorqueState, engine_torque
 from ecu.estimator import EstimatorState, estimator_init, estimator_step, sample_interval
 from ecu.faults import fault_word
@@ -53,6 +55,7 @@ class EcuState(NamedTuple):
     mon: MonitorState = MonitorState()  #: input monitor (late / lost inputs, recovery)
     cmd: Commands | None = None  #: outputs of the last cycle (held while the inputs are late)
     status: EcuStatus | None = None
+    lag: LagState | None = None  #: engine torque-response identification (None: from the first computed cycle)
 
 
 def ecu_init(d: Derived, m: Measurements) -> EcuState:
@@ -115,6 +118,7 @@ def ecu_step(
     k = s.k + elapsed
     t = k * dt
     h = sample_interval(s.est, ages.speeds, elapsed * dt)
+    lag = _learn_lag(d, s, m, k)
     est, tc_hat = estimator_step(
         s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h if h >= 0.5 * dt else 0.0, ages.speeds
     )
@@ -129,7 +133,7 @@ def ecu_step(
     if c.entered:
         law = on_entry(d, c, law)
     law = phase_law(d, c, law)
-    engine = engine_torque(d, c, law, s.engine, s.ph.phase)
+    engine = engine_torque(d, c, law, s.engine, s.ph.phase, lag.tau)
     cur, i_pos, sat_time = _bearing(d, s, c, law.refs.x_ref)
     if ph.phase == Phase.FAULT and lost:
         locked = (cal.position_loop, s.i_pos) if ph.closed else None
@@ -140,7 +144,7 @@ def ecu_step(
     slow_out = (law.refs.ts, law.refs.gear_request) if slow_tick else s.slow_out
     cmd = Commands(cur, engine.te_ref, slow_out[0], slow_out[1])
     status = EcuStatus(ph.phase, ph.target_gear, tc_hat, kiss.estimate, faults, mon.episodes, False)
-    new = EcuState(k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status)
+    new = EcuState(k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, lag)
     return new, cmd, status
 
 
@@ -167,6 +171,22 @@ def _slow_task(
         slow_in = s.slow_in
         m = Measurements(m.omega_e, m.omega_c, m.omega_w, m.x_c, m.p_a, m.engine_torque, *slow_in)
     return m, slow_in, slow_tick
+
+
+def _learn_lag(d: Derived, s: EcuState, m: Measurements, k: int) -> LagState:
+    """The engine-lag fit on this cycle's reported torque after last cycle's request, where the engine could
+    follow that request: inside its drag..full-load range with a margin, above the idle governor's speeds."""
+    lag_cal, en = d.cal.engine_lag, d.cal.engine
+    if s.lag is None:
+        return lag_init(lag_cal, m.engine_torque, k)
+    u = s.engine.te_ref
+    margin = lag_cal.min_step
+    usable = (
+        m.omega_e > 1.15 * en.omega_idle
+        and drag(en, m.omega_e) + margin < u < full_load(en, m.omega_e) - margin
+        and s.cmd is not None
+    )
+    return lag_step(lag_cal, s.lag, m.engine_torque, u, usable, k, d.cal.cycle.dt)
 
 
 def _learn_kiss(d: Derived, s: EcuState, m: Measurements, tc_hat: float) -> tuple[KissState, bool, bool]:
@@ -268,6 +288,7 @@ class Ecu:
             "faults": int(s.status.faults) if s.status is not None else 0,
             "fault_episodes": s.mon.episodes,
             "held_cycles": s.mon.held_cycles,
+            "engine_lag": s.lag.tau if s.lag is not None else self.calibration.engine_lag.nominal_s,
         }
 
 

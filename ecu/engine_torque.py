@@ -3,7 +3,9 @@ but ENGAGED, where the request is handed over from its lock-up value to the peda
 while ENGAGED, where it ramps to zero.
 
 The speed loop starts bumpless on every change of phase (its integrator is set so the request does not
-jump). In slipping-closing the decoupling looks ahead along the plan by ``decoupling_lead`` (s).
+jump). In slipping-closing the decoupling looks ahead along the plan by the engine's identified lag tau (s,
+``ecu/engine_lag.py``), and on a slow engine the loop's gains shrink so its crossover stays within
+``crossover_lag / tau``.
 """
 
 from __future__ import annotations
@@ -13,9 +15,10 @@ from typing import NamedTuple
 from ecu.calibration import per_gear
 from ecu.derived import Derived
 from ecu.driver_demand import drag, full_load, pedal_torque
+from ecu.engine_lag import loop_scale
 from ecu.lookup import ramp_toward, smoothstep
 from ecu.phase_laws import CycleInputs, LawState
-from ecu.pi import pi_bumpless
+from ecu.pi import PiGains, pi_bumpless
 from ecu.references import clutch_accel_ff, clutch_torque_ff, slip_ref
 from ecu.speed_loops import engine_speed_loop
 from hilbus.contract.signals import Phase
@@ -28,9 +31,10 @@ class EngineTorqueState(NamedTuple):
 
 
 def engine_torque(
-    d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState, prev_phase: Phase
+    d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState, prev_phase: Phase, tau: float
 ) -> EngineTorqueState:
-    """This cycle's request from the phase law's result ``law``; prev_phase: the phase of the last cycle."""
+    """This cycle's request from the phase law's result ``law``; prev_phase: the phase of the last cycle; tau:
+    the engine's torque-response lag (s) as identified."""
     if c.ph.phase == Phase.ENGAGED:
         return _handover(d, c, e, prev_phase)
     if c.ph.phase == Phase.FAULT and c.ph.closed:
@@ -38,7 +42,7 @@ def engine_torque(
         # is unknown, so the request ramps to zero at the gear's engaged rate (ENGAGED takes it back over)
         rate = per_gear(d.cal.engine.engaged_torque_rate, max(c.m.gear, 1))
         return e._replace(te_ref=ramp_toward(e.te_ref, 0.0, rate, d.cal.cycle.dt))
-    return _speed_loop(d, c, law, e)
+    return _speed_loop(d, c, law, e, tau)
 
 
 def _handover(d: Derived, c: CycleInputs, e: EngineTorqueState, prev_phase: Phase) -> EngineTorqueState:
@@ -58,12 +62,14 @@ def _handover(d: Derived, c: CycleInputs, e: EngineTorqueState, prev_phase: Phas
     return EngineTorqueState(te_ref, te_lock, e.i_engine)
 
 
-def _speed_loop(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState) -> EngineTorqueState:
+def _speed_loop(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState, tau: float) -> EngineTorqueState:
     """C1 + C2 + decoupling on omega_e^ref, within the engine's drag and full-load torque."""
     cal, m, r = d.cal, c.m, law.refs
     en, md = cal.engine, cal.model
-    g_e = per_gear(d.engine_gains, c.ph.target_gear)
-    decouple, d_ff = _decoupling(en.decoupling_lead, c, law)
+    g = per_gear(d.engine_gains, c.ph.target_gear)
+    f = loop_scale(cal.engine_lag, tau, g.kp / md.J_e) if c.ph.phase == Phase.SLIPPING_CLOSING else 1.0
+    g_e = g if f == 1.0 else PiGains(f * g.kp, f * f * g.ki)
+    decouple, d_ff = _decoupling(tau, c, law)
     i_engine = e.i_engine
     if c.entered:
         i_engine = pi_bumpless(g_e, e.te_ref, r.omega_e_ref - m.omega_e, decouple + md.J_e * d_ff)

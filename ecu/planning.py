@@ -9,7 +9,7 @@ following the pedal (:func:`follow_launch`), so the engine torque at lock-up is 
 from __future__ import annotations
 
 from ecu.calibration import Calibration, per_gear
-from ecu.driver_demand import pedal_torque
+from ecu.driver_demand import drag, pedal_torque
 from ecu.lookup import clamp, interp
 from ecu.nominal_model import road_load_at_clutch
 from ecu.references import EngagementPlan, clutch_accel_ff, lockup_torque, plan_engagement, replan_launch
@@ -61,6 +61,8 @@ def plan_at_entry(
         ramp_rate=r.torque_ramp_rate,
         ramp_margin=r.ramp_margin,
         driver_torque=te_drv,
+        torque_share=per_gear(r.upshift_torque_share, gear),
+        te_min=r.drag_use * drag(cal.engine, common["omega_e"]),
         **common,
     )
 

@@ -77,6 +77,8 @@ def plan_engagement(
     ramp_margin: float = 0.0,
     blend_time: float = 0.0,
     blend_margin: float = 0.0,
+    torque_share: float = 1.0,
+    te_min: float = -math.inf,
 ) -> EngagementPlan:
     """Plan one engagement over the design time `duration`.
 
@@ -84,7 +86,10 @@ def plan_engagement(
     engaged model (7): after lock-up T_c = T_e - J_e*a with a = (T_e - load)/(J + J_e), so neither
     the engine torque nor the vehicle acceleration jumps there. The torque ramp lasts at least
     ramp_time and is no steeper than ramp_rate (N*m/s); the design time is stretched so that at least
-    ramp_margin of it is left after the ramp.
+    ramp_margin of it is left after the ramp. torque_share (0..1] scales the upshift target: the clutch then
+    carries only that share while it slips (E_d ~ torque x slip) and ENGAGED hands the rest over. te_min (N*m,
+    the least engine torque the plan may count on: a share of the drag torque) stretches an upshift's design time
+    until the engine can follow the slip reference with the planned clutch torque (:func:`feasible_duration`).
     Launch (lock_speed given): the torque target brings the car to lock_speed at the design time,
     which bounds the launch's E_d (about J*lock_speed*slip/2); over blend_time, ending blend_margin before T,
     the torque blends to tc_end = lockup_torque(driver_torque) (the caller may update tc_end as the driver's
@@ -100,12 +105,14 @@ def plan_engagement(
         )
     else:
         blend_time = blend_margin = 0.0
-        tc_target = driver_torque - J_e * (driver_torque - load) / (J + J_e)
+        tc_target = torque_share * (driver_torque - J_e * (driver_torque - load) / (J + J_e))
     tc_target = min(max(tc_target, 0.25 * abs(load) + 5.0), tc_max)
     if lock_speed is None and ramp_rate > 0.0:
         ramp_time = max(ramp_time, abs(tc_target - tc_start) / ramp_rate)
         duration = max(duration, ramp_time + ramp_margin)
     slip0 = omega_e - omega_c
+    if lock_speed is None:
+        duration = max(duration, feasible_duration(slip0, tc_target, te_min, J, J_e, load))
     dslip0 = d_omega_e - (tc_start - load) / J
     if slip0 > 0.0:  # keep the curve from undershooting zero before T
         dslip0 = min(max(dslip0, -1.5 * slip0 / duration), 0.0)
@@ -125,6 +132,23 @@ def plan_engagement(
         omega_c,
         blend_margin,
     )
+
+
+#: max |d h0/ds| of the quintic's value blend h0 (at s = 1/2): the slip reference falls at most this * slip0 / T
+QUINTIC_PEAK_SLOPE = 1.875
+
+
+def feasible_duration(slip0: float, tc: float, te_min: float, J: float, J_e: float, load: float) -> float:
+    """Shortest design time (s) over which the engine can follow the slip reference from slip0 (rad/s).
+
+    The engine falls at most (te_min - tc)/J_e (model 8) while the clutch side rises at (tc - load)/J (9)-(10),
+    so the slip can fall at (tc - load)/J + (tc - te_min)/J_e; the quintic asks for up to 1.875*slip0/T. A plan
+    faster than that saturates the engine at its drag, the slip leaves its reference and locks with a lurch.
+    """
+    fall = (tc - load) / J + (tc - te_min) / J_e
+    if slip0 <= 0.0 or not math.isfinite(fall) or fall <= 0.0:
+        return 0.0
+    return QUINTIC_PEAK_SLOPE * slip0 / fall
 
 
 def _launch_target(

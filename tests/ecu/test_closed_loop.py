@@ -14,6 +14,9 @@ from hilbus.contract.signals import Phase
 from plant_emulator.kpi import PAPER_TABLE_I
 
 SHIFTS = ["N-1", "1-2", "2-3", "3-4", "4-5"]
+#: m/s^3, peak |da/dt| after lock-up: a quarter of the ~10 m/s^3 comfort limit, the margin this bench keeps
+#: (the engaged torque-rate limit alone allows about 5 m/s^3 per gear, calibration [engine].engaged_torque_rate)
+JERK_COMFORT = 2.5
 
 
 @pytest.fixture(scope="module")
@@ -62,10 +65,9 @@ def test_default_drive_beats_table_I_from_the_first_clutch_torque(default_run):
 #: the upshifts that do not yet meet the strict reading (measured on the default drive; docs/ecu.md, "Table I
 #: under the strict reading"): the go-to-slipping wait for the engine's drag-limited fall is inside it
 STRICT_MISSES = {
-    "2-3": "gear in -> lock-up 0.89 s against the paper's 0.77 s",
-    "3-4": "gear in -> lock-up 0.82 s against the paper's 0.78 s",
-    "4-5": "gear in -> lock-up 0.92 s against the paper's 0.51 s: at gear in the engine is 68 rad/s above 5th's "
-    "speed and falls on its drag at 123 rad/s^2 for 0.58 s before the clutch takes up",
+    "4-5": "gear in -> lock-up 0.65 s against the paper's 0.51 s: at gear in the engine is 68 rad/s above 5th's "
+    "speed; it falls on its drag until the slip is 37 rad/s, and the clutch, carrying 30 % of the driver's torque "
+    "to stay within 117 J, takes it the rest of the way (docs/ecu.md, the 4-5 bound)",
 }
 
 
@@ -98,7 +100,7 @@ def test_lockup_is_smooth_for_the_occupants(default_run):
     # peak |da/dt| of the true vehicle acceleration in the second after lock-up: well inside the ~10 m/s^3
     # comfort limit, for the launch as for the upshifts (the engine torque is handed over, not stepped)
     for r in default_run.kpis:
-        assert 0.0 < r.jerk_peak < 2.5, r.name
+        assert 0.0 < r.jerk_peak < JERK_COMFORT, r.name
 
 
 def test_engagement_energy_matches_the_plants_energy_integral(default_run):
@@ -143,9 +145,10 @@ def test_kiss_point_converges_from_a_2mm_wrong_start(clutch, start_mm):
 
 @pytest.mark.parametrize("clutch, offset_mm", [("medium", 0.0), ("high", 0.0), ("new", 2.0), ("new", -2.0)])
 def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, offset_mm):
-    """Same calibration, not retuned: all shifts complete, no stall, and E_d, engagement time, lock-up
-    slip acceleration (still under half the paper's) and peak jerk after lock-up within 25 % of the new
-    clutch's."""
+    """Same calibration, not retuned: all shifts complete, no stall; E_d and engagement time within 25 % of
+    the new clutch's; lurch under half the paper's and the strict engagement time within the paper's (the
+    issue's robustness criteria; the shifts that miss it nominally, STRICT_MISSES, excepted); peak jerk after
+    lock-up inside the comfort bound of test_lockup_is_smooth_for_the_occupants."""
     res = run_closed_loop("default", clutch, nominal_offset_mm=offset_mm)
     base = _by_name(default_run)
     rows = _by_name(res)
@@ -155,9 +158,9 @@ def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, 
         assert r.complete and not r.stall, name
         assert abs(r.E_d - b.E_d) <= 0.25 * b.E_d, name
         assert abs(r.dt_engagement - b.dt_engagement) <= 0.25 * b.dt_engagement, name
-        assert abs(r.slip_accel_lockup - b.slip_accel_lockup) <= 0.25 * b.slip_accel_lockup, name
         assert r.slip_accel_lockup <= 0.5 * PAPER_TABLE_I[name][2], name
-        assert abs(r.jerk_peak - b.jerk_peak) <= 0.25 * b.jerk_peak, name
+        assert name in STRICT_MISSES or r.dt_gear_in <= PAPER_TABLE_I[name][1], name
+        assert 0.0 < r.jerk_peak < JERK_COMFORT, name
     assert not any(e.kind == "STALL" for e in res.events)
 
 

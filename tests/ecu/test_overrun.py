@@ -8,7 +8,9 @@ engagement early, from too large a slip: on the realtime bench a 2-3 upshift the
 
 from __future__ import annotations
 
-from ecu import Ecu
+import dataclasses
+
+from ecu import Ecu, load_calibration
 from hilbus.bench import Bench, cycles
 from hilbus.contract.signals import FRESH, Commands, EcuStatus, InputAges, Measurements, Phase
 from plant_emulator import Plant
@@ -17,12 +19,23 @@ STALL_CYCLES = 6  #: the 5-7 ms stalls an ordinary host gives every few seconds 
 STALL_EVERY = 25  #: cycles between stalls: several within one go-to-slipping phase (0.3-0.6 s)
 
 
+def _waiting_calibration():
+    """The packaged calibration, but 2nd and 3rd wait in go-to-slipping for the engine to fall on its drag
+    to a slip of 88 / 53 rad/s (the shipped one closes them in at once): the window where a stall can be
+    mistaken for clutch torque, 0.3-0.45 s per shift."""
+    cal = load_calibration(None)
+    refs = dataclasses.replace(
+        cal.references, slip_ready=(400.0, 88.0, 53.0, 30.0, 13.0), slip_pre=(0.0, 80.0, 45.0, 22.0, 6.5)
+    )
+    return dataclasses.replace(cal, references=refs)
+
+
 class StallingEcu:
     """An ``Ecu`` that skips ``STALL_CYCLES`` of every ``STALL_EVERY`` (outputs held, as the plant's drivers
     hold them) and then computes once with ``elapsed`` = the cycles that passed (or 1 if ``tell`` is off)."""
 
     def __init__(self, tell: bool = True) -> None:
-        self.ecu, self.tell = Ecu.create(), tell
+        self.ecu, self.tell = Ecu.create(_waiting_calibration()), tell
         self.k, self.skipped = 0, 0
         self.last: tuple[Commands, EcuStatus] | None = None
 

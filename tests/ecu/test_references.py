@@ -83,6 +83,31 @@ def test_upshift_torque_target_is_consistent_with_the_engaged_model():
     assert plan.tc_target == pytest.approx(te - J_E * a)
 
 
+@pytest.mark.parametrize("driver_torque, te_min", [(30.0, -20.0), (60.0, -20.0), (200.0, -40.0)])
+def test_an_upshift_plan_asks_no_more_engine_fall_than_its_drag_allows(driver_torque, te_min):
+    # engine (8): J_e domega_e = T_e - T_c with T_e >= te_min; clutch side (9)-(10) under the plateau torque.
+    # Sampled independently: the slip reference never falls faster than the two can make it fall, and a plan
+    # that can be followed as designed keeps its design time (1.875 = max of the quintic's slope at T/2; the
+    # lock-up slope -a_end adds +0.4375 a_end there, so a stretched plan comes within that of the limit)
+    args = (300.0, 0.0, 200.0, 0.0, 0.30, 0.12, J, J_E, LOAD, A_END, FLOOR)
+    plan = plan_engagement(*args, driver_torque=driver_torque, te_min=te_min)
+    fall = (plan.tc_target - LOAD) / J + (plan.tc_target - te_min) / J_E
+    steepest = max(-slip_ref(plan, plan.duration * k / 1000)[1] for k in range(1001))
+    assert steepest <= fall * (1 + 1e-6)
+    if 1.875 * 100.0 / fall <= 0.30:
+        assert plan.duration == pytest.approx(0.30)
+    else:
+        assert steepest >= fall - 0.4375 * A_END - 1e-6
+
+
+def test_upshift_torque_share_scales_the_slipping_torque():
+    full = plan_engagement(300.0, 0.0, 290.0, 0.0, 0.35, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=120.0)
+    part = plan_engagement(
+        300.0, 0.0, 290.0, 0.0, 0.35, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=120.0, torque_share=0.3
+    )
+    assert part.tc_target == pytest.approx(0.3 * full.tc_target)
+
+
 def test_steep_torque_ramps_are_stretched():
     plan = plan_engagement(
         300.0,

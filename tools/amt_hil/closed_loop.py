@@ -38,7 +38,7 @@ from plant_emulator.kpi import (
 )
 from plant_emulator.param_overrides import add_set_option, parse_set
 from plant_emulator.scenario import load_scenario
-from plant_emulator.sensors import add_sensors_option
+from plant_emulator.sensors import SensorSpec, add_sensors_option
 
 
 @dataclass
@@ -110,7 +110,7 @@ def run_closed_loop(
     trace: bool = False,
     dbc_effects: bool = False,
     overrides: dict[str, Any] | None = None,
-    sensors: str | None = None,
+    sensors: str | SensorSpec | None = None,
 ) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
