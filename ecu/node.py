@@ -7,8 +7,11 @@ it only once every plant message has arrived (``start_messages``); until then th
 an ECU that starts (or restarts) mid-drive begins from a complete set of inputs while the plant's
 actuator drivers hold their last commands.
 
-Fault.E2E_ERROR is the node's own: CRC or length rejects of the plant's frames, debounced
-(``E2E_SET_REJECTS`` within ``E2E_WINDOW_CYCLES`` computed cycles; cleared after as many clean cycles).
+Fault.E2E_ERROR (ECU_Status.FaultE2E) is the node's own. It is set while a plant measurement message is
+INVALID or INIT in its E2E state machine (repeated, out-of-sequence or corrupted frames: its values are not
+used; ``hilbus.bus.e2e``), on any foreign frame on one of the ECU's own ids (another sender: an intruder),
+and on CRC or length rejects of the plant's frames, debounced (``E2E_SET_REJECTS`` within
+``E2E_WINDOW_CYCLES`` computed cycles). It clears after ``E2E_WINDOW_CYCLES`` clean cycles.
 """
 
 from __future__ import annotations
@@ -42,7 +45,7 @@ class EcuApp:
         self.bus_spec = bus_spec
         self.computed = 0
         #: running total of counted rejects at each of the last E2E_WINDOW_CYCLES computed cycles
-        self._e2e_totals: deque[int] = deque([0] * E2E_WINDOW_CYCLES, maxlen=E2E_WINDOW_CYCLES)
+        self._e2e_totals: deque[tuple[int, int]] = deque([(0, 0)] * E2E_WINDOW_CYCLES, maxlen=E2E_WINDOW_CYCLES)
         self._e2e_error = False
         self.last_status: EcuStatus | None = None
 
@@ -52,12 +55,15 @@ class EcuApp:
         return f"start `plant-emulator run --bus {self.bus_spec or '...'} --mode {mode}`"
 
     def e2e_error(self, rx: RxSupervisor) -> bool:
-        """Debounced CRC/length rejects of the plant's frames (once per computed cycle)."""
+        """The E2E fault of this cycle (once per computed cycle): a measurement message INVALID, a foreign
+        frame on an own id, or debounced CRC/length rejects, within the last E2E_WINDOW_CYCLES cycles."""
         totals = rx.rejected_total
-        total = sum(totals[r] for r in E2E_REASONS)
-        recent = total - self._e2e_totals[0]  # rejects within the last E2E_WINDOW_CYCLES cycles
-        self._e2e_totals.append(total)
-        if recent >= E2E_SET_REJECTS:
+        total, foreign = sum(totals[r] for r in E2E_REASONS), sum(rx.foreign.values())
+        then, foreign_then = self._e2e_totals[0]
+        recent, recent_foreign = total - then, foreign - foreign_then  # within the last E2E_WINDOW_CYCLES cycles
+        self._e2e_totals.append((total, foreign))
+        invalid = rx.e2e_invalid(mapping.MEASUREMENT_MESSAGES)
+        if recent >= E2E_SET_REJECTS or recent_foreign or invalid:
             self._e2e_error = True
         elif recent == 0:
             self._e2e_error = False

@@ -99,7 +99,15 @@ def run(args: argparse.Namespace) -> int:
     from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
     from plant_emulator.kpi import planned_shifts, unfinished, unfinished_line
-    from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, shift_kpis, write_report, write_summary
+    from plant_emulator.node import (
+        PlantApp,
+        TruthRecorder,
+        e2e_summary,
+        ecu_seen,
+        shift_kpis,
+        write_report,
+        write_summary,
+    )
 
     codec = common.load_codec("PLANT", args.dbc)
     plant, scenario_file = _create_plant(args.scenario, args.clutch, args.overrides, args.sensors)
@@ -191,6 +199,7 @@ def run(args: argparse.Namespace) -> int:
                 "plant_cycles_skipped": app.skipped,
                 "watchdog_events": dict(Counter(e.kind for e in app.watchdog.events)),
                 "host": node.host_lines,
+                "e2e": e2e_summary(node.supervisor),
                 "rx": {
                     n: {"received": c.received, "timeouts": c.timeouts, "longest_gap_s": c.longest_gap_s}
                     for n, c in node.supervisor.counts.items()

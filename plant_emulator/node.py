@@ -175,6 +175,8 @@ class PlantApp:
         self.steps = 0
         self._done = False
         self.last_commands: Commands | None = None
+        #: the receive supervision the runtime drives this node with (its E2E events go into events.csv)
+        self.rx: RxSupervisor | None = None
         #: Table I KPIs online from the true state after each step (None for a stand-in without those signals)
         self.kpi: ShiftKpiTracker | None = None
         self._events_seen = 0
@@ -201,6 +203,7 @@ class PlantApp:
 
     def idle(self, t_s: float, rx: RxSupervisor) -> Outputs:
         """Before the ECU is there: publish the initial state, do not step."""
+        self.rx = rx
         return self._publish()
 
     def cycle(self, k: int, t_s: float, rx: RxSupervisor, elapsed: int) -> Outputs:
@@ -211,6 +214,7 @@ class PlantApp:
         loop for the whole stall, which no ECU could have answered), or it advances one cycle and lets
         simulated time fall behind (the default: the stall is a pause of the car, which the ECU sees as
         late inputs and holds through). The skipped cycles are counted."""
+        self.rx = rx
         if elapsed == 0:  # the first cycle only publishes the initial state
             return self._publish()
         commands = self.watchdog.commands(t_s, rx, float(self.plant.t))
@@ -273,7 +277,29 @@ def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
         for e in node.plant.events
     ]
     out += [(e.t, e.kind, e.detail) for e in node.watchdog.events]
+    if node.rx is not None:  # E2E_INVALID / E2E_VALID / E2E_FOREIGN / CONTRACT_MISMATCH, on the receive clock
+        out += node.rx.events
     return sorted(out, key=lambda e: e[0])
+
+
+def e2e_summary(rx: RxSupervisor) -> dict[str, Any]:
+    """The plant's E2E supervision at the end of the run, for run.json: per command message how often it
+    went INVALID, the frames refused meanwhile and its last state; foreign frames on the plant's own ids."""
+    return {
+        "messages": {
+            name: {
+                "state": rx.e2e[name].state.value,
+                "invalid": c.invalid,
+                "refused_while_invalid": c.rejected["e2e_invalid"],
+                "counter_repeat": c.rejected["counter_repeat"],
+                "counter_jump": c.rejected["counter_jump"],
+                "crc": c.rejected["crc"],
+            }
+            for name, c in rx.counts.items()
+        },
+        "foreign": dict(rx.foreign),
+        "contract_mismatch": rx.contract_mismatch,
+    }
 
 
 def shift_kpis(node: PlantApp) -> list[ShiftKpi]:

@@ -7,15 +7,20 @@ resolved once in ``Codec.__init__`` so ``encode``/``decode`` do only the per-fra
 Receive rule (per message, AUTOSAR E2E P11 counter 0..14, ``delta = (counter - last) mod 15``):
 
 * exact DLC, else ``length``; unknown id ``unknown_id``; an id this node does not receive ``not_rx``;
-* E2E check (CRC over data id + payload, counter 15 invalid) failed: ``crc``;
-* ``delta == 0``: ``counter_repeat`` (a duplicated or stale frame: values not used);
-* ``1 <= delta <= MaxDeltaCounter``: accepted, ``delta - 1`` frames counted as lost;
-* ``delta > MaxDeltaCounter``: accepted (the CRC is good, so the data is real; AUTOSAR would report
-  WRONGSEQUENCE and resynchronise) with ``Decoded.jump`` set so the caller counts it, or rejected as
-  ``counter_jump`` with ``Codec(..., reject_counter_jumps=True)``;
-* the first frame of a message (or the first after ``resync``) is accepted with any valid counter;
+* E2E check (CRC over data id + payload, counter 15 invalid) failed: ``crc`` (AUTOSAR ERROR);
+* ``delta == 0``: ``counter_repeat`` (REPEATED: a duplicated, stale or replayed frame; counter not taken);
+* ``1 <= delta <= MaxDeltaCounter``: passed (OK, or OKSOMELOST with ``delta - 1`` frames counted as lost);
+* ``delta > MaxDeltaCounter``: ``counter_jump`` (WRONGSEQUENCE); its counter is taken as the new reference,
+  as AUTOSAR P11 does, so a sender that restarted is in sequence again from its next frame;
+* the first frame of a message (or the first after ``resync``) passes with any valid counter;
 * a frame that passed E2E but carries a value outside its signal's DBC [min|max] (e.g. gear 6): ``range``
   (its counter is taken: the frame was transported correctly, its content is implausible).
+
+A rejected frame's values are never used. Whether a passed frame's are is the call of the message's E2E
+state machine (``hilbus.bus.e2e``, run by the receive supervision), fed with the passed frames and the
+counter rejections (``SEQUENCE_FAILURES``); it refuses frames while INIT/INVALID as ``e2e_invalid``.
+The node's contract id (``hilbus.bus.dbc.contract_id``) is computed here too: the runtime sends it in the
+node's contract id message, and the receive supervision compares the peer's.
 """
 
 from __future__ import annotations
@@ -30,9 +35,31 @@ import can
 from cantools.database import Message
 from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
-from hilbus.bus.dbc import DEFAULT_DBC, DbcError, MessageSpec, check_contract, declared_bitrate, load_dbc, message_spec
+from hilbus.bus.dbc import (
+    DEFAULT_DBC,
+    DbcError,
+    MessageSpec,
+    check_contract,
+    contract_id,
+    declared_bitrate,
+    load_dbc,
+    message_spec,
+)
+from hilbus.contract.messages import CONTRACT_ID_MESSAGES
 
-REJECT_REASONS: tuple[str, ...] = ("unknown_id", "length", "crc", "counter_repeat", "counter_jump", "range", "not_rx")
+REJECT_REASONS: tuple[str, ...] = (
+    "unknown_id",
+    "length",
+    "crc",
+    "counter_repeat",
+    "counter_jump",
+    "range",
+    "not_rx",
+    "e2e_invalid",
+)
+#: the rejections that say the real sender's sequence is disturbed (fed to the message's E2E state machine).
+#: A frame failing its CRC or length carries no counter to trust: it is dropped and counted, not judged.
+SEQUENCE_FAILURES: frozenset[str] = frozenset(("counter_repeat", "counter_jump"))
 P11_COUNTER_MODULO = 15  #: E2E P11 alive counter runs 0..14
 RANGE_EPS = 1e-9  #: relative slack of the [min|max] check (scaled raw values are floats)
 
@@ -46,7 +73,6 @@ class Decoded:
     counter: int
     timestamp: float
     lost: int = 0  #: frames missing before this one, inferred from the counter
-    jump: bool = False  #: counter advanced by more than MaxDeltaCounter (accepted, count it)
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,7 +114,7 @@ class _Layout:
 class Codec:
     """Encoder/decoder for one node ("ECU" or "PLANT"): TX counters, RX counter checks, E2E CRC."""
 
-    def __init__(self, node: str, dbc: Path | str = DEFAULT_DBC, *, reject_counter_jumps: bool = False) -> None:
+    def __init__(self, node: str, dbc: Path | str = DEFAULT_DBC) -> None:
         path = Path(dbc)
         db = load_dbc(path)
         nodes = [n.name for n in db.nodes]
@@ -97,7 +123,6 @@ class Codec:
         self.node = node
         self.dbc_path = path
         self.bitrate: int | None = declared_bitrate(db)
-        self.reject_counter_jumps = reject_counter_jumps
         self.tx: dict[str, MessageSpec] = {}
         self.rx: dict[str, MessageSpec] = {}
         self.specs: dict[str, MessageSpec] = {}
@@ -114,8 +139,14 @@ class Codec:
                 self.tx[spec.name] = spec
             elif is_rx:
                 self.rx[spec.name] = spec
-        check_contract(self.specs, path)
+        check_contract(db, self.specs, path)
         self.own_ids: frozenset[int] = frozenset(s.frame_id for s in self.tx.values())  #: 11-bit ids it sends
+        self.own_names: dict[int, str] = {s.frame_id: n for n, s in self.tx.items() if not s.is_extended_id}
+        self.contract_id: int = contract_id(db, self.specs)  #: what the peer's DBC must hash to
+        #: (message, signal) carrying this node's contract id, and the peer's
+        self.contract_tx: tuple[str, str] | None = CONTRACT_ID_MESSAGES.get(node)
+        peers = [v for n, v in CONTRACT_ID_MESSAGES.items() if n != node and v[0] in self.rx]
+        self.contract_rx: tuple[str, str] | None = peers[0] if peers else None
 
     # --- send -------------------------------------------------------------------------------------
     def encode(self, name: str, signals: Mapping[str, float], timestamp: float | None = None) -> can.Message:
@@ -193,50 +224,51 @@ class Codec:
             return Rejected("crc", frame_id, spec.name)
         counter = data[1] & 0x0F
         lost = 0
-        jump = False
         if sequence:
             seq = self._advance(layout, counter)
             if isinstance(seq, Rejected):
                 return seq
-            lost, jump = seq
-        # a plain message (no container, no multiplexing) with choices left undecoded: signal -> number
-        values = cast("dict[str, float]", layout.message.decode(cast(bytes, data), decode_choices=False, scaling=True))
-        del values[layout.counter_name]
-        del values[layout.crc_name]
+            lost = seq
+        values = self._values(layout, data)
         for sig, lo, hi in layout.clamp:
             v = values[sig]
             if v < lo - RANGE_EPS * (1.0 + abs(lo)) or v > hi + RANGE_EPS * (1.0 + abs(hi)):
                 return Rejected("range", frame_id, spec.name)
-        return Decoded(spec.name, values, counter, msg.timestamp, lost, jump)
+        return Decoded(spec.name, values, counter, msg.timestamp, lost)
 
-    def _advance(self, layout: _Layout, counter: int) -> Rejected | tuple[int, bool]:
-        """The receive rule's counter part, the one place it lives: (frames lost, jump) and the counter taken,
-        or the rejection (a repeat; a jump when those are rejected)."""
+    @staticmethod
+    def _values(layout: _Layout, data: bytearray) -> dict[str, float]:
+        """The application signals of a plain message (no container, no multiplexing), choices undecoded."""
+        values = cast("dict[str, float]", layout.message.decode(cast(bytes, data), decode_choices=False, scaling=True))
+        del values[layout.counter_name]
+        del values[layout.crc_name]
+        return values
+
+    def _advance(self, layout: _Layout, counter: int) -> Rejected | int:
+        """The receive rule's counter part, the one place it lives: the frames lost and the counter taken,
+        or the rejection (a repeat: counter not taken; a jump: counter taken as the new reference)."""
         spec = layout.spec
         last = layout.last_rx_counter
-        lost, jump = 0, False
+        lost = 0
         if last is not None:
             delta = (counter - last) % P11_COUNTER_MODULO
             if delta == 0:
                 return Rejected("counter_repeat", spec.frame_id, spec.name)
             if delta > spec.max_delta_counter:
-                if self.reject_counter_jumps:
-                    layout.last_rx_counter = counter
-                    return Rejected("counter_jump", spec.frame_id, spec.name)
-                jump = True
+                layout.last_rx_counter = counter
+                return Rejected("counter_jump", spec.frame_id, spec.name)
             lost = delta - 1
         layout.last_rx_counter = counter
-        return lost, jump
+        return lost
 
     def sequence(self, decoded: Decoded) -> Decoded | Rejected:
         """The counter check of a frame decoded with ``sequence=False``: what ``decode`` would have returned.
         Lets a transport layer decode frames as they arrive and check their order once a step is complete."""
-        seq = self._advance(self._by_name[decoded.name], decoded.counter)
-        if isinstance(seq, Rejected):
-            return seq
-        lost, jump = seq
-        if lost or jump:
-            return Decoded(decoded.name, decoded.signals, decoded.counter, decoded.timestamp, lost, jump)
+        lost = self._advance(self._by_name[decoded.name], decoded.counter)
+        if isinstance(lost, Rejected):
+            return lost
+        if lost:
+            return Decoded(decoded.name, decoded.signals, decoded.counter, decoded.timestamp, lost)
         return decoded
 
     def resync(self, name: str | None = None) -> None:

@@ -10,6 +10,7 @@ and the fix. The codec (``hilbus.bus.codec``) and the bus-load report build on t
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,7 +18,8 @@ from pathlib import Path
 import cantools
 from cantools.database import Database, Message, Signal
 
-from hilbus.contract.messages import CONTRACT_MESSAGES, MARKER_SIGNALS
+from hilbus.contract.messages import CONTRACT_MESSAGES, SENDERS
+from hilbus.contract.needs import SIGNAL_NEEDS
 
 
 def _contract_file() -> Path:
@@ -38,6 +40,17 @@ class DbcError(Exception):
 
 
 @dataclass(frozen=True, slots=True)
+class E2EConfig:
+    """A receiver's E2E state machine for one message (AUTOSAR E2E_SMConfigType, counted in frames; the
+    values are the DBC's attributes, their defaults its BA_DEF_DEF_)."""
+
+    window: int  #: E2EWindowSize: the last frames judged in VALID
+    max_error_valid: int  #: E2EMaxErrorStateValid: more failed frames in the window -> INVALID
+    min_ok_init: int  #: E2EMinOkStateInit: consecutive good frames to VALID at start / after a timeout
+    min_ok_invalid: int  #: E2EMinOkStateInvalid: consecutive good frames to leave INVALID
+
+
+@dataclass(frozen=True, slots=True)
 class MessageSpec:
     """What a node needs to know about one DBC message."""
 
@@ -50,6 +63,7 @@ class MessageSpec:
     sender: str
     receivers: frozenset[str]
     signals: tuple[str, ...]  #: application signals (counter and CRC excluded)
+    e2e: E2EConfig  #: the receiver's E2E state machine
     initial: Mapping[str, float] = field(hash=False)  #: GenSigStartValue, physical, per application signal
     minimum: Mapping[str, float] = field(hash=False)  #: physical [min] per application signal
     maximum: Mapping[str, float] = field(hash=False)  #: physical [max] per application signal
@@ -191,6 +205,18 @@ def _deadline(db: Database, msg: Message, where: str) -> tuple[float | None, str
     return timeout_s, action
 
 
+def _e2e_config(db: Database, msg: Message, where: str) -> E2EConfig:
+    """The E2E state machine attributes of ``msg`` (each its own value or the BA_DEF_DEF_ default)."""
+    names = ("E2EWindowSize", "E2EMaxErrorStateValid", "E2EMinOkStateInit", "E2EMinOkStateInvalid")
+    window, max_error, min_init, min_invalid = (_int_attr(msg, db, n, where) for n in names)
+    if not (window >= 1 and 0 <= max_error < window and min_init >= 1 and min_invalid >= 1):
+        raise DbcError(
+            f"{where}: E2E state machine window {window}, max errors {max_error}, min OK {min_init}/{min_invalid}; "
+            f"declare a window >= 1, fewer errors than the window and at least one good frame to validate"
+        )
+    return E2EConfig(window, max_error, min_init, min_invalid)
+
+
 def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
     """Validate one message against the contract (E2E P11 header, Intel integer signals) and describe it."""
     where = f"DBC {path}: message {msg.name}"
@@ -222,6 +248,7 @@ def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
         is_extended_id=msg.is_extended_frame,
         timeout_s=timeout_s,
         timeout_action=action,
+        e2e=_e2e_config(db, msg, where),
     )
 
 
@@ -239,17 +266,111 @@ def declared_bitrate(db: Database) -> int | None:
     return value if isinstance(value, int) else None
 
 
-def check_contract(specs: Mapping[str, MessageSpec], path: Path | str) -> None:
-    """Refuse a DBC that lacks a message the code names (``hilbus.contract.messages``) or a marker's signals."""
+def _signal_problem(sig: Signal, unit: str, lo: float, hi: float, resolution: float) -> str | None:
+    """What makes ``sig`` unfit for a need (unit, [min|max] not covering [lo, hi], factor too coarse), or None."""
+    got_lo = sig.minimum if sig.minimum is not None else -float("inf")
+    got_hi = sig.maximum if sig.maximum is not None else float("inf")
+    if (sig.unit or "") != unit:
+        return f"has unit {sig.unit or ''!r}, the code converts from {unit!r}"
+    if got_lo > lo or got_hi < hi:
+        return f"has range [{got_lo:g}|{got_hi:g}], the code needs at least [{lo:g}|{hi:g}]"
+    if abs(sig.scale) > resolution:
+        return f"has factor {sig.scale:g}, the code needs {resolution:g} or finer"
+    return None
+
+
+_ROLE = {"PLANT": "plant", "ECU": "ECU"}
+
+
+def _check_message(db: Database, name: str, spec: MessageSpec, path: Path | str) -> None:
+    """One contract message: sent by its contract sender to the other node, its needed signals present
+    and fit (unit, range, resolution)."""
+    where = f"DBC {path}: message {name}"
+    sender = SENDERS[name]
+    if spec.sender != sender or not (spec.receivers - {sender}):
+        raise DbcError(
+            f"{where} is sent by {spec.sender or 'nobody'} to {', '.join(sorted(spec.receivers)) or 'nobody'}; "
+            f"the contract has {sender} send it to the other node; fix it or use {DEFAULT_DBC}"
+        )
+    msg = db.get_message_by_name(name)
+    for sig_name, need in SIGNAL_NEEDS.get(name, {}).items():
+        if sig_name not in spec.signals:
+            raise DbcError(
+                f"{where} lacks signal {sig_name} [{need.unit or '-'}], which the {_ROLE[sender]} sends and the "
+                f"{_ROLE['ECU' if sender == 'PLANT' else 'PLANT']} reads; add it or use {DEFAULT_DBC}"
+            )
+        problem = _signal_problem(msg.get_signal_by_name(sig_name), need.unit, need.lo, need.hi, need.resolution)
+        if problem is not None:
+            raise DbcError(f"{where}: signal {sig_name} {problem}; fix it or use {DEFAULT_DBC}")
+
+
+def check_contract(db: Database, specs: Mapping[str, MessageSpec], path: Path | str) -> None:
+    """Refuse a DBC that breaks what the code relies on: a message the code names (``hilbus.contract``)
+    missing or sent by the wrong node, a needed signal missing or unfit, a frame longer than classic CAN's
+    8 bytes, two messages on one id, or two with one E2E data id. One line each, naming the file and the part."""
+    ids: dict[tuple[int, bool], str] = {}
+    data_ids: dict[int, str] = {}
+    for spec in specs.values():
+        where = f"DBC {path}: message {spec.name}"
+        if spec.length > 8:
+            raise DbcError(f"{where} is {spec.length} bytes long; classic CAN frames carry at most 8")
+        other = ids.setdefault((spec.frame_id, spec.is_extended_id), spec.name)
+        if other != spec.name:
+            raise DbcError(f"{where} has id {spec.frame_id:#x}, which {other} has too; give each message its own id")
+        other = data_ids.setdefault(spec.data_id, spec.name)
+        if other != spec.name:
+            raise DbcError(f"{where} has E2EDataID {spec.data_id}, as {other}; give each message its own data id")
     for name in CONTRACT_MESSAGES:
-        spec = specs.get(name)
-        if spec is None:
+        needed = specs.get(name)
+        if needed is None:
             raise DbcError(
                 f"DBC {path} has no message {name}, which hilbus.contract.messages names; add it or use {DEFAULT_DBC}"
             )
-        missing = [s for s in MARKER_SIGNALS.get(name, ()) if s not in spec.signals]
-        if missing:
-            raise DbcError(
-                f"DBC {path}: message {name} lacks signal {missing[0]} of the lockstep protocol; "
-                f"add it or use {DEFAULT_DBC}"
+        _check_message(db, name, needed, path)
+
+
+def contract_id(db: Database, specs: Mapping[str, MessageSpec]) -> int:
+    """32-bit id of what two nodes must agree on: per message its id, length, sender, receivers, period,
+    deadline, E2E attributes and state machine, and per signal its layout, scaling, range, unit and role.
+    Comments, value tables and the order of the file do not count. First 32 bits of a SHA-256."""
+    parts = []
+    for spec in sorted(specs.values(), key=lambda s: (s.frame_id, s.is_extended_id)):
+        parts.append(
+            repr(
+                (
+                    spec.name,
+                    spec.frame_id,
+                    spec.is_extended_id,
+                    spec.length,
+                    spec.sender,
+                    sorted(spec.receivers),
+                    spec.cycle_time_s,
+                    spec.send_type,
+                    spec.data_id,
+                    spec.max_delta_counter,
+                    spec.timeout_s,
+                    spec.timeout_action,
+                    spec.e2e,
+                )
             )
+        )
+        for sig in sorted(db.get_message_by_name(spec.name).signals, key=lambda s: s.start):
+            parts.append(
+                repr(
+                    (
+                        sig.name,
+                        sig.start,
+                        sig.length,
+                        sig.byte_order,
+                        sig.is_signed,
+                        sig.scale,
+                        sig.offset,
+                        sig.minimum,
+                        sig.maximum,
+                        sig.unit or "",
+                        _attr(sig, db, "SigType"),
+                        sig.raw_initial,
+                    )
+                )
+            )
+    return int.from_bytes(hashlib.sha256("\n".join(parts).encode()).digest()[:4], "big")

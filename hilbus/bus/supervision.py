@@ -10,8 +10,17 @@ declares (``GenMsgTimeoutTime``; non-cyclic messages such as the lockstep marker
   deadline the message's ``RxTimeoutAction`` substitute: ``hold`` keeps the last valid value, ``replace``
   gives the DBC start values (GenSigStartValue).
 
-Latest values start at the DBC start values and change only with frames that passed every check. What
-the application does with an old value (hold its outputs, enter a safe state after a fault-tolerant
+Latest values start at the DBC start values and change only with frames that passed every check and that
+the message's E2E state machine (``hilbus.bus.e2e``) lets through. A frame whose counter repeats or jumps
+is never used, and the message's values go back to its last *confirmed* frame, one that a good frame in
+sequence followed (a counter failure means this frame or one before it was not the real sender's, so a
+spoof that got through once is never held). After a run of such frames the message is INVALID until
+several good frames in a row came (a frame refused meanwhile counts as ``e2e_invalid``). On a receive
+timeout the machine starts again from NODATA, unless it is INVALID. Its state changes, frames on this
+node's own ids that it did not send (``foreign``, counted by the endpoint) and a peer announcing another
+contract id are recorded in :attr:`RxSupervisor.events`.
+
+What the application does with an old value (hold its outputs, enter a safe state after a fault-tolerant
 time) is the node's policy, not this module's. Times are seconds on the caller's clock (monotonic in
 realtime, simulated in lockstep).
 """
@@ -19,11 +28,13 @@ realtime, simulated in lockstep).
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 
-from hilbus.bus.codec import REJECT_REASONS, Codec, Decoded, Rejected
+from hilbus.bus.codec import REJECT_REASONS, SEQUENCE_FAILURES, Codec, Decoded, Rejected
+from hilbus.bus.e2e import E2EMachine, E2EState
 
 
 class RxState(Enum):
@@ -36,6 +47,7 @@ class RxState(Enum):
 
 
 _LATE = (RxState.FIRST_TIMEOUT, RxState.TIMEOUT)
+FOREIGN_QUIET_S = 1.0  #: a foreign frame after this long without one starts a new E2E_FOREIGN event [s]
 EPS_S = 1e-9  #: ages are whole cycles in lockstep (float differences of k * dt): reaching a deadline is not passing it
 
 
@@ -45,8 +57,8 @@ class RxCounts:
 
     received: int = 0  #: accepted frames
     lost: int = 0  #: frames missing according to the counter (not counted across a timeout)
-    jumps: int = 0  #: accepted frames whose counter jumped by more than MaxDeltaCounter
     timeouts: int = 0  #: transitions into TIMEOUT or FIRST_TIMEOUT
+    invalid: int = 0  #: transitions of the E2E state machine into INVALID
     longest_gap_s: float = 0.0  #: longest time between two accepted frames
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(REJECT_REASONS, 0))
 
@@ -81,6 +93,47 @@ class RxSupervisor:
         self.unknown: dict[int, int] = {}  #: frame id -> count of frames whose id is not in the DBC
         self.other: dict[str, dict[str, int]] = {}  #: DBC messages this node does not receive -> reason counts
         self._late: set[str] = set()
+        self.e2e: dict[str, E2EMachine] = {n: E2EMachine(s.e2e) for n, s in codec.rx.items()}
+        #: per RX message: the last used frame not yet followed by a good one, and the last that was (its
+        #: values and time): a counter failure takes the message back to the confirmed one
+        self._pending: dict[str, tuple[dict[str, float], float]] = {}
+        self._confirmed: dict[str, tuple[dict[str, float], float]] = {}
+        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them)
+        self.foreign: Counter[str] = Counter()
+        self._foreign_seen: Counter[str] = Counter()
+        self._foreign_last: dict[str, float] = {}
+        #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, in time order
+        self.events: list[tuple[float, str, str]] = []
+        #: one line when the peer announced another contract id than this node's DBC (the run must end)
+        self.contract_mismatch: str | None = None
+
+    def _judge(self, name: str, good: bool, now: float) -> bool:
+        """Feed one frame's E2E result to ``name``'s state machine; True if its values may be used."""
+        machine = self.e2e[name]
+        before = machine.state
+        use = machine.feed(good)
+        after = machine.state
+        if after is not before and (after is E2EState.INVALID or before is E2EState.INVALID):
+            if after is E2EState.INVALID:
+                self.counts[name].invalid += 1
+            kind = "E2E_INVALID" if after is E2EState.INVALID else "E2E_VALID"
+            bad = {r: n for r, n in self.counts[name].rejected.items() if n and r in SEQUENCE_FAILURES}
+            detail = f"{name}: {before.value} -> {after.value} (rejected so far: {bad or 'none'})"
+            self.events.append((now, kind, detail))
+        return use
+
+    def check_contract(self, result: Decoded, now: float) -> None:
+        """The peer's contract id frame: a mismatch is recorded once (the runtime ends the run on it)."""
+        if self.codec.contract_rx is None or result.name != self.codec.contract_rx[0]:
+            return
+        got = round(result.signals[self.codec.contract_rx[1]])
+        own = self.codec.contract_id
+        if got != own and self.contract_mismatch is None:
+            self.contract_mismatch = (
+                f"contract mismatch: the peer's DBC has contract id {got:#010x} ({result.name}), this node's "
+                f"{self.codec.dbc_path} has {own:#010x}; give both nodes the same --dbc"
+            )
+            self.events.append((now, "CONTRACT_MISMATCH", self.contract_mismatch))
 
     def on_frame(self, result: Decoded | Rejected, now: float) -> Decoded | None:
         """Account for one decoded or rejected frame; returns the Decoded if its values were taken."""
@@ -88,13 +141,23 @@ class RxSupervisor:
             counts = self.counts.get(result.name)
             if counts is None:
                 return None
+            self.check_contract(result, now)
+            after_good = self.e2e[result.name].last_good
+            if not self._judge(result.name, True, now):
+                self._pending.pop(result.name, None)
+                counts.rejected["e2e_invalid"] += 1
+                self.rejected_total["e2e_invalid"] += 1
+                return None
             counts.received += 1
             last = self.last_rx[result.name]
+            pending = self._pending.get(result.name)
+            if pending is not None and after_good:
+                self._confirmed[result.name] = pending
+            self._pending[result.name] = (result.signals, now)
             if last is not None:
                 counts.longest_gap_s = max(counts.longest_gap_s, now - last)
             if result.name not in self._late:  # a counter gap across a timeout is the timeout, not lost frames
                 counts.lost += result.lost
-                counts.jumps += result.jump
             self.latest[result.name] = result.signals
             self.last_rx[result.name] = now
             self._late.discard(result.name)
@@ -105,6 +168,13 @@ class RxSupervisor:
         elif name in self.counts:
             self.counts[name].rejected[result.reason] += 1
             self.rejected_total[result.reason] += 1
+            if result.reason in SEQUENCE_FAILURES:
+                self._judge(name, False, now)
+                # this frame or one before it was another sender's: back to the last confirmed frame
+                self._pending.pop(name, None)
+                confirmed = self._confirmed.get(name)
+                if confirmed is not None:
+                    self.latest[name], self.last_rx[name] = confirmed
         else:
             per = self.other.setdefault(name, {})
             per[result.reason] = per.get(result.reason, 0) + 1
@@ -126,7 +196,10 @@ class RxSupervisor:
 
     def update(self, now: float) -> list[str]:
         """Once per cycle: the RX messages past their deadline at ``now``. Counts each new timeout and, on
-        it, lets the codec take the next frame as a first frame (a restarted peer's counter starts anew)."""
+        it, lets the codec take the next frame as a first frame and restarts the message's E2E state machine
+        (a restarted peer's counter starts anew), unless it is INVALID: then it still needs its good frames in
+        a row, or a spoof stream that made it INVALID would get in on every timeout its own frames cause.
+        Records the first foreign frame of each burst as an event."""
         out = []
         for name in self.counts:
             if self.state(name, now) in _LATE:
@@ -135,7 +208,35 @@ class RxSupervisor:
                     self._late.add(name)
                     self.counts[name].timeouts += 1
                     self.codec.resync(name)
+                    if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
+                        self.e2e[name].reset()
+        for name, n in self.foreign.items():
+            if n != self._foreign_seen[name]:
+                if now - self._foreign_last.get(name, -math.inf) > FOREIGN_QUIET_S:
+                    self.events.append((now, "E2E_FOREIGN", f"{name}: a frame on this node's own id it did not send"))
+                self._foreign_seen[name] = n
+                self._foreign_last[name] = now
         return out
+
+    def e2e_invalid(self, names: Iterable[str]) -> bool:
+        """True if any of ``names`` is INVALID or INIT in its E2E state machine (its values are not used)."""
+        return any(self.e2e[n].state in (E2EState.INVALID, E2EState.INIT) for n in names)
+
+    def e2e_lines(self) -> list[str]:
+        """E2E faults for the exit summary: messages that went INVALID, foreign frames, a contract mismatch."""
+        lines = []
+        for name, c in self.counts.items():
+            if c.invalid or self.e2e[name].state is E2EState.INVALID:
+                refused = c.rejected["e2e_invalid"]
+                lines.append(
+                    f"E2E fault: {name} INVALID {c.invalid}× ({refused} passed frames not used while INVALID), "
+                    f"now {self.e2e[name].state.value}"
+                )
+        for name, n in sorted(self.foreign.items()):
+            lines.append(f"E2E fault: {n} foreign frames on own id {name} (a sender other than this node)")
+        if self.contract_mismatch is not None:
+            lines.append(self.contract_mismatch)
+        return lines
 
     def values(self, name: str, now: float) -> Mapping[str, float]:
         """What the application uses for ``name`` at ``now``: the last valid values, or past the deadline

@@ -117,6 +117,7 @@ def summary_lines(run: NodeRun, name: str) -> list[str]:
         lines.append("host: " + ", ".join(run.host_lines) + "; " + host.scheduling_line())
     lines.append(traffic_table(run.supervisor, run.endpoint.counts.sent))
     lines += run.endpoint.tx_lines()
+    lines += run.supervisor.e2e_lines()
     if run.model is not None:
         lines.append(run.model.summary())
     return lines

@@ -8,13 +8,20 @@ from hilbus.bus.supervision import RxSupervisor
 
 
 def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = None) -> str:
-    """Plain-text table: one row per TX message (sent) and per RX message (received, lost, jumps,
-    timeouts, rejected by reason), then frames of other DBC messages and unknown ids."""
+    """Plain-text table: one row per TX message (sent) and per RX message (received, lost, times
+    INVALID, timeouts, rejected by reason), then frames of other DBC messages and unknown ids."""
     sent = sent or {}
     codec = supervisor.codec
-    short = {"length": "len", "crc": "crc", "counter_repeat": "rep", "counter_jump": "jmp", "range": "rng"}
+    short = {
+        "length": "len",
+        "crc": "crc",
+        "counter_repeat": "rep",
+        "counter_jump": "jmp",
+        "range": "rng",
+        "e2e_invalid": "inv",
+    }
     head = (
-        f"{'message':<22} {'id':>5} {'dir':>3} {'sent':>8} {'recv':>8} {'lost':>6} {'jump':>5} {'tmo':>4} "
+        f"{'message':<22} {'id':>5} {'dir':>3} {'sent':>8} {'recv':>8} {'lost':>6} {'e2e':>5} {'tmo':>4} "
         + " ".join(f"{s:>5}" for s in short.values())
     )
     lines = [f"bus traffic of node {codec.node}", head, "-" * len(head)]
@@ -25,7 +32,7 @@ def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = Non
     for name, spec in codec.rx.items():
         c = supervisor.counts[name]
         lines.append(
-            f"{name:<22} {spec.frame_id:>#5x} {'rx':>3} {'':>8} {c.received:>8} {c.lost:>6} {c.jumps:>5} "
+            f"{name:<22} {spec.frame_id:>#5x} {'rx':>3} {'':>8} {c.received:>8} {c.lost:>6} {c.invalid:>5} "
             f"{c.timeouts:>4} " + " ".join(f"{c.rejected[r]:>5}" for r in short)
         )
     for name, reasons in sorted(supervisor.other.items()):
@@ -38,8 +45,8 @@ def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = Non
         lines.append(f"unknown ids: {ids}")
     lines.append(
         f"total rejected: {supervisor.total_rejected()} (len = wrong DLC, crc = E2E check failed, "
-        f"rep = repeated counter, jmp = counter jump rejected, rng = value outside the DBC range; "
-        f"lost/jump = accepted with a counter gap)"
+        f"rep = repeated counter, jmp = counter jump, rng = value outside the DBC range, inv = passed but "
+        f"not used while the message was E2E INVALID; lost = counter gaps of used frames, e2e = times INVALID)"
     )
     return "\n".join(lines)
 

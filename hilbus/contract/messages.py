@@ -24,5 +24,23 @@ MARKER_SIGNALS: dict[str, tuple[str, str]] = {
     STEP_ACK: ("StepAckIndex", "StepAckFrames"),
 }
 
-#: every message the code names (the codec checks the DBC declares each, the markers with their signals)
-CONTRACT_MESSAGES: tuple[str, ...] = (*MEASUREMENT_MESSAGES, *COMMAND_MESSAGES, STATUS, *LOCKSTEP_MESSAGES)
+PLANT_CONTRACT, ECU_CONTRACT = ("PLANT_ContractId", "ECU_ContractId")
+#: node -> (the message that carries its contract id, the id's signal): both nodes send theirs from start-up
+CONTRACT_ID_MESSAGES: dict[str, tuple[str, str]] = {
+    "PLANT": (PLANT_CONTRACT, "PlantContractId"),
+    "ECU": (ECU_CONTRACT, "EcuContractId"),
+}
+
+#: who sends each message the code names (the other node receives it)
+SENDERS: dict[str, str] = {
+    **dict.fromkeys(MEASUREMENT_MESSAGES, "PLANT"),
+    **dict.fromkeys((*COMMAND_MESSAGES, STATUS), "ECU"),
+    STEP: "PLANT",
+    STEP_ACK: "ECU",
+    PLANT_CONTRACT: "PLANT",
+    ECU_CONTRACT: "ECU",
+}
+
+#: every message the code names (the codec checks the DBC declares each, with the signals
+#: ``hilbus.contract.needs`` lists, sent by the node named here)
+CONTRACT_MESSAGES: tuple[str, ...] = tuple(SENDERS)

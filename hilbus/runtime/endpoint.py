@@ -4,7 +4,14 @@
 ``recv(timeout)`` / ``drain()`` return the raw frames from other senders, logged as they arrive. Checking
 them (E2E, counters, ranges) is the receive path's job (``hilbus.runtime.receive``), after the transport
 model if one is configured. Own frames echoed back (udp_multicast on Linux) and packets python-can cannot
-unpack are skipped and counted.
+unpack are skipped and counted. A frame on one of the node's own ids is an echo only if it has the bytes
+of one of the node's last ``ECHO_MEMORY`` frames on that id (the E2E counter and CRC make each of those
+unique); any other is a *foreign* frame, another sender on this node's id (an intruder, a second bench on
+the same udp port, a node started twice): never used, counted per message in ``counts.foreign``, which the
+receive supervision reports. A replay of the node's latest frames cannot be told from an echo this way.
+
+``send_due`` sends the node's contract id message (``Codec.contract_tx``) whenever it is due, whatever
+the node's outputs, so the peer can check both DBCs agree from start-up on.
 
 Lockstep polls (``spin_s``). On python-can's ``udp_multicast`` a poll reads its socket directly (the bus's
 ``_multicast._socket``, python-can 4.x) and unpacks python-can's own wire format: one syscall instead of
@@ -17,7 +24,7 @@ from __future__ import annotations
 
 import socket
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -45,6 +52,10 @@ class TxCounts:
     received: int = 0
     echoes: int = 0
     undecodable: int = 0
+    foreign: Counter[str] = field(default_factory=Counter)  #: frames on own ids this node did not send
+
+
+ECHO_MEMORY = 8  #: sent frames remembered per own id to recognise their echoes
 
 
 class Endpoint:
@@ -73,6 +84,12 @@ class Endpoint:
         self._udp_socket = getattr(multicast, "_socket", None)
         self._udp_max = getattr(multicast, "max_buffer", 4096)
         self._own_ids = codec.own_ids
+        self._own_names = codec.own_names
+        #: the bytes of the last frames sent per own id: an echo repeats one of them
+        self._recent: dict[int, deque[bytes]] = {i: deque(maxlen=ECHO_MEMORY) for i in codec.own_ids}
+        self._contract: tuple[str, dict[str, float]] | None = None
+        if codec.contract_tx is not None and codec.contract_tx[0] in codec.tx:
+            self._contract = (codec.contract_tx[0], {codec.contract_tx[1]: codec.contract_id})
 
     def _now(self) -> float:
         return self.sim_clock() if self.sim_clock is not None else time.time()
@@ -81,6 +98,9 @@ class Endpoint:
         """Send an encoded frame; a resend (lockstep retransmission) keeps its bytes and alive counter."""
         msg.timestamp = self._now()
         self.bus.send(msg)
+        recent = self._recent.get(msg.arbitration_id)
+        if recent is not None and not msg.is_extended_id:
+            recent.append(bytes(msg.data))
         if self.log is not None:
             if self.defer_log:
                 self._to_log.append(msg)
@@ -106,12 +126,27 @@ class Endpoint:
         """Send each of ``names`` the node has outputs for (the messages due this cycle, in that order);
         returns the frames with their names (lockstep keeps them to resend the same bytes)."""
         sent = []
-        if outputs:
-            for name in names:
-                signals = outputs.get(name)
-                if signals is not None:
-                    sent.append((self.send(name, signals), name))
+        contract = self._contract
+        for name in names:
+            signals = outputs.get(name) if outputs else None
+            if signals is None and contract is not None and name == contract[0]:
+                signals = contract[1]
+            if signals is not None:
+                sent.append((self.send(name, signals), name))
         return sent
+
+    def send_contract_id(self) -> None:
+        """Send this node's contract id now (before ending on a mismatch, so the peer learns of it too)."""
+        if self._contract is not None:
+            self.send(*self._contract)
+
+    def _echo(self, frame_id: int, data: bytes | bytearray | None) -> bool:
+        """A frame on an own id: True if it is an echo of a recent own frame, else count it as foreign."""
+        if bytes(data or b"") in self._recent[frame_id]:
+            self.counts.echoes += 1
+            return True
+        self.counts.foreign[self._own_names[frame_id]] += 1
+        return False
 
     def recv(self, timeout: float) -> can.Message | None:
         """The next frame from another sender within ``timeout`` s, or None."""
@@ -158,7 +193,7 @@ class Endpoint:
         try:
             fields = msgpack.unpackb(data, raw=False)
             if fields["arbitration_id"] in self._own_ids and not fields["is_extended_id"]:
-                self.counts.echoes += 1
+                self._echo(fields["arbitration_id"], fields.get("data"))
                 return None
             return can.Message(check=False, **fields)
         except Exception:  # a foreign packet on the group:port
@@ -181,7 +216,7 @@ class Endpoint:
 
     def _accept(self, msg: can.Message) -> bool:
         if self._own(msg):
-            self.counts.echoes += 1
+            self._echo(msg.arbitration_id, msg.data)
             return False
         self.counts.received += 1
         if self.sim_clock is not None:
@@ -200,6 +235,9 @@ class Endpoint:
             lines.append("lockstep resends: " + ", ".join(f"{n}×{c}" for n, c in sorted(self.counts.resent.items())))
         if self.counts.echoes:
             lines.append(f"own echoes ignored: {self.counts.echoes}")
+        if self.counts.foreign:
+            per = ", ".join(f"{n}×{c}" for n, c in sorted(self.counts.foreign.items()))
+            lines.append(f"foreign frames on own ids (not used; intrusion or a second sender): {per}")
         if self.counts.undecodable:
             lines.append(f"undecodable packets: {self.counts.undecodable}")
         return lines

@@ -16,6 +16,11 @@ step. So a follower that restarts (its counters start anew) is taken at the next
 master never hangs on a counter it has already seen. Markers are checked for CRC, length and range only
 (``Codec.decode(sequence=False)``): a retransmission repeats its counter on purpose.
 
+Both nodes' contract id messages travel as data frames; each is also checked on arrival, complete step
+or not, so two nodes with different DBCs (an id moved on one side: that side's frames never make a complete
+step) end with a one-line refusal on both sides (the refusing node sends its own id once more on the way
+out) instead of waiting for each other.
+
 Peer silence: the master counts the time since the last complete answer, the follower the time since
 the last valid marker; frames that fail their checks, or ids the node does not expect, keep nobody
 alive. ``timeout_s`` then ends the run with a one-line reason (exit code 2 when the peer never came or
@@ -82,6 +87,8 @@ class _Framer:
         self.kinds: dict[int, int] = {s.frame_id: _DATA for n, s in codec.rx.items() if n not in LOCKSTEP_MESSAGES}
         self.kinds[codec.rx[marker].frame_id] = _MARKER
         self.index_signal, self.frames_signal = MARKER_SIGNALS[marker]
+        peer_contract = codec.contract_rx
+        self.contract_frame = codec.rx[peer_contract[0]].frame_id if peer_contract is not None else None
         self.frames: dict[int, tuple[can.Message, Decoded | Rejected | None]] = {}
         self.mixed = False
 
@@ -90,6 +97,10 @@ class _Framer:
         a valid marker gives its (step index, frame count), anything else is counted by the receive path."""
         kind = 0 if msg.is_extended_id else self.kinds.get(msg.arbitration_id, 0)
         if kind == _DATA:
+            if msg.arbitration_id == self.contract_frame:  # checked on arrival: a mismatch may never complete a step
+                contract = self.codec.decode(msg, sequence=False)
+                if isinstance(contract, Decoded):
+                    self.receiver.supervisor.check_contract(contract, now)
             damaged = self._add(msg)
             if damaged is not None:
                 self.receiver.supervisor.on_frame(damaged, now)
@@ -173,6 +184,8 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
             stats["resends"] += 1
             sent_at = now
         got = None if msg is None else framer.sort(msg, t_k)
+        if framer.receiver.supervisor.contract_mismatch is not None:
+            return None
         if got is None:
             continue
         if got[0] != k:
@@ -207,6 +220,7 @@ def run_master(
     endpoint.sim_clock = lambda: k * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.start = 0.0
+    sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
     start = last_progress = time.monotonic()
     outputs = app.cycle(0, 0.0, sup, 0)
     code, reason = 0, f"{app.name}: stopped"
@@ -217,14 +231,19 @@ def run_master(
         after_send(app)  # the master's bookkeeping and the log while the follower computes
         endpoint.flush_log()
         answer = _await_answer(link, frames, k, last_progress)
+        if answer is not None:
+            last_progress = time.monotonic()
+            link.framer.deliver(k, k * dt, answer)
+            sup.update(k * dt)
+        if sup.contract_mismatch is not None:
+            endpoint.send_contract_id()
+            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            break
         if answer is None:
             if not stop.is_set():
                 code = 2
                 reason = watch.never_came() if link.stats["answered"] == 0 else watch.went_silent(f"at step {k}")
             break
-        last_progress = time.monotonic()
-        link.framer.deliver(k, k * dt, answer)
-        sup.update(k * dt)
         k += 1
         outputs = app.cycle(k, (k - 1) * dt, sup, 1)
     after_send(app)
@@ -291,6 +310,7 @@ def run_follower(
     stored: SentFrames = []
     endpoint.sim_clock = lambda: (0 if last is None else last + 1) * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
+    sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
     start = last_marker = time.monotonic()
     code, reason = 0, f"{app.name}: stopped"
     while not stop.is_set():
@@ -302,6 +322,10 @@ def run_follower(
             code, reason = (2, watch.never_came()) if last is None else (0, watch.went_silent(f"after step {last}"))
             break
         got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
+        if sup.contract_mismatch is not None:  # the master's DBC is another: refuse, and tell it ours
+            endpoint.send_contract_id()
+            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            break
         if got is None:
             continue
         j, n = got

@@ -53,6 +53,7 @@ def run_realtime(
     clock = CycleClock(options.period_s, spin_s=options.spin_s)
     clock.start()
     sup.start = 0.0
+    sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
     started = False
     k0 = k_done = 0
     prev = -1
@@ -62,6 +63,10 @@ def run_realtime(
         now = clock.now_s()
         receiver.take(clock.k, now, endpoint.drain())
         sup.update(now)
+        if sup.contract_mismatch is not None:  # the peer's DBC is another: refuse, and tell it ours
+            endpoint.send_contract_id()
+            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            break
         if options.duration_s is not None and now >= options.duration_s:
             reason = f"{app.name}: {options.duration_s:g} s done"
             break

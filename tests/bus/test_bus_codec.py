@@ -109,7 +109,7 @@ def test_counter_runs_0_to_14_and_wraps(plant, ecu):
     seen = []
     for _ in range(40):
         out = ecu.decode(plant.encode("PLANT_Speeds", {}))
-        assert isinstance(out, Decoded) and out.lost == 0 and not out.jump
+        assert isinstance(out, Decoded) and out.lost == 0
         seen.append(out.counter)
     assert seen == [i % 15 for i in range(40)]
 
@@ -205,32 +205,28 @@ def _speeds_with_counter(plant: Codec, counter: int) -> can.Message:
 
 
 def test_counter_repeat_gap_jump_and_resync(plant, ecu):
+    """AUTOSAR E2E P11: +0 REPEATED (counter not taken), +1..MaxDeltaCounter passed (gap counted as lost),
+    a larger step WRONGSEQUENCE: rejected, its counter taken as the new reference."""
     max_delta = ecu.rx["PLANT_Speeds"].max_delta_counter
     assert max_delta == 2
     first = _speeds_with_counter(plant, 5)
     assert isinstance(ecu.decode(first), Decoded)
     assert ecu.decode(first).reason == "counter_repeat"
     out = ecu.decode(_speeds_with_counter(plant, 7))  # one frame lost
-    assert isinstance(out, Decoded) and out.lost == 1 and not out.jump
+    assert isinstance(out, Decoded) and out.lost == 1
     out = ecu.decode(_speeds_with_counter(plant, 11))  # delta 4 > MaxDeltaCounter
-    assert isinstance(out, Decoded) and out.jump and out.lost == 3
-    out = ecu.decode(_speeds_with_counter(plant, 12))
+    assert isinstance(out, Rejected) and out.reason == "counter_jump"
+    out = ecu.decode(_speeds_with_counter(plant, 12))  # in sequence with the jump's counter
     assert isinstance(out, Decoded) and out.lost == 0
     out = ecu.decode(_speeds_with_counter(plant, 0))  # 12 -> 0 across the wrap: delta 3
-    assert isinstance(out, Decoded) and out.jump
-    out = ecu.decode(_speeds_with_counter(plant, 1))
-    assert isinstance(out, Decoded) and out.lost == 0 and not out.jump
-    assert ecu.decode(_speeds_with_counter(plant, 1)).reason == "counter_repeat"
-    ecu.resync("PLANT_Speeds")
-    assert isinstance(ecu.decode(_speeds_with_counter(plant, 1)), Decoded)
-
-
-def test_counter_jump_can_be_made_a_rejection(plant):
-    strict = Codec("ECU", reject_counter_jumps=True)
-    assert isinstance(strict.decode(_speeds_with_counter(plant, 0)), Decoded)
-    out = strict.decode(_speeds_with_counter(plant, 5))
     assert isinstance(out, Rejected) and out.reason == "counter_jump"
-    assert isinstance(strict.decode(_speeds_with_counter(plant, 6)), Decoded)  # resynchronised on the jump
+    out = ecu.decode(_speeds_with_counter(plant, 1))
+    assert isinstance(out, Decoded) and out.lost == 0
+    assert ecu.decode(_speeds_with_counter(plant, 1)).reason == "counter_repeat"
+    out = ecu.decode(_speeds_with_counter(plant, 0))  # one step back: delta 14
+    assert isinstance(out, Rejected) and out.reason == "counter_jump"
+    ecu.resync("PLANT_Speeds")
+    assert isinstance(ecu.decode(_speeds_with_counter(plant, 0)), Decoded)
 
 
 ALL_IDS = sorted({m.frame_id for m in DB.messages})

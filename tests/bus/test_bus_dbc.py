@@ -17,6 +17,7 @@ DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
 FAST = {"PLANT_Speeds", "PLANT_ClutchLoop", "ECU_Actuation"}
 SLOW = {"PLANT_Gearbox", "PLANT_Driver", "ECU_GearboxCmd", "ECU_Status"}
 LOCKSTEP = {"HIL_Step", "HIL_StepAck"}
+CONTRACT_IDS = {"PLANT_ContractId", "ECU_ContractId"}  #: 100 ms: each node's contract id
 RPM_PER_RAD_S = 60.0 / (2.0 * math.pi)
 
 
@@ -35,7 +36,7 @@ def test_default_dbc_is_the_repo_file():
 
 def test_nodes_messages_and_bitrate():
     assert sorted(n.name for n in DB.nodes) == ["ECU", "PLANT"]
-    assert {m.name for m in DB.messages} == FAST | SLOW | LOCKSTEP
+    assert {m.name for m in DB.messages} == FAST | SLOW | LOCKSTEP | CONTRACT_IDS
     assert DB.dbc.attributes["Baudrate"].value == 1_000_000
     assert len({m.frame_id for m in DB.messages}) == len(DB.messages)
     for m in DB.messages:
@@ -54,7 +55,7 @@ def test_every_message_declares_cycle_send_type_and_comment():
             assert m.send_type == "OnEvent"
         else:
             assert m.send_type == "Cyclic"
-            assert m.cycle_time == (1 if m.name in FAST else 10), m.name
+            assert m.cycle_time == (1 if m.name in FAST else 100 if m.name in CONTRACT_IDS else 10), m.name
 
 
 def test_the_names_the_code_uses_are_the_dbcs():

@@ -70,11 +70,14 @@ def test_overrides_and_lost_frames():
     sup = RxSupervisor(ecu, start=0.0, timeouts_s={"HIL_Step": 0.5}, first_timeout_s=2.0)
     assert sup.timeout_s["HIL_Step"] == 0.5 and sup.first_timeout_s["PLANT_Speeds"] == 2.0
     assert sup.update(1.0) == []
-    for k in range(6):
+    for k in range(8):
         frame = plant.encode("PLANT_Speeds", {})
-        if k not in (2, 3):  # two frames lost on the way
+        if k not in (2, 5, 6):  # one frame lost on the way, later two in a row
             sup.on_frame(ecu.decode(frame), 1.0 + k * 1e-3)
-    assert sup.counts["PLANT_Speeds"].lost == 2 and sup.counts["PLANT_Speeds"].received == 4
+    c = sup.counts["PLANT_Speeds"]
+    # one lost frame is a counter step of 2 (MaxDeltaCounter): used, the gap counted; two lost are a step of
+    # 3: WRONGSEQUENCE, that frame not used (its counter is the new reference: the next one is used again)
+    assert c.lost == 1 and c.received == 4 and c.rejected["counter_jump"] == 1
 
 
 def test_lateness_line():

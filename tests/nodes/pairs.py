@@ -11,7 +11,7 @@ from typing import Any
 import can
 
 from ecu.node import EcuApp
-from hilbus.bus.codec import Codec
+from hilbus.bus.codec import DEFAULT_DBC, Codec
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.runtime.app import RunResult
 from hilbus.runtime.endpoint import Endpoint
@@ -53,15 +53,18 @@ def plant_node(
     log: Any = None,
     spec: TransportSpec | None = None,
     realtime: bool = False,
+    dbc: Path = DEFAULT_DBC,
 ) -> Node:
     params = getattr(plant, "params", None)
     loss = params.watchdog.command_loss_s if params is not None else COMMAND_LOSS_S
     app = PlantApp(plant, TruthRecorder(csv_path, realtime=realtime), n_steps, command_loss_s=loss, realtime=realtime)
-    return _node(app, bus, Codec("PLANT"), log, spec)
+    return _node(app, bus, Codec("PLANT", dbc), log, spec)
 
 
-def ecu_node(bus: can.BusABC, ecu: Any, *, spec: TransportSpec | None = None, log: Any = None) -> Node:
-    return _node(EcuApp(ecu), bus, Codec("ECU"), log, spec)
+def ecu_node(
+    bus: can.BusABC, ecu: Any, *, spec: TransportSpec | None = None, log: Any = None, dbc: Path = DEFAULT_DBC
+) -> Node:
+    return _node(EcuApp(ecu), bus, Codec("ECU", dbc), log, spec)
 
 
 def _quiet(line: str) -> None:
@@ -80,10 +83,11 @@ def run_lockstep_pair(
     timeout_s: float = 20.0,
     retransmit_s: float = 0.05,
     spec: TransportSpec | None = None,
+    ecu_dbc: Path = DEFAULT_DBC,
 ) -> tuple[RunResult, RunResult, Node, Node]:
     """Lockstep run of ``n_steps``; returns (plant result, ecu result, plant node, ecu node)."""
     pn = plant_node(plant_bus, plant, n_steps, csv_path=csv_path, log=log, spec=spec)
-    en = ecu_node(ecu_bus, ecu, spec=spec)
+    en = ecu_node(ecu_bus, ecu, spec=spec, dbc=ecu_dbc)
     options = LockstepOptions(retransmit_s=retransmit_s, timeout_s=timeout_s)
     stop = threading.Event()
     box: dict[str, RunResult] = {}
@@ -109,11 +113,12 @@ def run_realtime_pair(
     *,
     ecu_duration_s: float | None = None,
     timeout_s: float = 10.0,
+    ecu_dbc: Path = DEFAULT_DBC,
 ) -> tuple[RunResult, RunResult, Node, Node]:
     """Realtime run: the plant for ``n_steps`` cycles, the ECU until the plant is done (or for
     ``ecu_duration_s`` of wall time, to let it die early)."""
     pn = plant_node(plant_bus, plant, n_steps, realtime=True)
-    en = ecu_node(ecu_bus, ecu)
+    en = ecu_node(ecu_bus, ecu, dbc=ecu_dbc)
     stop = threading.Event()
     box: dict[str, RunResult] = {}
     eo = RealtimeOptions(duration_s=ecu_duration_s, timeout_s=timeout_s)

@@ -51,6 +51,17 @@ def test_unreadable_and_invalid_dbc(tmp_path):
     _one_line_error(cli("plant_emulator.cli", "run", "--bus", "virtual", "--dbc", str(bad)), "dbc")
 
 
+@pytest.mark.parametrize("module", ["ecu.cli", "plant_emulator.cli"])
+def test_a_dbc_missing_a_contract_signal_is_refused_by_both_nodes(module, tmp_path):
+    """Issue 11: `grep -v EngineSpeed dbc/amt.dbc` was a KeyError traceback in the ECU and silently accepted
+    by the plant; now both name the file, the message and the signal, exit 2, before opening the bus."""
+    from hilbus.bus.dbc import DEFAULT_DBC
+
+    dbc = tmp_path / "no_engine_speed.dbc"
+    dbc.write_text("".join(line for line in DEFAULT_DBC.read_text().splitlines(True) if "EngineSpeed" not in line))
+    _one_line_error(cli(module, "run", "--bus", "virtual", "--dbc", str(dbc)), str(dbc), "PLANT_Speeds", "EngineSpeed")
+
+
 def test_bad_scenario_and_calibration(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("duration_s = [unclosed\n")

@@ -62,7 +62,9 @@ def test_one_computation_per_step_on_that_steps_inputs():
 def test_frame_loss_is_repaired_by_resending():
     ref_truth, _ = _reference()
     pb, eb = _virtual("proto-b")
-    lossy_p, lossy_e = LossyBus(pb, 7), LossyBus(eb, 5)
+    # the drop periods are prime to the largest step: step 0 carries 6 plant frames (4 data, the contract
+    # id, the marker) and 5 of the ECU's, so a period of 5 there would drop a frame of every resend
+    lossy_p, lossy_e = LossyBus(pb, 7), LossyBus(eb, 6)
     plant, ecu = FakePlant(), FakeEcu()
     pr, er, pn, en = run_lockstep_pair(plant, ecu, lossy_p, lossy_e, N, retransmit_s=0.005)
     pb.shutdown(), eb.shutdown()
@@ -201,8 +203,8 @@ class DeadAfter:
 
 
 #: the ECU's frames up to and including step 300: ECU_Actuation + HIL_StepAck each step, plus ECU_GearboxCmd and
-#: ECU_Status every 10th (steps 0, 10, ..., 300)
-SENT_TO_300 = 2 * 301 + 2 * 31
+#: ECU_Status every 10th (steps 0, 10, ..., 300) and ECU_ContractId every 100th (0, 100, 200, 300)
+SENT_TO_300 = 2 * 301 + 2 * 31 + 4
 
 
 @pytest.mark.parametrize("dies_after", [SENT_TO_300 + 1, SENT_TO_300 + 2])  # mid-answer of step 301, or after it
