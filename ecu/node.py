@@ -11,7 +11,8 @@ Fault.E2E_ERROR (ECU_Status.FaultE2E) is the node's own. It is set while a plant
 INVALID or INIT in its E2E state machine (repeated, out-of-sequence or corrupted frames: its values are not
 used; ``hilbus.bus.e2e``), on any foreign frame on one of the ECU's own ids (another sender: an intruder),
 and on CRC or length rejects of the plant's frames, debounced (``E2E_SET_REJECTS`` within
-``E2E_WINDOW_CYCLES`` computed cycles). It clears after ``E2E_WINDOW_CYCLES`` clean cycles.
+``E2E_WINDOW_CYCLES`` computed cycles). It clears when no message is INVALID and no reject or foreign
+frame came within the last ``E2E_WINDOW_CYCLES`` cycles.
 """
 
 from __future__ import annotations

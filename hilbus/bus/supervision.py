@@ -223,7 +223,8 @@ class RxSupervisor:
         return any(self.e2e[n].state in (E2EState.INVALID, E2EState.INIT) for n in names)
 
     def e2e_lines(self) -> list[str]:
-        """E2E faults for the exit summary: messages that went INVALID, foreign frames, a contract mismatch."""
+        """E2E faults for the exit summary: the messages that went INVALID (the endpoint reports foreign
+        frames, a contract mismatch is the run's end reason)."""
         lines = []
         for name, c in self.counts.items():
             if c.invalid or self.e2e[name].state is E2EState.INVALID:
@@ -232,10 +233,6 @@ class RxSupervisor:
                     f"E2E fault: {name} INVALID {c.invalid}× ({refused} passed frames not used while INVALID), "
                     f"now {self.e2e[name].state.value}"
                 )
-        for name, n in sorted(self.foreign.items()):
-            lines.append(f"E2E fault: {n} foreign frames on own id {name} (a sender other than this node)")
-        if self.contract_mismatch is not None:
-            lines.append(self.contract_mismatch)
         return lines
 
     def values(self, name: str, now: float) -> Mapping[str, float]:

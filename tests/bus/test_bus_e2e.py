@@ -87,8 +87,10 @@ def test_a_fixed_counter_spoof_with_a_valid_crc_is_not_obeyed_and_is_flagged():
         used, sup, last = _used_currents(frames)
         assert sup.e2e[ACTUATION].state is E2EState.INVALID, fixed
         assert [k for _, k, _ in sup.events] == ["E2E_INVALID"]  # went INVALID once and stayed
-        # the window lets at most two spoofs through before it has its second failure, never one after
-        assert used.count(SPOOF_A) <= 2, (fixed, used.count(SPOOF_A))
+        # one spoof may pass before the first failure (a counter step of 1..2 from the real one), none after:
+        # the frame after a failure is not trusted alone, and the spoof is not held (back to a confirmed frame)
+        assert used.count(SPOOF_A) <= 1, (fixed, used.count(SPOOF_A))
+        assert sup.latest[ACTUATION]["SolenoidCurrent"] == REAL_A
         t_invalid = sup.events[0][0]
         assert last * DT < t_invalid <= (20 + 2 * 8) * DT  # INVALID within the window; nothing used after
         rejected = sup.counts[ACTUATION].rejected
@@ -104,8 +106,8 @@ def test_a_next_counter_spoof_does_not_take_over():
         frames.append(_actuation(intruder, SPOOF_A, counter=ecu._by_name[ACTUATION].counter))
         frames.append(_actuation(ecu, REAL_A))
     used, sup, last = _used_currents(frames)
-    assert used.count(SPOOF_A) <= 2 and sup.e2e[ACTUATION].state is E2EState.INVALID
-    assert last * DT < sup.events[0][0]
+    assert used.count(SPOOF_A) <= 1 and sup.e2e[ACTUATION].state is E2EState.INVALID
+    assert last * DT < sup.events[0][0] and sup.latest[ACTUATION]["SolenoidCurrent"] == REAL_A
     assert sup.counts[ACTUATION].rejected["counter_repeat"] >= 199
     assert [k for _, k, _ in sup.events] == ["E2E_INVALID"]
 

@@ -132,17 +132,29 @@ def test_e2e_fault_counts_rejects_within_the_window_only():
     assert close.index(1) == 8
 
 
-def test_repeated_counters_do_not_count_as_e2e_errors():
-    """A lockstep resend repeats its frame (same counter): an expected counter_repeat, no fault."""
+def test_an_odd_duplicate_is_no_e2e_error_a_frozen_stream_is():
+    """A duplicate now and then (a lockstep resend that reached the codec, the transport model's duplicates)
+    is one REPEATED in the E2E window: tolerated, no fault. The same frame over and over (a frozen sender,
+    a replay) makes the message INVALID: FaultE2E while it lasts, cleared once fresh frames validate it."""
     en = _ecu_node("virtual:e2e-d")
-    frame = Codec("PLANT").encode("PLANT_Speeds", {"EngineSpeed": 1000.0})
+    plant = Codec("PLANT")
     bits = []
-    for k in range(20):
-        for _ in range(4):
+    for k in range(40):
+        frame = plant.encode("PLANT_Speeds", {"EngineSpeed": 1000.0})
+        for _ in range(2 if k % 10 == 5 else 1):
             en.supervisor.on_frame(en.endpoint.codec.decode(frame), k * 1e-3)
         bits.append(int(en.app.cycle(k, k * 1e-3, en.supervisor, 1)["ECU_Status"]["FaultE2E"]))
+    assert en.supervisor.counts["PLANT_Speeds"].rejected["counter_repeat"] == 4 and not any(bits)
+    frozen = plant.encode("PLANT_Speeds", {"EngineSpeed": 1000.0})
+    for k in range(40, 60):
+        for _ in range(4 if k < 50 else 0):
+            en.supervisor.on_frame(en.endpoint.codec.decode(frozen), k * 1e-3)
+        if k >= 50:  # fresh frames again
+            en.supervisor.on_frame(en.endpoint.codec.decode(plant.encode("PLANT_Speeds", {})), k * 1e-3)
+        bits.append(int(en.app.cycle(k, k * 1e-3, en.supervisor, 1)["ECU_Status"]["FaultE2E"]))
     en.endpoint.bus.shutdown()
-    assert en.supervisor.counts["PLANT_Speeds"].rejected["counter_repeat"] >= 20 and not any(bits)
+    # the first copy is new, the 2nd and 3rd repeats make it INVALID; the 3rd fresh frame in a row validates it
+    assert bits[40:50] == [1] * 10 and bits[50:52] == [1, 1] and not any(bits[52:])
 
 
 @pytest.mark.parametrize("burst", [1, 5])

@@ -146,7 +146,7 @@ def test_realtime_send_periods_match_the_dbc_cycle_times(udp_bus, tmp_path):
         if not msg.cycle_time:
             continue
         ts = stamps[msg.frame_id]
-        assert len(ts) > 100, msg.name
+        assert len(ts) > 0.5 * 2.0 / (msg.cycle_time / 1000), msg.name  # half of what 2 s send, at least
         period = statistics.median(b - a for a, b in itertools.pairwise(ts))
         assert abs(period - msg.cycle_time / 1000) <= 0.1 * msg.cycle_time / 1000, f"{msg.name}: {period}"
         checked += 1
