@@ -21,7 +21,7 @@ from typing import IO, Any
 
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract import mapping
-from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.contract.messages import BASE_PERIOD_S, LOCKSTEP_MESSAGES
 from hilbus.contract.protocols import PlantModel
 from hilbus.contract.signals import Commands
 from hilbus.runtime.app import Outputs
@@ -283,7 +283,7 @@ def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
 
 
 def e2e_summary(rx: RxSupervisor) -> dict[str, Any]:
-    """The plant's E2E supervision at the end of the run, for run.json: per command message how often it
+    """The plant's E2E supervision at the end of the run, for run.json: per received message how often it
     went INVALID, the frames refused meanwhile and its last state; foreign frames on the plant's own ids."""
     return {
         "messages": {
@@ -296,6 +296,7 @@ def e2e_summary(rx: RxSupervisor) -> dict[str, Any]:
                 "crc": c.rejected["crc"],
             }
             for name, c in rx.counts.items()
+            if name not in LOCKSTEP_MESSAGES  # markers are checked by the lockstep protocol, not E2E-supervised
         },
         "foreign": dict(rx.foreign),
         "contract_mismatch": rx.contract_mismatch,

@@ -37,7 +37,7 @@ class Fault(IntFlag):
 
     NONE = 0
     RX_TIMEOUT = 1 << 0  #: a plant message missed its receive deadline
-    E2E_ERROR = 1 << 1  #: CRC, counter or length check failed (debounced)
+    E2E_ERROR = 1 << 1  #: a plant message E2E INVALID, a foreign frame on an own id, or CRC/length rejects
     PHASE_TIMEOUT = 1 << 2  #: a phase did not finish within its bounded time
     STALL_RISK = 1 << 3  #: engine speed below the no-kill limit (eq. 20)
     SENSOR_RANGE = 1 << 4  #: a measured signal out of its physical range
