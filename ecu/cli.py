@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     # Imported here, for `run` only: the bus stack (python-can, cantools, the node runtime) more than doubles
     # the start-up time of `ecu --help`, `ecu doctor` and argument errors (measured 0.3 s -> 0.7 s).
     from ecu.node import EcuApp
-    from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
+    from hilbus.cli.noderun import host_options, log_time_base, run_node, summary_lines, transport_spec
 
     codec = common.load_codec("ECU", args.dbc)
     ecu = _create_ecu(args.calibration)
@@ -82,7 +82,10 @@ def run(args: argparse.Namespace) -> int:
                     bus=args.bus,
                     dbc=FileRef.of(str(codec.dbc_path)),
                     calibration=FileRef.of(args.calibration or "packaged", args.calibration or _packaged_calibration()),
-                    extra={"transport": spec.to_mapping() if spec is not None else None},
+                    extra={
+                        "transport": spec.to_mapping() if spec is not None else None,
+                        "log_time_base": log_time_base(args.mode),
+                    },
                 ),
                 name="runinfo-ecu.json",
             )

@@ -96,7 +96,7 @@ def _create_plant(
 
 def run(args: argparse.Namespace) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
-    from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
+    from hilbus.cli.noderun import host_options, log_time_base, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
     from plant_emulator.kpi import planned_shifts, unfinished, unfinished_line
     from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, shift_kpis, write_report, write_summary
@@ -133,6 +133,8 @@ def run(args: argparse.Namespace) -> int:
                 "plant_params": FileRef.of("packaged", default_params_path()).as_dict(),
                 "plant_overrides": plant.overrides,  # the scenario's [plant] table, then --set (later wins)
                 "sensors": plant.sensor_spec.describe(),
+                "clutch_kiss_m": float(plant.params.clutch.curve(args.clutch).x_kiss_m),  # the true kiss point
+                "log_time_base": log_time_base(args.mode),
             },
         )
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:

@@ -27,6 +27,9 @@ from hilbus.contract.signals import Commands
 from hilbus.runtime.app import Outputs
 from plant_emulator.command_watchdog import CommandWatchdog
 from plant_emulator.kpi import ShiftKpi, ShiftKpiTracker, format_table, with_unreached
+from plant_emulator.shift_kpi import KPI_UNITS
+
+KPI_TITLE = "per-shift KPIs (plant's true states; paper Table I alongside)"
 
 
 def _cell(value: Any) -> Any:
@@ -260,9 +263,9 @@ class PlantApp:
 
 
 # -- report ------------------------------------------------------------------------------------------
-def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
-    """The plant's physical events and the node's own events, by time: (t [s], kind, detail)."""
-    out = [
+def event_rows(events: Sequence[Any]) -> list[tuple[float, str, str]]:
+    """Plant events (``.t``, ``.kind``, ``.detail``) as events.csv rows: (t [s], kind, detail as k=v ...)."""
+    return [
         (
             float(e.t),
             e.kind,
@@ -270,9 +273,13 @@ def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
             if isinstance(e.detail, dict)
             else str(e.detail),
         )
-        for e in node.plant.events
+        for e in events
     ]
-    out += [(e.t, e.kind, e.detail) for e in node.watchdog.events]
+
+
+def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
+    """The plant's physical events and the node's own events, by time: (t [s], kind, detail)."""
+    out = event_rows(node.plant.events) + [(e.t, e.kind, e.detail) for e in node.watchdog.events]
     return sorted(out, key=lambda e: e[0])
 
 
@@ -308,28 +315,44 @@ def kpi_row(r: ShiftKpi) -> dict[str, Any]:
     return {**asdict(r), "dt_gear_in": r.dt_gear_in, "status": r.status}
 
 
+def kpi_json_rows(kpis: Sequence[ShiftKpi]) -> list[dict[str, Any]]:
+    """The KPI rows for JSON: NaN as null, flags as 0/1, and ``complete``."""
+    return [{k: _json_value(v) for k, v in kpi_row(r).items()} | {"complete": r.complete} for r in kpis]
+
+
 def write_summary(node: PlantApp, folder: Path, run: dict[str, Any]) -> None:
     """run.json: how the run ended, its timing and protocol figures and the per-shift KPIs, for scripts
     (the benchmarks read it) next to the human-readable kpi.txt."""
-    kpis = [{k: _json_value(v) for k, v in kpi_row(r).items()} | {"complete": r.complete} for r in shift_kpis(node)]
+    kpis = kpi_json_rows(shift_kpis(node))
     (folder / "run.json").write_text(json.dumps({**run, "plant_steps": node.steps, "kpis": kpis}, indent=1) + "\n")
 
 
-def write_report(node: PlantApp, folder: Path | None) -> str:
-    """Write events.csv and kpi.csv/kpi.txt into ``folder`` (truth.csv is streamed by the recorder);
-    returns the printed KPI table."""
-    kpis = shift_kpis(node)
-    table = format_table(kpis, "per-shift KPIs (plant's true states; paper Table I alongside)")
-    if folder is None:
-        return table
+def write_events(folder: Path, events: Sequence[tuple[float, str, str]]) -> None:
+    """events.csv: t_s (exact, by repr), kind, detail."""
     with open(folder / "events.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(["t_s", "kind", "detail"])
-        w.writerows([(repr(t), kind, detail) for t, kind, detail in all_events(node)])
+        w.writerows([(repr(t), kind, detail) for t, kind, detail in events])
+
+
+def write_kpi_files(folder: Path, kpis: Sequence[ShiftKpi], table: str) -> None:
+    """kpi.csv (one row per shift, SI units), kpi.json (the same rows with ``units``, for scripts and the
+    report) and kpi.txt (the printed ``table``)."""
     with open(folder / "kpi.csv", "w", newline="") as f:
         fields = list(kpi_row(kpis[0])) if kpis else ["name"]
         dw = csv.DictWriter(f, fieldnames=fields, lineterminator="\n")
         dw.writeheader()
         dw.writerows([{k: _cell(v) for k, v in kpi_row(r).items()} for r in kpis])
+    (folder / "kpi.json").write_text(json.dumps({"units": KPI_UNITS, "shifts": kpi_json_rows(kpis)}, indent=1) + "\n")
     (folder / "kpi.txt").write_text(table + "\n")
+
+
+def write_report(node: PlantApp, folder: Path | None) -> str:
+    """Write events.csv and kpi.csv/kpi.json/kpi.txt into ``folder`` (truth.csv is streamed by the recorder);
+    returns the printed KPI table."""
+    kpis = shift_kpis(node)
+    table = format_table(kpis, KPI_TITLE)
+    if folder is not None:
+        write_events(folder, all_events(node))
+        write_kpi_files(folder, kpis, table)
     return table

@@ -63,6 +63,28 @@ class ShiftKpi:
         return "no clutch torque" if not math.isfinite(self.t_torque) else "no lock-up"
 
 
+#: the unit of each ShiftKpi field and of the derived columns in the KPI files ("" for counts, flags, names)
+KPI_UNITS: dict[str, str] = {
+    "name": "",
+    "to_gear": "",
+    "t_request": "s",
+    "t_gear_in": "s",
+    "t_torque": "s",
+    "t_lockup": "s",
+    "E_d": "J",
+    "dt_engagement": "s",
+    "dt_shift": "s",
+    "slip_accel_lockup": "rad/s^2",
+    "omega_e_min": "rad/s",
+    "jerk_peak": "m/s^3",
+    "stall": "",
+    "breakaways": "",
+    "reached": "",
+    "dt_gear_in": "s",
+    "status": "",
+}
+
+
 def with_unreached(rows: list[ShiftKpi], planned: list[tuple[str, int]]) -> list[ShiftKpi]:
     """``rows`` plus a ``not reached`` row for every planned shift (name, to_gear), in plan order, that has
     no row: a run that ended (or faulted) before the driver asked for it still shows it."""

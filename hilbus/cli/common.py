@@ -41,9 +41,30 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
+def version_text(prog: str) -> str:
+    """``prog 0.1.0`` (the installed amt-hil's version; git commit when run from a checkout)."""
+    from hilbus.cli.runinfo import git_commit, package_version
+
+    commit = git_commit()
+    return f"{prog} {package_version() or '(not installed)'}" + (f" (git {commit})" if commit else "")
+
+
+class _Version(argparse.Action):
+    """``--version``: print the version line and exit 0 (computed only when asked: git is a subprocess)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help="print the version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
+        print(version_text(parser.prog))
+        parser.exit(EXIT_OK)
+
+
 def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    """Top-level parser with the shared behaviour."""
-    return _Parser(prog=prog, description=description)
+    """Top-level parser with the shared behaviour (one-line errors, ``--version``)."""
+    p = _Parser(prog=prog, description=description)
+    p.add_argument("--version", action=_Version)
+    return p
 
 
 def add_doctor_parser(sub: argparse._SubParsersAction) -> None:

@@ -21,7 +21,14 @@ from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.runtime import host
 from hilbus.runtime.app import NodeApp, RunResult
 from hilbus.runtime.endpoint import Endpoint, FrameLog
-from hilbus.runtime.lockstep import SPIN_S, LockstepOptions, run_follower, run_master
+from hilbus.runtime.lockstep import (
+    LOCKSTEP_EPOCH_S,
+    LOCKSTEP_EPOCH_UTC,
+    SPIN_S,
+    LockstepOptions,
+    run_follower,
+    run_master,
+)
 from hilbus.runtime.realtime import RealtimeOptions, run_realtime
 from hilbus.runtime.receive import Receiver
 from hilbus.runtime.transport_model import TransportModel, TransportSpec, TransportSpecError, load_transport_spec
@@ -36,6 +43,19 @@ class NodeRun:
     endpoint: Endpoint
     model: TransportModel | None
     host_lines: list[str]
+
+
+def log_time_base(mode: str) -> dict[str, object]:
+    """The run info's note of what the log's timestamps mean (the report and the log tools read it)."""
+    if mode == "lockstep":
+        return {
+            "kind": "simulated",
+            "epoch_s": LOCKSTEP_EPOCH_S,
+            "epoch_utc": LOCKSTEP_EPOCH_UTC,
+            "step_s": BASE_PERIOD_S,
+            "rule": "frame timestamp = epoch_s + k * step_s at step k (t_s of truth.csv = timestamp - epoch_s)",
+        }
+    return {"kind": "wall", "rule": "frame timestamp = Unix wall time (truth.csv bus_time_s on the same base)"}
 
 
 def host_options(args: argparse.Namespace) -> host.HostOptions:

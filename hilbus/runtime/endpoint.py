@@ -51,8 +51,9 @@ class Endpoint:
     """Bus + codec + optional log for one node.
 
     Frame timestamps (what the log shows): in realtime, wall time at send and the bus's receive time; in
-    lockstep the runtime sets ``sim_clock`` to the simulated step time and every frame, sent or received,
-    is stamped with it, so the log is the same run to run and on every backend.
+    lockstep the runtime sets ``sim_clock`` to the simulated step time after a fixed epoch
+    (``lockstep.LOCKSTEP_EPOCH_S`` + k * 1 ms) and every frame, sent or received, is stamped with it, so the
+    log is the same run to run and on every backend.
     """
 
     def __init__(self, bus: can.BusABC, codec: Codec, log: FrameLog | None = None) -> None:

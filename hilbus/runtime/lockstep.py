@@ -40,6 +40,12 @@ from hilbus.runtime.peer import PeerWatch
 from hilbus.runtime.receive import Receiver
 from hilbus.runtime.schedule import BASE_PERIOD_S, Schedule
 
+#: lockstep frame timestamps [s]: this fixed epoch plus k * 1 ms at step k (2000-01-01T00:00:00Z, Unix time).
+#: Not zero, so that log tools date the log sensibly (can-utils ``log2asc`` takes ``tv_sec == 0`` for "no
+#: start yet", python-can's .asc/.blf writers date it); fixed, so that the logs stay the same run to run.
+LOCKSTEP_EPOCH_S = 946_684_800.0
+LOCKSTEP_EPOCH_UTC = "2000-01-01T00:00:00Z"
+
 RETRANSMIT_S = 0.05  #: master: resend step k when the answer takes longer [s]
 POLL_S = 0.05  #: follower: receive poll, so a stop request is seen quickly [s]
 SPIN_S = 0.002  #: a node process polls this long before blocking: the peer's answer comes within it [s]
@@ -204,7 +210,7 @@ def run_master(
     link = _Link(endpoint, _Framer(receiver, STEP_ACK), watch, options, stop)
     index_name, frames_name = MARKER_SIGNALS[STEP]
     k = 0
-    endpoint.sim_clock = lambda: k * dt
+    endpoint.sim_clock = lambda: LOCKSTEP_EPOCH_S + k * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.start = 0.0
     start = last_progress = time.monotonic()
@@ -289,7 +295,7 @@ def run_follower(
     stats = link.stats
     last: int | None = None
     stored: SentFrames = []
-    endpoint.sim_clock = lambda: (0 if last is None else last + 1) * dt
+    endpoint.sim_clock = lambda: LOCKSTEP_EPOCH_S + (0 if last is None else last + 1) * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     start = last_marker = time.monotonic()
     code, reason = 0, f"{app.name}: stopped"

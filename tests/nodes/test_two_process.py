@@ -52,6 +52,7 @@ def main_job(tmp_path_factory):
         timeout=180,
     )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert "hil_run: both nodes up" in proc.stderr  # progress goes to stderr, the results to stdout
     return out, proc.stdout
 
 
@@ -72,7 +73,8 @@ def virtual_csv(tmp_path_factory):
 def test_main_job_prints_kpis_and_writes_the_run_folder(main_job):
     out, stdout = main_job
     assert "N-1" in stdout and "1-2" in stdout and "E_d" in stdout
-    for name in ("bus.log", "truth.csv", "events.csv", "kpi.csv", "runinfo.json", "runinfo-plant.json"):
+    written = ("bus.log", "truth.csv", "events.csv", "kpi.csv", "kpi.json", "runinfo.json", "runinfo-plant.json")
+    for name in (*written, "report.md", "shift_N-1.png", "shift_1-2.png"):  # the report by default
         assert (out / name).stat().st_size > 0, name
     info = json.loads((out / "runinfo.json").read_text())
     assert info["mode"] == "lockstep" and info["bus"].startswith("udp:")

@@ -6,6 +6,7 @@ kiss-point observations. Prints, per shift, the paper's Table I next to ours (KP
 states, plant_emulator.kpi).
 
     python -m amt_hil.closed_loop --scenario default --clutch new [--nominal-offset-mm 2] [--csv run.csv]
+    python -m amt_hil.closed_loop --scenario launch_1_2 --out runs/quick   # run folder with its report
 
 (``python tools/closed_loop.py`` runs the same.) Reusable core: ``run_closed_loop(...) -> ClosedLoopResult``
 (``.kpis`` are the Table I rows).
@@ -20,11 +21,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from amt_hil.report.cli import report_after_run
 from ecu import CalibrationError, Ecu, load_calibration
+from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from ecu.calibration import Calibration
 from hilbus.bench import Bench, DbcLink, Step, cycles
-from hilbus.bus.codec import Codec, DbcError
+from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
 from hilbus.cli.common import make_parser, positive
+from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
+from hilbus.contract.messages import BASE_PERIOD_S
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import (
     KpiRecorder,
@@ -36,8 +41,9 @@ from plant_emulator.kpi import (
     unfinished_line,
     with_unreached,
 )
+from plant_emulator.node import KPI_TITLE, TruthRecorder, event_rows, write_events, write_kpi_files
 from plant_emulator.param_overrides import add_set_option, parse_set
-from plant_emulator.scenario import load_scenario
+from plant_emulator.scenario import load_scenario, scenarios_dir
 from plant_emulator.sensors import add_sensors_option
 
 
@@ -54,9 +60,13 @@ class ClosedLoopResult:
 
 class EcuRecorder:
     """A bench observer: the KPIs' true signals after each step, the ECU's phase changes and kiss
-    observations (at t_k), the OR of its fault bits, and with ``trace`` one row per cycle for the CSV."""
+    observations (at t_k), the OR of its fault bits, with ``trace`` one row per cycle for the CSV, and with
+    ``out`` the run folder's truth.csv (the plant after each step, as the plant node writes it) and ecu.csv
+    (the ECU's signals of cycle k at t_k), streamed."""
 
-    def __init__(self, trace: bool = False) -> None:
+    def __init__(self, trace: bool = False, out: Path | None = None) -> None:
+        self.truth_csv = TruthRecorder(out / "truth.csv", realtime=False) if out is not None else None
+        self.ecu_csv = TruthRecorder(out / "ecu.csv", realtime=False) if out is not None else None
         self.kpi = KpiRecorder()
         self.phases: list[tuple[float, int]] = []
         self.kiss: list[tuple[float, float, float]] = []
@@ -73,6 +83,9 @@ class EcuRecorder:
             self._phase = int(step.status.phase)
             self.phases.append((step.t, self._phase))
         sig = step.signals()
+        if self.truth_csv is not None and self.ecu_csv is not None:
+            self.truth_csv.record(step.k + 1, (step.k + 1) * BASE_PERIOD_S, truth)
+            self.ecu_csv.record(step.k, step.k * BASE_PERIOD_S, sig)
         if sig["kiss_observations"] != self._observations:
             self._observations = sig["kiss_observations"]
             self.kiss.append((step.t, sig["kiss_estimate"], sig["kiss_last_observation"]))
@@ -111,18 +124,26 @@ def run_closed_loop(
     dbc_effects: bool = False,
     overrides: dict[str, Any] | None = None,
     sensors: str | None = None,
+    out: Path | None = None,
 ) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
     (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
     calibration, a plant ``overrides`` entry ``"section.field": value``, a ``sensors`` set name or file) raises
-    ValueError or CalibrationError."""
+    ValueError or CalibrationError. ``out``: stream truth.csv and ecu.csv into this (existing) folder."""
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
     plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides, sensors=sensors)
-    rec = EcuRecorder(trace)
+    rec = EcuRecorder(trace, out)
     link = DbcLink(Codec("PLANT")) if dbc_effects else None
     bench = Bench(plant, ecu, link=link, observers=[rec])
-    bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
+    if rec.truth_csv is not None:
+        rec.truth_csv.record(0, 0.0, plant.truth())  # row 0: the initial state, as the plant node writes it
+    try:
+        bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
+    finally:
+        for f in (rec.truth_csv, rec.ecu_csv):
+            if f is not None:
+                f.close()
     true_kiss = float(plant.params.clutch.curve(clutch).x_kiss_m)
     return ClosedLoopResult(
         with_unreached(shift_kpis(rec.kpi, plant.events), planned_shifts(plant.scenario)),
@@ -145,6 +166,34 @@ def write_csv(path: str | Path, rows: list[dict[str, Any]]) -> None:
         w.writerows(rows)
 
 
+def write_run_folder(out: Path, res: ClosedLoopResult, args: argparse.Namespace, duration_s: float) -> None:
+    """The run folder beside truth.csv and ecu.csv: events.csv, kpi.csv/kpi.json/kpi.txt, runinfo.json."""
+    write_events(out, event_rows(res.events))
+    write_kpi_files(out, res.kpis, format_table(res.kpis, KPI_TITLE))
+    scenario = Path(args.scenario) if Path(args.scenario).suffix else scenarios_dir() / f"{args.scenario}.toml"
+    write_runinfo(
+        out,
+        RunInfo(
+            node="closed_loop",
+            mode="in-process",
+            bus="none (in-process" + (", DBC quantisation and hold)" if args.dbc_effects else ")"),
+            dbc=FileRef.of(str(DEFAULT_DBC)),
+            scenario=FileRef.of(args.scenario, scenario),
+            calibration=FileRef.of(args.calibration or "packaged", args.calibration or CALIBRATION),
+            clutch=args.clutch,
+            extra={
+                "duration_s": duration_s,
+                "nominal_offset_mm": args.nominal_offset_mm,
+                "kiss_initial_mm": args.kiss_initial_mm,
+                "plant_overrides": parse_set(args.overrides),
+                "sensors": args.sensors,
+                "clutch_kiss_m": res.true_kiss,
+                "time_base": "truth.csv row k: the plant at t_s = k ms; ecu.csv row k: the ECU's cycle on t_k",
+            },
+        ),
+    )
+
+
 def _parser() -> argparse.ArgumentParser:
     ap = make_parser("closed_loop", "ECU + plant closed loop in one process at 1 ms (Table I KPIs)")
     ap.add_argument("--scenario", default="default", help="scenario name or TOML path (default: default)")
@@ -161,6 +210,13 @@ def _parser() -> argparse.ArgumentParser:
     add_set_option(ap)
     add_sensors_option(ap)
     ap.add_argument("--csv", default=None, help="write true states + ECU signals to this CSV file")
+    ap.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help="run folder: truth.csv, ecu.csv, events.csv, kpi.csv/kpi.json/kpi.txt, runinfo.json and the report",
+    )
+    ap.add_argument("--no-report", action="store_true", help="with --out: skip the figures and report.md")
     ap.add_argument(
         "--dbc-effects",
         action="store_true",
@@ -186,6 +242,13 @@ def _print_result(res: ClosedLoopResult, args: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m amt_hil.closed_loop``: run, print the table; bad input is one line on stderr, exit 2."""
     args = _parser().parse_args(argv)
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f"closed_loop: cannot create run folder {out}: {exc.strerror or exc}", file=sys.stderr)
+            return 2
     try:
         res = run_closed_loop(
             args.scenario,
@@ -198,6 +261,7 @@ def main(argv: list[str] | None = None) -> int:
             dbc_effects=args.dbc_effects,
             overrides=parse_set(args.overrides),
             sensors=args.sensors,
+            out=out,
         )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)
@@ -210,7 +274,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"closed_loop: cannot write {args.csv}: {exc.strerror}", file=sys.stderr)
             return 2
         print(f"trace written to {args.csv}")
-    whole = args.duration is None or args.duration >= load_scenario(args.scenario).duration_s
+    scenario_s = load_scenario(args.scenario).duration_s
+    if out is not None:
+        write_run_folder(out, res, args, args.duration if args.duration is not None else scenario_s)
+        report = None if args.no_report else report_after_run(out, "closed_loop")
+        print(f"run folder {out}" + (f", report {report}" if report else ""))
+    whole = args.duration is None or args.duration >= scenario_s
     bad = unfinished(res.kpis) if whole else []
     if bad:
         print(

@@ -4,11 +4,12 @@ udp bus (fresh port, hop_limit=0), the default five-upshift scenario in lockstep
 Prints the per-shift KPI table and writes a run folder (default ``runs/<UTC timestamp>/``):
 ``bus.log`` (candump -L format, every frame of both nodes, stamped with the simulated step time),
 ``truth.csv`` (the plant's true states per step on the same time base), ``events.csv``, ``kpi.csv`` /
-``kpi.txt``, ``runinfo.json`` (what reproduces the run) and the two nodes' console output.
-Ctrl-C stops both nodes cleanly; their logs are complete.
+``kpi.txt``/``kpi.json``, ``run.json``, ``runinfo.json`` (what reproduces the run), the two nodes' console
+output, and the report (``report.md`` and a figure per shift, :mod:`amt_hil.report`; ``--no-report`` skips it).
+Progress goes to stderr every 5 s. Ctrl-C stops both nodes cleanly; their logs are complete.
 
-    python tools/hil_run.py                       # default scenario, lockstep
-    python tools/hil_run.py --scenario launch_1_2 --out runs/quick
+    amt-hil                                       # default scenario, lockstep (= python tools/hil_run.py)
+    amt-hil --scenario launch_1_2 --out runs/quick
 
 (``python -m amt_hil.hil_run`` is the same; the nodes are the installed ``ecu.cli`` and ``plant_emulator.cli``.)
 """
@@ -25,6 +26,8 @@ import time
 from pathlib import Path
 from typing import IO
 
+from amt_hil.progress import Progress
+from amt_hil.report.cli import report_after_run
 from ecu import CalibrationError, load_calibration
 from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from hilbus.bus.codec import DEFAULT_DBC
@@ -61,6 +64,10 @@ def _parser() -> argparse.ArgumentParser:
     add_sensors_option(p, "; passed to the plant")
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<UTC timestamp>)")
     p.add_argument("--port", type=int, default=None, help="udp port (default: a free one)")
+    p.add_argument(
+        "--no-report", action="store_true", help="skip the figures and report.md (amt-report DIR remakes them)"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr while the nodes run")
     p.add_argument(
         "--timeout",
         type=float,
@@ -245,8 +252,11 @@ def _write_info(args: argparse.Namespace, run_dir: Path, bus: str, ecu_cmd: list
     )
 
 
-def _supervise(ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path) -> tuple[int, int, bool]:
-    """Run both nodes until the plant ends (or the ECU dies, or Ctrl-C): (plant exit, ECU exit, interrupted)."""
+def _supervise(
+    ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path, progress: Progress | None = None
+) -> tuple[int, int, bool]:
+    """Run both nodes until the plant ends (or the ECU dies, or Ctrl-C): (plant exit, ECU exit, interrupted);
+    ``progress`` is ticked meanwhile."""
     interrupted = False
     with open(run_dir / "ecu-console.txt", "w") as ecu_file, open(run_dir / "plant-console.txt", "w") as plant_file:
         ecu, ecu_pump = _start(ecu_cmd, ecu_file, echo=False, prefix="")
@@ -257,6 +267,8 @@ def _supervise(ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path) -> tuple
                 if ecu.poll() is not None:  # the ECU died (e.g. a bad calibration): do not wait for the timeout
                     _stop(plant)
                     break
+                if progress is not None:
+                    progress.tick()
                 time.sleep(0.1)
             plant_rc = plant.wait()
         except KeyboardInterrupt:
@@ -279,7 +291,8 @@ def main(argv: list[str] | None = None) -> int:
     """``python tools/hil_run.py``: start both nodes, wait for the plant, stop the ECU; exit 2 on bad input."""
     # Ctrl-C must stop the run cleanly even when started from a shell that ignores SIGINT (background jobs)
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    args = _parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser().parse_args(argv[1:] if argv[:1] == ["run"] else argv)  # `amt-hil run ...` = `amt-hil ...`
     problem = _check_inputs(args)
     if problem:
         print(f"hil_run: {problem}", file=sys.stderr)
@@ -298,7 +311,13 @@ def main(argv: list[str] | None = None) -> int:
     cyclictest = None
     if args.mode == "realtime":
         cyclictest = Cyclictest(args.duration or _scenario_duration(args.scenario))
-    plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir)
+    duration = args.duration or _scenario_duration(args.scenario)
+    progress = None if args.quiet else Progress(run_dir / "truth.csv", duration)
+    plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir, progress)
+    if not args.no_report and (run_dir / "kpi.csv").is_file():
+        report = report_after_run(run_dir, "hil_run")
+        if report is not None:
+            print(f"hil_run: report {report}")
     ecu_lines = (run_dir / "ecu-console.txt").read_text().strip().splitlines()
     if args.mode == "realtime":
         print("ecu " + next((ln for ln in ecu_lines if ln.startswith("cycle ")), "lateness: not reported"))

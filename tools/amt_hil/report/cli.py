@@ -1,0 +1,59 @@
+"""``amt-report RUN_DIR``: (re)make a run folder's report (figures, report.md, kpi.json) from its files.
+
+Also :func:`report_after_run`, which the run commands call at their end: a failed report is a one-line
+warning, never a lost run (every other output is written before it).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from hilbus.cli.common import EXIT_USAGE, make_parser
+
+PROG = "amt-report"
+EXIT_FAILED = 1  #: the folder was readable but the report could not be made (e.g. no matplotlib)
+
+
+def _parser():
+    p = make_parser(PROG, "Make the report of a run folder: per-shift figures (PNG), report.md, kpi.json.")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (hil_run --out, closed_loop --out)")
+    return p
+
+
+def report_after_run(folder: Path, prog: str) -> Path | None:
+    """The report of a run just finished; a failure is one line on stderr (the run's files stay as written)."""
+    try:
+        from amt_hil.report.build import make_report
+
+        result = make_report(folder)
+    except Exception as exc:  # plotting must never lose a run: whatever failed, say it in one line
+        reason = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"{prog}: warning: no report ({reason}); remake it with `amt-report {folder}`", file=sys.stderr)
+        return None
+    return result.report
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``amt-report``: exit 0, 2 for a folder that is no run folder, 1 if plotting failed."""
+    args = _parser().parse_args(argv)
+    from amt_hil.report.rundir import RunDirError
+
+    try:
+        from amt_hil.report.build import make_report
+
+        result = make_report(args.run_dir)
+    except RunDirError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ImportError as exc:
+        print(f"{PROG}: cannot plot: {exc}; install matplotlib (pip install 'amt-hil')", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"{PROG}: {result.report} ({len(result.figures)} shift figures{', kiss point' if result.kiss else ''})")
+    for note in result.notes:
+        print(f"{PROG}: {note}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
