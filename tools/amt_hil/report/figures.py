@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from amt_hil.report.rundir import RunData, phase_name
+from hilbus.contract.signals import Phase
 
 RPM_PER_RAD_S = 30.0 / math.pi
 MM_PER_M = 1e3
@@ -23,6 +24,10 @@ UNFINISHED_S = 3.0  #: an unfinished shift: at most this long after its request 
 LOCKUP_ZOOM_S = (0.15, 0.35)  #: the lock-up panel: before, after t̄ [s]
 DPI = 100
 KISS_MARGIN_MM = 0.5  #: the kiss figure shows at least this much either side of the estimates [mm]
+#: the phases whose law computes a reference; elsewhere the ECU only holds its last value (ecu/phase_laws.py)
+ACTIVE_PHASES = {
+    "omega_c_ref": {int(Phase.SLIPPING_CLOSING), int(Phase.SYNCHRONIZATION), int(Phase.GO_TO_SLIPPING)},
+}
 PHASE_COLOURS = {0: "#dddddd", 1: "#a6cee3", 2: "#b2df8a", 3: "#fdbf6f", 4: "#cab2d6", 5: "#ffff99", 7: "#fb9a99"}
 
 
@@ -74,7 +79,10 @@ def _plot(ax: Any, data: dict[str, np.ndarray], key: str, span: tuple[float, flo
     if key not in data:
         return False
     m = _sel(data["t_s"], span)
-    ax.plot(data["t_s"][m], data[key][m] * scale, **kw)
+    y = data[key][m] * scale
+    if key in ACTIVE_PHASES and "phase" in data:  # a held reference the law does not use is left out (gaps)
+        y = np.where(np.isin(np.round(data["phase"][m]), list(ACTIVE_PHASES[key])), y, np.nan)
+    ax.plot(data["t_s"][m], y, **kw)
     return True
 
 
