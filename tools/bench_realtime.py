@@ -39,7 +39,7 @@ _CYCLIC = re.compile(r"cyclictest alongside .*p99 (\d+) µs, avg (\d+) µs, max 
 
 def _hil_run(mode: str, out: Path, extra: list[str]) -> tuple[int, str]:
     proc = subprocess.run(
-        [sys.executable, str(HIL_RUN), "--mode", mode, "--out", str(out), *extra],
+        [sys.executable, str(HIL_RUN), "--mode", mode, "--out", str(out), "--no-report", *extra],
         capture_output=True,
         text=True,
         timeout=600,

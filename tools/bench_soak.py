@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
             str(out),
             "--timeout",
             "60",
+            "--no-report",  # the soak measures the nodes; amt-report makes the report afterwards if wanted
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

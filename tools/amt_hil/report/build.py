@@ -7,8 +7,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from amt_hil.report.figures import kiss_figure, shift_figure, shift_window
-from amt_hil.report.rundir import RunData, load_run
+from amt_hil.report.figures import kiss_figure, shift_figure
+from amt_hil.report.rundir import RunData, load_run, shift_spans
 from amt_hil.report.summary import write_markdown
 
 REPORT_NAME = "report.md"
@@ -44,13 +44,9 @@ def make_report(folder: str | Path) -> ReportResult:
     """Read the run folder and write its report into it; RunDirError when it is no run folder."""
     run = load_run(folder)
     _kpi_json(run)
-    t_end = float(run.truth["t_s"][-1])
-    requests = [k["t_request"] for k in run.kpis]
     figures: list[tuple[str, Path]] = []
     notes: list[str] = []
-    for i, kpi in enumerate(run.kpis):
-        later = [t for t in requests[i + 1 :] if math.isfinite(t)]
-        span = shift_window(kpi, min(later, default=math.inf), t_end)
+    for kpi, span in zip(run.kpis, shift_spans(run.kpis, float(run.truth["t_s"][-1])), strict=True):
         if span is None:
             notes.append(f"shift {kpi['name']}: no figure, it was never requested ({kpi.get('status', '')})")
             continue

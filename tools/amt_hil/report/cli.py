@@ -27,8 +27,9 @@ def report_after_run(folder: Path, prog: str) -> Path | None:
         from amt_hil.report.build import make_report
 
         result = make_report(folder)
-    except Exception as exc:  # plotting must never lose a run: whatever failed, say it in one line
-        reason = " ".join(str(exc).split()) or type(exc).__name__
+    except (Exception, KeyboardInterrupt) as exc:  # plotting must never lose a run: whatever failed, one line
+        reason = "stopped by Ctrl-C" if isinstance(exc, KeyboardInterrupt) else " ".join(str(exc).split())
+        reason = reason or type(exc).__name__
         print(f"{prog}: warning: no report ({reason}); remake it with `amt-report {folder}`", file=sys.stderr)
         return None
     return result.report

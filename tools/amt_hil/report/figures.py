@@ -18,9 +18,6 @@ from hilbus.contract.signals import Phase
 
 RPM_PER_RAD_S = 30.0 / math.pi
 MM_PER_M = 1e3
-BEFORE_S = 0.3  #: the window opens this long before the request (launch: the pedal press) [s]
-AFTER_S = 0.6  #: and closes this long after lock-up [s]
-UNFINISHED_S = 3.0  #: an unfinished shift: at most this long after its request [s]
 LOCKUP_ZOOM_S = (0.15, 0.35)  #: the lock-up panel: before, after t̄ [s]
 DPI = 100
 KISS_MARGIN_MM = 0.5  #: the kiss figure shows at least this much either side of the estimates [mm]
@@ -29,15 +26,6 @@ ACTIVE_PHASES = {
     "omega_c_ref": {int(Phase.SLIPPING_CLOSING), int(Phase.SYNCHRONIZATION), int(Phase.GO_TO_SLIPPING)},
 }
 PHASE_COLOURS = {0: "#dddddd", 1: "#a6cee3", 2: "#b2df8a", 3: "#fdbf6f", 4: "#cab2d6", 5: "#ffff99", 7: "#fb9a99"}
-
-
-def shift_window(kpi: dict[str, Any], next_request: float, t_end: float) -> tuple[float, float] | None:
-    """The time span of one shift's figure [s], None for a shift never requested."""
-    t0 = kpi["t_request"]
-    if not math.isfinite(t0):
-        return None
-    t1 = kpi["t_lockup"] + AFTER_S if math.isfinite(kpi["t_lockup"]) else t0 + UNFINISHED_S
-    return max(0.0, t0 - BEFORE_S), min(t1, next_request, t_end)
 
 
 def _sel(t: np.ndarray, span: tuple[float, float]) -> np.ndarray:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,19 +44,69 @@ class RunData:
     missing: list[str] = field(default_factory=list)  #: what the run's files do not hold, one line each
 
 
-def _columns(path: Path, wanted: tuple[str, ...]) -> dict[str, np.ndarray]:
-    """The ``wanted`` columns present in a CSV file, as float arrays (strings give NaN)."""
+BEFORE_S = 0.3  #: a shift's window opens this long before its request (launch: the pedal press) [s]
+AFTER_S = 0.6  #: and closes this long after lock-up [s]
+UNFINISHED_S = 3.0  #: an unfinished shift: at most this long after its request [s]
+Span = tuple[float, float]
+
+
+def shift_window(kpi: dict[str, Any], next_request: float, t_end: float) -> Span | None:
+    """The time span of one shift's figure [s], None for a shift never requested."""
+    t0 = kpi["t_request"]
+    if not math.isfinite(t0):
+        return None
+    t1 = kpi["t_lockup"] + AFTER_S if math.isfinite(kpi["t_lockup"]) else t0 + UNFINISHED_S
+    return max(0.0, t0 - BEFORE_S), min(t1, next_request, t_end)
+
+
+def shift_spans(kpis: list[dict[str, Any]], t_end: float = math.inf) -> list[Span | None]:
+    """Each KPI row's window (:func:`shift_window`), closed at the next request at the latest."""
+    requests = [k["t_request"] for k in kpis]
+    out = []
+    for i, kpi in enumerate(kpis):
+        later = [t for t in requests[i + 1 :] if math.isfinite(t)]
+        out.append(shift_window(kpi, min(later, default=math.inf), t_end))
+    return out
+
+
+def _columns(
+    path: Path, wanted: tuple[str, ...], spans: list[Span] | None = None, changes: str | None = None
+) -> dict[str, np.ndarray]:
+    """The ``wanted`` columns present in a CSV file, as float arrays (strings give NaN). With ``spans``, only
+    the rows whose t_s lies in one of them, the first and the last row, and every row where the column
+    ``changes`` takes a new value: an hour's run is read without holding its 3.6 M rows."""
     with open(path, newline="") as f:
         reader = csv.reader(f)
         header = next(reader, [])
         idx = {name: header.index(name) for name in wanted if name in header}
-        cols: dict[str, list[float]] = {name: [] for name in idx}
-        for cells in reader:
+        cols: dict[str, array[float]] = {name: array("d") for name in idx}
+        i_t = header.index("t_s") if "t_s" in header else -1
+        i_c = header.index(changes) if changes in header else -1
+        last_change, pending = None, None
+
+        def add(cells: list[str]) -> None:
             for name, i in idx.items():
                 try:
                     cols[name].append(float(cells[i]))
                 except (ValueError, IndexError):
                     cols[name].append(math.nan)
+
+        windows = spans or []
+        for n, cells in enumerate(reader):
+            changed = i_c >= 0 and cells[i_c] != last_change
+            if changed:
+                last_change = cells[i_c]
+            keep = spans is None or n == 0 or i_t < 0 or (changed and n > 0)
+            if not keep:
+                t = float(cells[i_t])
+                keep = any(a <= t <= b for a, b in windows)
+            if keep:
+                add(cells)
+                pending = None
+            else:
+                pending = cells
+        if pending is not None:
+            add(pending)
     return {name: np.asarray(v, dtype=float) for name, v in cols.items()}
 
 
@@ -138,9 +189,12 @@ def _log_epoch(info: dict[str, Any], truth: dict[str, np.ndarray], folder: Path)
     return 0.0
 
 
-def _ecu(folder: Path, info: dict[str, Any], truth: dict[str, np.ndarray]) -> tuple[dict[str, np.ndarray], str]:
+def _ecu(
+    folder: Path, info: dict[str, Any], truth: dict[str, np.ndarray], spans: list[Span]
+) -> tuple[dict[str, np.ndarray], str]:
     if (folder / "ecu.csv").is_file():
-        return _columns(folder / "ecu.csv", ECU_COLUMNS), "ecu.csv (the ECU's internal signals, every 1 ms cycle)"
+        ecu = _columns(folder / "ecu.csv", ECU_COLUMNS, spans, changes="kiss_estimate")
+        return ecu, "ecu.csv (the ECU's internal signals, every 1 ms cycle)"
     log = next((folder / n for n in LOG_NAMES if (folder / n).is_file()), None)
     if log is None:
         return {}, ""
@@ -175,12 +229,13 @@ def load_run(folder: str | Path) -> RunData:
     if not (folder / "kpi.json").is_file() and not (folder / "kpi.csv").is_file():
         raise RunDirError(f"{folder}: no kpi.json or kpi.csv: the run did not finish writing its KPIs")
     try:
-        truth = _columns(folder / "truth.csv", TRUTH_COLUMNS)
+        kpis, units = _kpis(folder)
+        spans = [s for s in shift_spans(kpis) if s is not None]
+        truth = _columns(folder / "truth.csv", TRUTH_COLUMNS, spans)
         if "t_s" not in truth or not len(truth["t_s"]):
             raise RunDirError(f"{folder / 'truth.csv'}: no rows or no t_s column")
-        kpis, units = _kpis(folder)
         info = _info(folder)
-        ecu, source = _ecu(folder, info, truth)
+        ecu, source = _ecu(folder, info, truth, spans)
         events = _events(folder / "events.csv")
     except (OSError, ValueError, KeyError) as exc:
         raise RunDirError(f"{folder}: cannot read the run's files: {' '.join(str(exc).split())}") from None
