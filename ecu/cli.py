@@ -72,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     bus = common.open_bus(args.bus)
     log = None
     try:
-        log = common.open_log(args.log)
+        log = common.open_log(args.log, args.mode, args.dbc)
         if args.log is not None:
             write_runinfo(
                 Path(args.log).parent,

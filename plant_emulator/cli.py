@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     log = recorder = None
     report_dir = Path(args.report) if args.report else None
     try:
-        log = common.open_log(args.log)
+        log = common.open_log(args.log, args.mode, args.dbc)
         if report_dir is not None:
             try:
                 report_dir.mkdir(parents=True, exist_ok=True)

@@ -1,7 +1,9 @@
 """Bus logging with python-can's writers, chosen by file extension.
 
 ``.log`` is candump -L format (readable by canplayer, ``cantools decode``/``plot``), ``.asc`` Vector ASCII,
-``.blf`` Vector binary. A node closes its log when its run ends; the command lines turn SIGINT, SIGTERM
+``.blf`` Vector binary, ``.mf4`` ASAM MDF 4 (python-can's writer, where asammdf is installed: the ``mf4``
+extra; the DBC attached; about 0.3 ms per frame, so a lockstep run logging MF4 runs slower). A node closes
+its log when its run ends; the command lines turn SIGINT, SIGTERM
 and SIGHUP into a stop at a step boundary (``hilbus.cli.common.stop_on_signals``), so a log is complete
 after any of them.
 """
@@ -12,11 +14,29 @@ from pathlib import Path
 
 import can
 
-LOG_SUFFIXES = (".log", ".asc", ".blf")
+LOG_SUFFIXES = (".log", ".asc", ".blf", ".mf4")
 
 
 class LogError(Exception):
     """The log file cannot be written (message is one line)."""
+
+
+def _mf4_writer(path: Path, start_s: float | None, dbc: Path | None) -> can.Listener:
+    """python-can's MF4 writer, its time base moved to ``start_s``: the writer measures every frame from the
+    wall clock at opening and clamps earlier stamps to it, which would put a lockstep log's frames (stamped
+    from a fixed epoch in the past) all at one instant."""
+    from datetime import UTC, datetime
+
+    try:
+        writer = can.io.MF4Writer(str(path), database=str(dbc) if dbc is not None else None)
+    except NotImplementedError:
+        raise LogError(
+            f"cannot log to {path}: MF4 needs asammdf (pip install 'amt-hil[mf4]'); or use .log, .asc or .blf"
+        ) from None
+    if start_s is not None:
+        writer._start_time = writer.last_timestamp = start_s
+        writer._mdf.header.start_time = datetime.fromtimestamp(start_s, UTC)
+    return writer
 
 
 class BusLog:
@@ -26,18 +46,24 @@ class BusLog:
     and .blf every frame goes on channel 1.
     """
 
-    def __init__(self, path: Path | str, channel: str = "vcan0") -> None:
+    def __init__(
+        self, path: Path | str, channel: str = "vcan0", start_s: float | None = None, dbc: Path | None = None
+    ) -> None:
+        """``start_s``: the time base of an MF4 log (its header's start time; lockstep passes its epoch), else
+        the wall clock at opening; ``dbc``: attached to an MF4 log, so that MDF tools decode the frames."""
         self.path = Path(path)
         suffix = self.path.suffix.lower()
         if suffix not in LOG_SUFFIXES:
             raise LogError(
                 f"cannot log to {self.path}: unknown extension {suffix or '(none)'!r}; use .log "
-                f"(candump -L), .asc or .blf"
+                f"(candump -L), .asc, .blf or .mf4"
             )
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            kwargs = {"channel": channel} if suffix == ".log" else {}
-            self._writer = can.Logger(str(self.path), **kwargs)
+            if suffix == ".mf4":
+                self._writer = _mf4_writer(self.path, start_s, dbc)
+            else:
+                self._writer = can.Logger(str(self.path), **({"channel": channel} if suffix == ".log" else {}))
         except OSError as exc:
             raise LogError(
                 f"cannot write log file {self.path}: {exc.strerror or exc}; check the folder exists and is writable"

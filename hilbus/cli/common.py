@@ -16,6 +16,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, NoReturn
 
@@ -98,7 +99,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--log",
         default=None,
         metavar="FILE",
-        help="bus log, format by extension: .log (candump -L), .asc, .blf; run info is written beside it",
+        help="bus log, format by extension: .log (candump -L), .asc, .blf, .mf4 (needs the mf4 extra); run info "
+        "is written beside it",
     )
     p.add_argument(
         "--timeout",
@@ -188,14 +190,18 @@ def open_bus(spec: str) -> can.BusABC:
         raise UserError(str(exc)) from None
 
 
-def open_log(path: str | None) -> BusLog | None:
-    """The bus log writer for ``path`` (format by extension), or None."""
+def open_log(path: str | None, mode: str = "realtime", dbc: str | None = None) -> BusLog | None:
+    """The bus log writer for ``path`` (format by extension), or None; in lockstep an MF4 log's time base is
+    the lockstep epoch (the frames' stamps count from it), ``dbc`` is attached to an MF4 log."""
     if path is None:
         return None
+    from hilbus.bus.codec import DEFAULT_DBC
     from hilbus.bus.log import BusLog, LogError
+    from hilbus.runtime.lockstep import LOCKSTEP_EPOCH_S
 
     try:
-        return BusLog(path)
+        start = LOCKSTEP_EPOCH_S if mode == "lockstep" else None
+        return BusLog(path, start_s=start, dbc=Path(dbc) if dbc else DEFAULT_DBC)
     except LogError as exc:
         raise UserError(str(exc)) from None
 

@@ -1,8 +1,9 @@
 """Lockstep bus logs are stamped from a fixed, documented epoch (2000-01-01T00:00:00Z) plus k ms at step k,
 so log tools date them correctly and the logs stay the same run to run: checked on a short lockstep run
 of the stand-in plant and ECU, read back and converted with python-can's own readers and writers (.asc,
-.blf), and against can-utils ``log2asc``'s rule (a frame with ``tv_sec == 0`` is taken for "no start
-yet"; can-utils is not installed here, so the property is tested on the candump -L text)."""
+.blf), against can-utils ``log2asc``'s rule (a frame with ``tv_sec == 0`` is taken for "no start yet";
+can-utils is not installed here, so the property is tested on the candump -L text), and as an MF4 log
+read by asammdf (its time axis from 0 at the epoch, not from the wall clock at opening)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import can
 import pytest
 
 from hilbus.bus.interface import open_bus
-from hilbus.bus.log import BusLog
+from hilbus.cli.common import UserError, open_log
 from hilbus.cli.noderun import log_time_base
 from hilbus.runtime.lockstep import LOCKSTEP_EPOCH_S, LOCKSTEP_EPOCH_UTC
 from tests.nodes.fakes import FakeEcu, FakePlant
@@ -25,17 +26,20 @@ STEP = Decimal("0.001")
 EPOCH_2000 = dt.datetime(2000, 1, 1, tzinfo=dt.UTC)
 
 
-@pytest.fixture(scope="module")
-def log_path(tmp_path_factory):
-    path = tmp_path_factory.mktemp("epoch") / "bus.log"
-    pb, eb = open_bus("virtual:epoch"), open_bus("virtual:epoch")
+def _lockstep_log(path, channel: str):
+    pb, eb = open_bus(f"virtual:{channel}"), open_bus(f"virtual:{channel}")
     try:
-        with BusLog(path) as log:
+        with open_log(str(path), "lockstep") as log:
             pr, er, _, _ = run_lockstep_pair(FakePlant(), FakeEcu(), pb, eb, N, log=log)
     finally:
         pb.shutdown(), eb.shutdown()
     assert pr.exit_code == 0 and pr.steps == N
     return path
+
+
+@pytest.fixture(scope="module")
+def log_path(tmp_path_factory):
+    return _lockstep_log(tmp_path_factory.mktemp("epoch") / "bus.log", "epoch")
 
 
 def _stamps(path) -> list[Decimal]:
@@ -79,3 +83,27 @@ def test_python_can_converters_date_the_log_in_2000(log_path, tmp_path):
         assert back[-1].timestamp - back[0].timestamp == pytest.approx(
             frames[-1].timestamp - frames[0].timestamp, abs=1e-5
         )
+
+
+def test_an_mf4_log_counts_from_the_epoch(log_path, tmp_path):
+    asammdf = pytest.importorskip("asammdf", reason="MF4 logs need the mf4 extra (asammdf)")
+    path = _lockstep_log(tmp_path / "bus.mf4", "epoch-mf4")
+    mdf = asammdf.MDF(str(path))
+    assert mdf.header.start_time.astimezone(dt.UTC) == EPOCH_2000
+    axis = mdf.get("CAN_DataFrame").timestamps
+    candump = _stamps(log_path)  # the same run's frames as candump -L has them
+    assert len(axis) == len(candump)
+    # float64 stamps near 9.5e8 s carry 1.2e-7 s of rounding; the axis is relative to the epoch
+    assert axis[0] == pytest.approx(0.0, abs=1e-6) and axis[-1] == pytest.approx((N - 1) * 1e-3, abs=1e-6)
+    back = list(can.LogReader(str(path)))
+    assert dt.datetime.fromtimestamp(round(back[0].timestamp), dt.UTC) == EPOCH_2000
+
+
+def test_mf4_without_asammdf_is_one_line_naming_the_fix(tmp_path, monkeypatch):
+    def missing(*args, **kwargs):
+        raise NotImplementedError("The asammdf package was not found.")
+
+    monkeypatch.setattr(can.io, "MF4Writer", missing)
+    with pytest.raises(UserError) as err:
+        open_log(str(tmp_path / "run.mf4"), "lockstep")
+    assert "amt-hil[mf4]" in str(err.value) and "\n" not in str(err.value)

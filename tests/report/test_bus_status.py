@@ -1,6 +1,6 @@
 """A bus run's ECU side for the report: ECU_Status frames of a bus log (candump -L, .asc, .blf) decoded
 back to the ECU's phase, T̂_c and kiss-point estimate on the plant's time base, within the DBC's
-resolution (0.01 N·m, 0.0005 mm), whichever log format and whatever epoch the log's timestamps start at."""
+resolution (0.01 N·m, 0.0005 mm), whichever log format (candump -L, .asc, .blf, .mf4)."""
 
 from __future__ import annotations
 
@@ -28,12 +28,14 @@ def _status(k: int) -> EcuStatus:
     )
 
 
-@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf", ".mf4"])
 def test_status_frames_decode_to_the_ecu_signals_on_the_run_time_base(tmp_path, suffix):
+    if suffix == ".mf4":
+        pytest.importorskip("asammdf", reason="MF4 logs need the mf4 extra (asammdf)")
     codec, plant = Codec("ECU"), Codec("PLANT")
     path = tmp_path / f"bus{suffix}"
     n = 40
-    with BusLog(path) as log:
+    with BusLog(path, start_s=LOCKSTEP_EPOCH_S) as log:
         for k in range(n):
             ts = LOCKSTEP_EPOCH_S + k * STATUS_PERIOD_S
             log.log(plant.encode("PLANT_Speeds", {"EngineSpeed": 800.0}, timestamp=ts))  # other traffic between

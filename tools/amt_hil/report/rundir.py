@@ -22,7 +22,7 @@ TRUTH_COLUMNS = ("t_s", "omega_e", "omega_c", "T_e", "T_c", "x_c", "omega_sl", "
 ECU_COLUMNS = ("t_s", "phase", "omega_e_ref", "omega_c_ref", "x_c_ref", "T_c_hat", "kiss_estimate")
 #: what ECU_Status carries of them (10 ms, DBC resolution)
 STATUS_COLUMNS = ("t_s", "phase", "T_c_hat", "kiss_estimate")
-LOG_NAMES = ("bus.log", "bus.asc", "bus.blf")
+LOG_NAMES = ("bus.log", "bus.asc", "bus.blf", "bus.mf4")
 
 
 class RunDirError(Exception):
