@@ -16,6 +16,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, NoReturn
 
@@ -41,9 +42,30 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
+def version_text(prog: str) -> str:
+    """``prog 0.1.0`` (the installed amt-hil's version; git commit when run from a checkout)."""
+    from hilbus.cli.runinfo import git_commit, package_version
+
+    commit = git_commit()
+    return f"{prog} {package_version() or '(not installed)'}" + (f" (git {commit})" if commit else "")
+
+
+class _Version(argparse.Action):
+    """``--version``: print the version line and exit 0 (computed only when asked: git is a subprocess)."""
+
+    def __init__(self, option_strings: list[str], dest: str = argparse.SUPPRESS, **kwargs: object) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help="print the version and exit")
+
+    def __call__(self, parser: argparse.ArgumentParser, *args: object) -> None:
+        print(version_text(parser.prog))
+        parser.exit(EXIT_OK)
+
+
 def make_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    """Top-level parser with the shared behaviour."""
-    return _Parser(prog=prog, description=description)
+    """Top-level parser with the shared behaviour (one-line errors, ``--version``)."""
+    p = _Parser(prog=prog, description=description)
+    p.add_argument("--version", action=_Version)
+    return p
 
 
 def add_doctor_parser(sub: argparse._SubParsersAction) -> None:
@@ -77,7 +99,8 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "--log",
         default=None,
         metavar="FILE",
-        help="bus log, format by extension: .log (candump -L), .asc, .blf; run info is written beside it",
+        help="bus log, format by extension: .log (candump -L), .asc, .blf, .mf4 (needs the mf4 extra); run info "
+        "is written beside it",
     )
     p.add_argument(
         "--timeout",
@@ -167,14 +190,18 @@ def open_bus(spec: str) -> can.BusABC:
         raise UserError(str(exc)) from None
 
 
-def open_log(path: str | None) -> BusLog | None:
-    """The bus log writer for ``path`` (format by extension), or None."""
+def open_log(path: str | None, mode: str = "realtime", dbc: str | None = None) -> BusLog | None:
+    """The bus log writer for ``path`` (format by extension), or None; in lockstep an MF4 log's time base is
+    the lockstep epoch (the frames' stamps count from it), ``dbc`` is attached to an MF4 log."""
     if path is None:
         return None
+    from hilbus.bus.codec import DEFAULT_DBC
     from hilbus.bus.log import BusLog, LogError
+    from hilbus.runtime.lockstep import LOCKSTEP_EPOCH_S
 
     try:
-        return BusLog(path)
+        start = LOCKSTEP_EPOCH_S if mode == "lockstep" else None
+        return BusLog(path, start_s=start, dbc=Path(dbc) if dbc else DEFAULT_DBC)
     except LogError as exc:
         raise UserError(str(exc)) from None
 
