@@ -1,6 +1,6 @@
 """The plant's inner loop: one Numba call advances a whole bus cycle with fixed-step RK4 (joint, or multirate:
 actuator first, then the driveline reading the bearing trajectory) and applies the discrete switches
-(lock-up, break-away, slip reversal, gear out/in, stall, end stops) at the sub-step where they happen.
+(lock-up, break-away, slip reversal, brake hold/slide, gear out/in, stall, end stops) at the sub-step where they happen.
 Everything works on flat float64/int64 arrays (:mod:`plant_emulator.layout`, :mod:`plant_emulator.param_array`).
 
 Configurations (paper section II-A): slipping (1)-(6); engaged (7) with (3)-(6); out of gear /
@@ -12,6 +12,7 @@ synchronization (12)-(15) with the wheel held (or coasting, a parameter). The ri
 from __future__ import annotations
 
 from .actuator import actuator_derivs, stop_check, stop_update
+from .brake import brake_update
 from .engine import stall_update
 from .gearbox import gearbox_update
 from .jit import jit
@@ -28,11 +29,13 @@ from .layout import (
     NA,
     NU,
     NX,
+    U_BRAKE,
     U_I,
     U_TE,
     U_TS,
     X_DCM,
     X_DMW,
+    X_E_BRAKE,
     X_E_ENG,
     X_PA,
     X_TE,
@@ -45,6 +48,8 @@ from .layout import (
     X_XC,
     X_YV,
     XCH_LEN,
+    Z_BRAKE_HELD,
+    Z_BRAKEDIR,
     Z_GEAR,
     Z_LOCKED,
     Z_RUNNING,
@@ -57,7 +62,16 @@ from .param_array import P_TAU_E
 from .rhs import evaluate, mech_derivs
 
 # the cycle, and the switches tools/bench_plant.py applies around its solve_ivp reference run
-__all__ = ["clutch_update", "evaluate", "gearbox_update", "stall_update", "step_cycle", "step_cycle_mem", "stop_update"]
+__all__ = [
+    "brake_update",
+    "clutch_update",
+    "evaluate",
+    "gearbox_update",
+    "stall_update",
+    "step_cycle",
+    "step_cycle_mem",
+    "stop_update",
+]
 
 
 @jit
@@ -141,8 +155,13 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
     dcm = x[X_DCM]
     dmw = x[X_DMW]
     te = x[X_TE]
+    bh = z[Z_BRAKE_HELD]
+    bd = z[Z_BRAKEDIR]
+    bp = u[U_BRAKE]
     hh = 0.5 * h
-    k1 = mech_derivs(we, wc, wm, ww, dcm, dmw, te, locked, gear, target, slipdir, syncdir, running, treq, sreq, xc0, p)
+    k1 = mech_derivs(
+        we, wc, wm, ww, dcm, dmw, te, locked, gear, target, slipdir, syncdir, running, treq, sreq, xc0, p, bh, bd, bp
+    )
     k2 = mech_derivs(
         we + hh * k1[0],
         wc + hh * k1[1],
@@ -161,6 +180,9 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
         sreq,
         xc_mid,
         p,
+        bh,
+        bd,
+        bp,
     )
     k3 = mech_derivs(
         we + hh * k2[0],
@@ -180,6 +202,9 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
         sreq,
         xc_mid,
         p,
+        bh,
+        bd,
+        bp,
     )
     k4 = mech_derivs(
         we + h * k3[0],
@@ -199,6 +224,9 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
         sreq,
         xc1,
         p,
+        bh,
+        bd,
+        bp,
     )
     c = h / 6.0
     x[X_WE] = we + c * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0])
@@ -210,6 +238,7 @@ def mech_rk4(x, z, p, u, h, xc0, xc_mid, xc1):
     x[X_TE] = te + c * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6])
     for i in range(6):
         x[X_E_ENG + i] += c * (k1[7 + i] + 2.0 * k2[7 + i] + 2.0 * k3[7 + i] + k4[7 + i])
+    x[X_E_BRAKE] += c * (k1[27] + 2.0 * k2[27] + 2.0 * k3[27] + k4[27])
 
 
 @jit
@@ -239,12 +268,14 @@ def step_cycle(x, z, p, u, t0, dt, nsub, ratio, ev, w, xch, aux_out):
     if ratio <= 1:
         nev = gearbox_update(x, z, p, u, x[X_XC], t0, ev, nev, w)
         nev = clutch_update(x, z, p, u, x[X_XC], t0, h, ev, nev, w)
+        nev = brake_update(x, z, p, u, t0, h, ev, nev)
         for k in range(nsub):
             rk4_step(x, z, p, u, h, w)
             t = t0 + (k + 1) * h
             nev = stop_update(x, z, p, t, ev, nev)
             nev = stall_update(x, z, p, t, ev, nev)
             nev = clutch_update(x, z, p, u, x[X_XC], t, h, ev, nev, w)
+            nev = brake_update(x, z, p, u, t, h, ev, nev)
             nev = gearbox_update(x, z, p, u, x[X_XC], t, ev, nev, w)
     else:
         nev = actuator_run(x, z, p, u[U_I], h, nsub, t0, xch, ev, nev)
@@ -252,12 +283,14 @@ def step_cycle(x, z, p, u, t0, dt, nsub, ratio, ev, w, xch, aux_out):
         half = ratio // 2
         nev = gearbox_update(x, z, p, u, xch[0], t0, ev, nev, w)
         nev = clutch_update(x, z, p, u, xch[0], t0, hm, ev, nev, w)
+        nev = brake_update(x, z, p, u, t0, hm, ev, nev)
         for j in range(nsub // ratio):
             i0 = j * ratio
             mech_rk4(x, z, p, u, hm, xch[i0], xch[i0 + half], xch[i0 + ratio])
             t = t0 + (i0 + ratio) * h
             nev = stall_update(x, z, p, t, ev, nev)
             nev = clutch_update(x, z, p, u, xch[i0 + ratio], t, hm, ev, nev, w)
+            nev = brake_update(x, z, p, u, t, hm, ev, nev)
             nev = gearbox_update(x, z, p, u, xch[i0 + ratio], t, ev, nev, w)
     evaluate(x, z, p, u, w[0], aux_out)
     if p[P_TAU_E] <= 0.0:

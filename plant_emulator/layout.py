@@ -26,7 +26,8 @@ X_E_LOSS = 15  #: int T_loss*omega_w dt [J] (driveline efficiency loss)
 X_E_DAMP = 16  #: int of the viscous damper/shaft losses [J]
 X_E_SYNC = 17  #: int T_s*omega_m dt [J] (work taken from the mainshaft by the synchronizer)
 X_E_JUMP = 18  #: stored energy removed by discrete events (lock-up merge, gear in/out) [J]
-NX = X_E_JUMP + 1
+X_E_BRAKE = 19  #: int T_b*omega_w dt [J] (friction brake dissipation, >= 0)
+NX = X_E_BRAKE + 1
 
 # --- discrete state z (int64) -------------------------------------------------------------------------
 Z_LOCKED = 0  #: 1 = clutch stuck (engaged model, eq. 7)
@@ -38,14 +39,17 @@ Z_RUNNING = 5  #: 1 = engine running, 0 = stalled (stays stopped)
 Z_STOP_LO = 6  #: piston in contact with the closed-side end stop
 Z_STOP_HI = 7  #: piston in contact with the open-side end stop
 Z_BLOCKED = 8  #: a gear-out request is being refused (torque through the clutch too high)
-NZ = Z_BLOCKED + 1
+Z_BRAKE_HELD = 9  #: 1 = the friction brake holds the wheel at rest (static friction, omega_w = 0)
+Z_BRAKEDIR = 10  #: sign of the wheel speed the kinetic brake torque opposes while sliding (+1/-1)
+NZ = Z_BRAKEDIR + 1
 
 # --- inputs u -----------------------------------------------------------------------------------------
 U_I = 0  #: solenoid current [A]
 U_TE = 1  #: engine torque request [N*m]
 U_TS = 2  #: synchronizer torque magnitude [N*m]
 U_GEAR = 3  #: gear request (0 = neutral)
-NU = U_GEAR + 1
+U_BRAKE = 4  #: driver's brake pedal [0..1] (brake torque capacity = pedal * brake_max_torque_nm)
+NU = U_BRAKE + 1
 
 # --- auxiliary (algebraic) outputs --------------------------------------------------------------------
 A_TE = 0  #: actual engine torque [N*m]
@@ -66,7 +70,8 @@ A_FSPR = 14  #: diaphragm/release spring load at the bearing [N]
 A_Q = 15  #: valve flow into chamber A [m^3/s]
 A_FSTOP = 16  #: end-stop force on the piston [N]
 A_WTGT = 17  #: synchronizer target speed omega_w*i_g*i_d of the requested gear [rad/s]
-NA = A_WTGT + 1
+A_TB = 18  #: friction brake torque on the wheels [N*m], positive against forward motion
+NA = A_TB + 1
 
 # --- event kinds (kernel codes) -----------------------------------------------------------------------
 EV_LOCKUP = 1
@@ -77,6 +82,8 @@ EV_STALL = 5
 EV_END_STOP = 6
 EV_GEAR_OUT_BLOCKED = 7
 EV_SLIP_REVERSAL = 8
+EV_BRAKE_HOLD = 9  #: the brake sticks: the wheel is held at rest
+EV_BRAKE_SLIP = 10  #: the brake slides: the torque it must hold exceeds its capacity (or the pedal is released)
 EV_COLS = 5  #: event row: [t, kind, a, b, c]
 EV_MAX = 32  #: events buffer rows per cycle
 

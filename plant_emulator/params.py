@@ -176,6 +176,7 @@ class VehicleParams:
     gravity_m_s2: float = field(metadata=slot("GRAV"))
     grade_rad: float = field(metadata=slot("GRADE"))
     rolling_band_rad_s: float = field(metadata=slot("W_EPS_W"))
+    brake_max_torque_nm: float = field(metadata=slot("TB_MAX"))  #: friction brakes at full pedal, at the wheels
 
     @property
     def j_w_kgm2(self) -> float:

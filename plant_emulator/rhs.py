@@ -13,6 +13,7 @@ from .engine import engine_torque
 from .jit import jit, jit_inline
 from .layout import (
     A_SLIPACC,
+    A_TB,
     A_TC,
     A_TCAP,
     A_TCHAR,
@@ -27,11 +28,13 @@ from .layout import (
     A_TSH,
     A_VACC,
     A_WTGT,
+    U_BRAKE,
     U_I,
     U_TE,
     U_TS,
     X_DCM,
     X_DMW,
+    X_E_BRAKE,
     X_E_CL,
     X_E_DAMP,
     X_E_ENG,
@@ -49,6 +52,8 @@ from .layout import (
     X_WW,
     X_XC,
     X_YV,
+    Z_BRAKE_HELD,
+    Z_BRAKEDIR,
     Z_GEAR,
     Z_LOCKED,
     Z_RUNNING,
@@ -56,19 +61,65 @@ from .layout import (
     Z_SYNCDIR,
     Z_TARGET,
 )
-from .param_array import P_BCM, P_BTW, P_JC, P_JE, P_JW, P_KTW, P_MU_RATIO, P_RW, P_TS_MAX, P_WHEEL_HELD
+from .param_array import (
+    P_BCM,
+    P_BTW,
+    P_JC,
+    P_JE,
+    P_JW,
+    P_KTW,
+    P_MU_RATIO,
+    P_RW,
+    P_TB_MAX,
+    P_TS_MAX,
+    P_WHEEL_HELD,
+)
 from .vehicle import loss_torque, road_load
 
 
 @jit_inline
+def brake_capacity(brake_pedal, p):
+    """Torque the friction brake can hold at the wheels [N*m]: pedal [0..1] times brake_max_torque_nm."""
+    return min(max(brake_pedal, 0.0), 1.0) * p[P_TB_MAX]
+
+
+@jit_inline
+def wheel_held(gear, p):
+    """The wheel is held kinematically (out of gear with the paper's rigid-wheel assumption, eqs. 12-15)."""
+    return gear <= 0 and p[P_WHEEL_HELD] > 0.5
+
+
+@jit_inline
 def mech_derivs(
-    we, wc, wm, ww, dcm, dmw, te_state, locked, gear, target, slipdir, syncdir, running, te_request, ts_request, x_c, p
+    we,
+    wc,
+    wm,
+    ww,
+    dcm,
+    dmw,
+    te_state,
+    locked,
+    gear,
+    target,
+    slipdir,
+    syncdir,
+    running,
+    te_request,
+    ts_request,
+    x_c,
+    p,
+    brake_held,
+    brakedir,
+    brake_pedal,
 ):
     """Engine + clutch + driveline + vehicle right-hand side from scalars, for a bearing position x_c [m].
 
     Returns the derivatives (omega_e, omega_c, omega_m, omega_w, dtheta_cm, dtheta_mw, T_e lag, then the
     six energy integrands E_ENG, E_CL, E_LOAD, E_LOSS, E_DAMP, E_SYNC) followed by the algebraic outputs
-    (te, te_max, te_min, tc, tchar, tcap, tneed, ts, tl, tloss, tsh, tdc, vehicle accel, omega_target)."""
+    (te, te_max, te_min, tc, tchar, tcap, tneed, ts, tl, tloss, tsh, tdc, vehicle accel, omega_target), then
+    the brake's dissipated power T_b*omega_w and its torque T_b. The friction brake (Coulomb, like the clutch):
+    held (brake_held = 1) it gives whatever torque keeps omega_w = 0 (:mod:`plant_emulator.brake` checks it
+    against the capacity); sliding, its full capacity against the direction brakedir (+1/-1)."""
     je = p[P_JE]
     jc = p[P_JC]
 
@@ -85,13 +136,19 @@ def mech_derivs(
     tl = road_load(ww, p)
     tloss = 0.0
     p_shaft = 0.0
+    tb = 0.0
     wheel_dynamic = True
     if gear > 0:
         it = total_ratio(gear, p)
         rel = wm / it - ww
         tsh = p[P_KTW] * dmw + p[P_BTW] * rel
         tloss = loss_torque(tsh, ww, p)
-        dww = (tsh - tl - tloss) / p[P_JW]
+        if brake_held == 1:
+            tb = tsh - tl - tloss
+            dww = 0.0
+        else:
+            tb = brake_capacity(brake_pedal, p) * brakedir
+            dww = (tsh - tl - tloss - tb) / p[P_JW]
         ddmw = rel
         t_main_out = tsh / it
         p_shaft = p[P_BTW] * rel * rel
@@ -99,11 +156,15 @@ def mech_derivs(
         if target > 0:
             wt = ww * total_ratio(target, p)
             ts = min(max(ts_request, 0.0), p[P_TS_MAX]) * syncdir
-        if p[P_WHEEL_HELD] > 0.5:
+        if wheel_held(gear, p):
             dww = 0.0
             wheel_dynamic = False
+        elif brake_held == 1:
+            tb = -tl
+            dww = 0.0
         else:
-            dww = -tl / p[P_JW]
+            tb = brake_capacity(brake_pedal, p) * brakedir
+            dww = (-tl - tb) / p[P_JW]
         ddmw = 0.0
         t_main_out = ts
 
@@ -149,6 +210,8 @@ def mech_derivs(
         tdc,
         p[P_RW] * dww,
         wt,
+        tb * ww,
+        tb,
     )
 
 
@@ -174,6 +237,9 @@ def mech_rhs(x, z, p, u, x_c, dx, aux):
         u[U_TS],
         x_c,
         p,
+        z[Z_BRAKE_HELD],
+        z[Z_BRAKEDIR],
+        u[U_BRAKE],
     )
     dx[X_WE] = r[0]
     dx[X_WC] = r[1]
@@ -189,6 +255,7 @@ def mech_rhs(x, z, p, u, x_c, dx, aux):
     dx[X_E_DAMP] = r[11]
     dx[X_E_SYNC] = r[12]
     dx[X_E_JUMP] = 0.0
+    dx[X_E_BRAKE] = r[27]
     aux[A_TE] = r[13]
     aux[A_TEMAX] = r[14]
     aux[A_TEMIN] = r[15]
@@ -204,6 +271,7 @@ def mech_rhs(x, z, p, u, x_c, dx, aux):
     aux[A_SLIPACC] = r[0] - r[1]
     aux[A_VACC] = r[25]
     aux[A_WTGT] = r[26]
+    aux[A_TB] = r[28]
 
 
 @jit
