@@ -33,6 +33,7 @@ _NSUB_CACHE = 8  #: distinct step lengths whose sub-step count Plant.step keeps 
 _M_WE, _M_WC, _M_WW = L.M_X + L.X_WE, L.M_X + L.X_WC, L.M_X + L.X_WW
 _M_XC, _M_PA, _M_TE = L.M_X + L.X_XC, L.M_X + L.X_PA, L.M_AUX + L.A_TE
 _M_I, _M_TE_REQ, _M_TS, _M_GEAR = L.M_U + L.U_I, L.M_U + L.U_TE, L.M_U + L.U_TS, L.M_U + L.U_GEAR
+_M_TSH = L.M_AUX + L.A_TSH
 
 EVENT_NAMES = {
     L.EV_LOCKUP: "LOCKUP",
@@ -43,6 +44,8 @@ EVENT_NAMES = {
     L.EV_END_STOP: "END_STOP",
     L.EV_GEAR_OUT_BLOCKED: "GEAR_OUT_BLOCKED",
     L.EV_SLIP_REVERSAL: "SLIP_REVERSAL",
+    L.EV_BRAKE_HOLD: "BRAKE_HOLD",
+    L.EV_BRAKE_SLIP: "BRAKE_SLIP",
 }
 
 
@@ -111,6 +114,12 @@ class Plant:
         )
         self._pedal_hold_t, self._pedal_hold = scenario.pedal_hold()
         self._pedal = scenario.pedal(0.0)
+        v = params.vehicle
+        #: torque at the wheels that holds the car on the grade, m g r_w sin(grade) [N*m] (the hill-start driver's)
+        self._hold_torque = v.mass_kg * v.gravity_m_s2 * v.wheel_radius_m * math.sin(v.grade_rad)
+        self._uses_brake = scenario.uses_brake
+        self._brake = self._brake_pedal(0.0)
+        self.u[L.U_BRAKE] = self._brake
         self.driver.update(0.0, self.x[L.X_WE], int(self.z[L.Z_GEAR]), self.x[L.X_WC])
 
     @classmethod
@@ -153,6 +162,7 @@ class Plant:
         z[L.Z_GEAR] = gear
         z[L.Z_RUNNING] = 1 if ini.engine_running else 0
         z[L.Z_SYNCDIR] = 1
+        z[L.Z_BRAKEDIR] = 1 if ww >= 0.0 else -1
         tchar = clutch_torque_p(xc, p)
         if tchar > 0.0 and (gear == 0 or ww > 0.0):
             x[L.X_WE] = wm if gear > 0 else x[L.X_WE]
@@ -209,7 +219,14 @@ class Plant:
             syn,
             self._pedal,
             self.driver.shift_request,
+            self._brake,
         )
+
+    def _brake_pedal(self, t: float) -> float:
+        """The driver's brake pedal at t [s] (0 for a scenario that never brakes: no lookup)."""
+        if not self._uses_brake:
+            return 0.0
+        return self.driver.brake(t, self._pedal, self._mv[_M_TSH], self._hold_torque)
 
     def step(self, cmd: Commands, dt: float = 1e-3) -> None:
         """Apply ``cmd`` over [t, t + dt) (one bus cycle) with fixed RK4 sub-steps; events inside."""
@@ -229,6 +246,9 @@ class Plant:
         if self._sensors is not None:
             self._sensors.sample(t0, dt, self._true_sensed())
         self._pedal = self._pedal_hold if t >= self._pedal_hold_t else self.scenario.pedal(t)
+        if self._uses_brake:
+            self._brake = self._brake_pedal(t)
+            self.u[L.U_BRAKE] = self._brake
         rule = self.driver.update(t, mv[_M_WE], self._zv[L.Z_GEAR], mv[_M_WC])
         if rule is not None:
             self.events.append(
@@ -281,6 +301,8 @@ class Plant:
                 d = {"omega_e": a, "omega_c": b}
             elif k == L.EV_END_STOP:
                 d = {"side": "open" if a > 0.5 else "closed", "x_c": b, "v_c": c}
+            elif k in (L.EV_BRAKE_HOLD, L.EV_BRAKE_SLIP):
+                d = {"torque_at_rest": a, "capacity": b, "omega_w": c}
             elif k == L.EV_GEAR_OUT_BLOCKED:
                 d = {"clutch_torque": a, "requested": int(b), "gear": int(c)}
             else:
@@ -339,6 +361,10 @@ class Plant:
             "vehicle_speed": float(x[L.X_WW] * rw),
             "omega_target": float(a[L.A_WTGT]),
             "pedal": self._pedal,
+            "brake_pedal": self._brake,
+            "T_brake": float(a[L.A_TB]),
+            "brake_held": bool(z[L.Z_BRAKE_HELD]),
+            "brake_work": float(x[L.X_E_BRAKE]),
             "shift_request": self.driver.shift_request,
             "engine_work": float(x[L.X_E_ENG]),
             "dissipated": float(x[L.X_E_CL]),

@@ -1,6 +1,7 @@
 """Driver / scenario: accelerator pedal over time (piecewise linear) and shift requests, either at given
-times or when the engine speed exceeds a threshold in a given gear. The shift request is held until the
-gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/scenarios/*.toml``).
+times or when the engine speed exceeds a threshold in a given gear; optionally the brake pedal over time
+(``[brake]``), let go by a hill-start driver as the clutch takes up (:class:`HillStart`). The shift request
+is held until the gearbox has engaged the requested gear. Loaded from TOML (``plant_emulator/data/scenarios/*.toml``).
 
 A scenario may carry a ``[transport]`` table (seed, delay_cycles, ``[[transport.rule]]``): deterministic
 transport faults for the bus run, validated by :meth:`hilbus.runtime.transport_model.TransportSpec.from_mapping`
@@ -44,6 +45,31 @@ class ShiftRule:
 
 
 @dataclass(frozen=True, slots=True)
+class HillStart:
+    """The hill-start driver: the brake pedal is held (as the ``[brake]`` profile gives it) while the
+    accelerator is pressed and the clutch takes up, and let go once the car pulls against the brake, i.e. the
+    torque the driveline puts on the wheels (true half-shaft torque) reaches ``hold_fraction`` of the torque
+    that holds the car on the grade (m g r_w sin(grade)); the foot comes off over ``release_time_s`` (linear),
+    and the brake stays off. A driver feels that pull through the seat; the plant knows it exactly."""
+
+    release_time_s: float = 0.3  #: s, a foot moving from the brake to rest (0.2-0.4 s, typical)
+    hold_fraction: float = 1.0  #: -, of the grade's holding torque at which the driver lets go
+
+
+def piecewise(ts: tuple[float, ...], vs: tuple[float, ...], t: float) -> float:
+    """A pedal profile at time t [s]: piecewise linear through (ts, vs), held beyond the ends, within [0, 1]."""
+    if t <= ts[0]:
+        v = vs[0]
+    elif t >= ts[-1]:
+        v = vs[-1]
+    else:
+        k = bisect.bisect_right(ts, t)
+        t0, t1 = ts[k - 1], ts[k]
+        v = vs[k - 1] + (vs[k] - vs[k - 1]) * (t - t0) / (t1 - t0)
+    return min(max(float(v), 0.0), 1.0)
+
+
+@dataclass(frozen=True, slots=True)
 class InitialState:
     """Where the scenario starts: vehicle speed [m/s], engaged gear, engine speed [rad/s], bearing [m]."""
 
@@ -69,20 +95,23 @@ class Scenario:
     transport: TransportSpec | None = None  #: ``[transport]`` table: transport faults (None: no model)
     plant: tuple[tuple[str, Any], ...] = ()  #: ``[plant]`` table: (dotted key, value) overrides, in order
     sensors: SensorSpec | None = None  #: ``[sensors]`` table: the sensor models (None: plant.toml's)
+    brake_time_s: tuple[float, ...] = (0.0,)  #: ``[brake]`` table: brake pedal profile (default: never used)
+    brake_value: tuple[float, ...] = (0.0,)
+    hill_start: HillStart | None = None  #: the hill-start driver's release of the brake (None: the profile only)
     source: str = field(default="", compare=False)  #: the file it was read from ("" if built in code)
 
     def pedal(self, t: float) -> float:
         """Accelerator pedal [0..1] at time t [s] (piecewise linear, held beyond the ends)."""
-        ts, vs = self.pedal_time_s, self.pedal_value
-        if t <= ts[0]:
-            v = vs[0]
-        elif t >= ts[-1]:
-            v = vs[-1]
-        else:
-            k = bisect.bisect_right(ts, t)
-            t0, t1 = ts[k - 1], ts[k]
-            v = vs[k - 1] + (vs[k] - vs[k - 1]) * (t - t0) / (t1 - t0)
-        return min(max(float(v), 0.0), 1.0)
+        return piecewise(self.pedal_time_s, self.pedal_value, t)
+
+    def brake(self, t: float) -> float:
+        """Brake pedal [0..1] of the ``[brake]`` profile at time t [s] (before any hill-start release)."""
+        return piecewise(self.brake_time_s, self.brake_value, t)
+
+    @property
+    def uses_brake(self) -> bool:
+        """The brake pedal is ever pressed."""
+        return max(self.brake_value) > 0.0
 
     def pedal_hold(self) -> tuple[float, float]:
         """(t_hold [s], value): for every t >= t_hold, :meth:`pedal` (t) == value (the last point held), so a
@@ -105,6 +134,23 @@ class Driver:
         self._live = list(scenario.shifts)  # rules not fired yet, in scenario order (each fires once)
         self._pending: tuple[int, int] | None = None  # (direction, gear to reach)
         self.shift_request = 0
+        self._release: tuple[float, float] | None = None  # hill start: (time the foot left the brake, pedal then)
+
+    def brake(self, t: float, accel_pedal: float, wheel_drive_torque: float, hold_torque: float) -> float:
+        """Brake pedal [0..1] at t [s]: the ``[brake]`` profile, let go by the hill-start driver once the
+        accelerator is pressed and the driveline's torque at the wheels [N*m] reaches the fraction of the
+        grade's holding torque [N*m] (:class:`HillStart`)."""
+        sc = self.scenario
+        b = sc.brake(t)
+        hs = sc.hill_start
+        if hs is None:
+            return b
+        if self._release is None:
+            if not (b > 0.0 and accel_pedal > 0.0 and wheel_drive_torque >= hs.hold_fraction * hold_torque):
+                return b
+            self._release = (t, b)
+        t0, b0 = self._release
+        return b0 * max(0.0, 1.0 - (t - t0) / hs.release_time_s)
 
     def update(self, t: float, omega_e: float, gear: int, omega_c: float | None = None) -> ShiftRule | None:
         """Update the held shift request; returns the rule that fired now (if any)."""
@@ -129,6 +175,13 @@ class Driver:
                 self.shift_request = rule.direction
                 return rule
         return None
+
+
+def _hill_start(keys: dict[str, Any]) -> HillStart | None:
+    """The ``[brake]`` table's hill-start driver (None without ``hill_start = true``)."""
+    if not keys.get("hill_start"):
+        return None
+    return HillStart(**{k: v for k, v in keys.items() if k != "hill_start"})
 
 
 def scenarios_dir() -> Path:
@@ -159,6 +212,7 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
     where = f"scenario file {p}"
     sf.check_top(d, where)
     times, values = sf.pedal(d, where)
+    b_times, b_values, hill = sf.brake(d, where)
     sc = Scenario(
         name=sf.text(d, "name", where, p.stem),
         duration_s=sf.duration(d, where),
@@ -168,6 +222,9 @@ def load_scenario(name_or_path: str | Path | Scenario = "default") -> Scenario:
         initial=InitialState(**sf.initial(d, where)),
         grade_rad=sf.grade(d, where),
         description=sf.text(d, "description", where, ""),
+        brake_time_s=b_times,
+        brake_value=b_values,
+        hill_start=_hill_start(hill),
     )
     if "transport" in d:  # TransportSpecError is a ValueError with a one-line message naming the file
         sc = replace(sc, transport=TransportSpec.from_mapping(d["transport"], where=str(p)))

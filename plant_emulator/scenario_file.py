@@ -18,6 +18,7 @@ TOP_KEYS = (
     "grade_rad",
     "initial",
     "pedal",
+    "brake",
     "shift",
     "transport",
     "plant",
@@ -105,15 +106,41 @@ def grade(d: Mapping[str, Any], where: str) -> float | None:
     return _value(where, "grade_rad", d["grade_rad"], "number", -1.5, 1.5)  # rad, a grade of +-1410 %
 
 
+_HILL_START = {  # [brake] keys of the hill-start driver (plant_emulator.scenario.HillStart)
+    "hill_start": ("bool", None, None),
+    "release_time_s": ("number", 1e-3, 10.0),  # s, the foot coming off the brake
+    "hold_fraction": ("number", 0.0, 10.0),  # -, of the grade's holding torque
+}
+
+
 def pedal(d: Mapping[str, Any], where: str) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """(time_s, value): as many of each, at least one, times >= 0 and never decreasing, values in [0, 1]."""
-    w = f"{where} [pedal]"
-    p = d["pedal"]
+    return _profile(d["pedal"], f"{where} [pedal]", "pedal", ())
+
+
+def brake(d: Mapping[str, Any], where: str) -> tuple[tuple[float, ...], tuple[float, ...], dict[str, Any]]:
+    """The optional ``[brake]`` table: the brake pedal's (time_s, value) as the accelerator's, and the
+    hill-start driver's keys checked (empty without them). No table: the brake is never used."""
+    if "brake" not in d:
+        return (0.0,), (0.0,), {}
+    w = f"{where} [brake]"
+    b = d["brake"]
+    times, values = _profile(b, w, "brake", tuple(_HILL_START))
+    hill = _table(w, {k: v for k, v in b.items() if k in _HILL_START}, _HILL_START)
+    if hill and not hill.get("hill_start", False):
+        key = next(k for k in hill if k != "hill_start")
+        raise ScenarioError(f"{w}: {key}: only the hill-start driver uses it; add hill_start = true or remove it")
+    return times, values, hill
+
+
+def _profile(p: Any, w: str, name: str, extra: tuple[str, ...]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """A pedal's (time_s, value) table checked; ``extra``: further keys the table may hold."""
     if not isinstance(p, Mapping):
-        raise ScenarioError(f"{w}: not a table; write [pedal] with time_s = [...] and value = [...]")
+        raise ScenarioError(f"{w}: not a table; write [{name}] with time_s = [...] and value = [...]")
+    known = ("time_s", "value", *extra)
     for key in p:
-        if key not in ("time_s", "value"):
-            raise _unknown(w, key, ("time_s", "value"))
+        if key not in known:
+            raise _unknown(w, key, known)
     ts, vs = p.get("time_s"), p.get("value")
     if not isinstance(ts, list) or not isinstance(vs, list) or not ts or len(ts) != len(vs):
         raise ScenarioError(f"{w}: time_s and value must be lists of the same length, at least one point")

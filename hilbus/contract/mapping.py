@@ -76,7 +76,11 @@ def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:
             "EngineTorqueActual": m.engine_torque,
         },
         GEARBOX: {"GearEngaged": int(m.gear), "SynchroState": int(m.synchro)},
-        DRIVER: {"AccelPedal": m.pedal * PERCENT_PER_UNIT, "ShiftRequest": int(m.shift_request)},
+        DRIVER: {
+            "AccelPedal": m.pedal * PERCENT_PER_UNIT,
+            "ShiftRequest": int(m.shift_request),
+            "BrakePedal": m.brake * PERCENT_PER_UNIT,
+        },
     }
 
 
@@ -100,6 +104,7 @@ def signals_to_measurements(latest: Latest) -> Measurements:
         synchro=_synchro(g["SynchroState"]),
         pedal=d["AccelPedal"] / PERCENT_PER_UNIT,
         shift_request=round(d["ShiftRequest"]),
+        brake=d["BrakePedal"] / PERCENT_PER_UNIT,
     )
 
 

@@ -58,6 +58,7 @@ class Measurements:
     synchro: Synchro  #: gearbox / synchronizer state
     pedal: float  #: accelerator pedal [0..1]
     shift_request: int  #: driver shift request: +1 up, -1 down, 0 none (held until the gear changes)
+    brake: float = 0.0  #: brake pedal [0..1]
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,7 +93,7 @@ class InputAges:
     speeds: float = 0.0  #: PLANT_Speeds (omega_e, omega_c, omega_w), 1 ms
     clutch_loop: float = 0.0  #: PLANT_ClutchLoop (x_c, p_a, T_e), 1 ms
     gearbox: float = 0.0  #: PLANT_Gearbox (gear, synchro), 10 ms
-    driver: float = 0.0  #: PLANT_Driver (pedal, shift request), 10 ms
+    driver: float = 0.0  #: PLANT_Driver (pedal, shift request, brake pedal), 10 ms
 
     @property
     def fast(self) -> float:

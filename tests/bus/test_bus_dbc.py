@@ -148,6 +148,7 @@ def test_signal_ranges_sized_to_the_physics():
     covers("ECU_Actuation", "SolenoidCurrent", 0, 2, 0.001)  # A, <= 1 mA
     covers("ECU_Status", "KissPointEstimate", 0, 25, 0.001)
     covers("PLANT_Driver", "AccelPedal", 0, 100, 0.5)
+    covers("PLANT_Driver", "BrakePedal", 0, 100, 0.5)
     for m in DB.messages:
         for s in m.signals:
             assert s.byte_order == "little_endian" and not s.is_float

@@ -66,6 +66,18 @@ at_time_s = 1.0
         ("value = [0.0, 0.4]", "value = [0.0, 40]", "[pedal]: value[1]: 40 is outside [0.0, 1.0]"),
         ("value = [0.0, 0.4]", "value = [0.0]", "time_s and value must be lists of the same length"),
         ('name = "t"', 'name = "t"\nduraton_s = 3', "duraton_s: unknown key; did you mean duration_s?"),
+        ("[[shift]]", "[brake]\ntime_s = [0.0]\nvalue = [1.5]\n[[shift]]", "[brake]: value[0]: 1.5 is outside"),
+        ("[[shift]]", "[brake]\ntime_s = [0.0]\nvalue = [0.3]\nhill = true\n[[shift]]", "hill: unknown key"),
+        (
+            "[[shift]]",
+            "[brake]\ntime_s = [0.0]\nvalue = [0.3]\nrelease_time_s = 0.3\n[[shift]]",
+            "[brake]: release_time_s: only the hill-start driver uses it; add hill_start = true",
+        ),
+        (
+            "[[shift]]",
+            "[brake]\ntime_s = [0.0]\nvalue = [0.3]\nhill_start = true\nrelease_time_s = 0\n[[shift]]",
+            "[brake]: release_time_s: 0 is outside",
+        ),
     ],
 )
 def test_every_bad_value_is_one_line_naming_the_file_and_the_key(tmp_path, old, new, names):
@@ -170,3 +182,19 @@ def test_bad_transport_table_in_scenario_is_one_line_error(tmp_path):
     other.write_text(src.read_text().replace("duration_s = 8.0", "duration_s = 8.0\nnot_a_key = 1"))
     with pytest.raises(ValueError, match="not_a_key: unknown key"):
         load_scenario(other)
+
+
+def test_hill_start_driver_lets_the_brake_go_once_the_driveline_holds_the_car():
+    """The brake is held while the accelerator is off or the wheel torque is short of the grade's holding
+    torque; from the first cycle it reaches it, the foot comes off linearly over release_time_s, for good."""
+    sc = load_scenario("hill_start")
+    hs = sc.hill_start
+    assert hs is not None and sc.uses_brake and sc.brake(0.0) == 0.3
+    d = Driver(sc)
+    assert d.brake(0.4, 0.0, 1000.0, 329.0) == 0.3  # accelerator not pressed: held
+    assert d.brake(0.6, 0.2, 200.0, 329.0) == 0.3  # pulling, but less than the grade needs: held
+    assert d.brake(0.7, 0.3, 330.0, 329.0) == 0.3  # reaches it: letting go starts now
+    assert d.brake(0.7 + 0.5 * hs.release_time_s, 0.4, 100.0, 329.0) == pytest.approx(0.15)  # no way back
+    assert d.brake(0.7 + hs.release_time_s, 0.4, 0.0, 329.0) == 0.0
+    assert d.brake(5.0, 0.0, 0.0, 329.0) == 0.0
+    assert not load_scenario("default").uses_brake and load_scenario("default").hill_start is None
