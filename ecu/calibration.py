@@ -145,6 +145,7 @@ class References:
     launch_blend_time: float  #: s, launch: time over which T_c,ff blends to the lock-up torque ...
     launch_blend_margin: float  #: s, ... ending this long before the design time T
     nokill_gain: float  #: N*m*s/rad, T_c^ref cut below omega_ref_floor (no-kill, eq. 20)
+    hill_hold_torque: float  #: N*m, launch with the brake held: the clutch torque taken up against the brake
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,6 +164,7 @@ class Phases:
     final_rate: float  #: m/s
     open_rate: float  #: m/s
     close_rate: float  #: m/s
+    brake_hold: float  #: -, brake pedal at or above which a launch waits in go-to-slipping at the hill-hold torque
     timeout_slipping_closing: float  #: s
     timeout_slipping_opening: float  #: s
     timeout_synchronization: float  #: s

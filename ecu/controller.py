@@ -29,8 +29,8 @@ from ecu.speed_loops import C3State
 from hilbus.contract.protocols import Controller
 from hilbus.contract.signals import FRESH, Commands, EcuStatus, InputAges, Measurements, Phase, Synchro
 
-#: the 10 ms inputs as the slow task samples them: (gear, synchro, pedal, shift_request)
-SlowInputs = tuple[int, Synchro, float, int]
+#: the 10 ms inputs as the slow task samples them: (gear, synchro, pedal, shift_request, brake)
+SlowInputs = tuple[int, Synchro, float, int, float]
 
 _KISS_OPEN_PHASES = (Phase.STANDBY, Phase.SYNCHRONIZATION, Phase.FAULT, Phase.GO_TO_SLIPPING)  #: bias, arming
 _KISS_DETECT_PHASES = (Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING)  #: engagement approaching the kiss point
@@ -92,7 +92,7 @@ def ecu_init(d: Derived, m: Measurements) -> EcuState:
         EngineTorqueState(m.engine_torque, 0.0, 0.0),
         0.0,
         0.0,
-        (m.gear, m.synchro, m.pedal, m.shift_request),
+        (m.gear, m.synchro, m.pedal, m.shift_request, m.brake),
     )  # cycle 0 runs the slow task: sampled again
 
 
@@ -162,7 +162,7 @@ def _slow_task(
     the bus delivers them (after an overrun, at the first call past a due cycle). Returns (measurements
     as the cycle sees them, the sample, slow task runs now)."""
     slow_tick = (s.k + elapsed - 1) // slow_every > (s.k - 1) // slow_every
-    slow_in: SlowInputs = (m.gear, m.synchro, m.pedal, m.shift_request)
+    slow_in: SlowInputs = (m.gear, m.synchro, m.pedal, m.shift_request, m.brake)
     if not slow_tick and slow_in != s.slow_in:
         slow_in = s.slow_in
         m = Measurements(m.omega_e, m.omega_c, m.omega_w, m.x_c, m.p_a, m.engine_torque, *slow_in)

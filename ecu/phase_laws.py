@@ -4,7 +4,8 @@ synchronizer references, and the loops that run only in one phase (C3, C4, the s
 - STANDBY / FAULT: clutch open, engine-speed reference at idle; STANDBY requests gear 1 (launch waits for
   the pedal) and synchronizes towards it. A FAULT entered while ENGAGED keeps the clutch locked instead.
 - GO_TO_SLIPPING (5): bearing to the learned kiss point x_c bar (held just outside it until the engine is
-  near the new synchronous speed), engine-speed reference towards that speed.
+  near the new synchronous speed), engine-speed reference towards that speed. A launch with the brake held
+  (hill start) takes up the hill-hold torque and waits there until the brake comes off.
 - SLIPPING_CLOSING (1): Fig. 6 - clutch-speed loop C3 (eq. 23) giving T_c^ref, torque loop C4 on T_c hat
   (eq. 24) and the inverse nominal characteristic giving x_c^ref; engine-speed reference from the plan.
 - ENGAGED (2): bearing to the engaged position (the engine torque hand-over is :mod:`ecu.engine_torque`).
@@ -193,7 +194,11 @@ def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
         x_ref = ramp_toward(r.x_ref, hold, pr.approach_rate, dt)
     else:
         # creep on past the estimate until the torque is seen: x_c bar may be wrong
-        x_ref = ramp_toward(r.x_ref, kiss.estimate - cal.clutch.engaged_travel, pr.final_rate, dt)
+        x_end = kiss.estimate - cal.clutch.engaged_travel
+        if c.ph.launch and m.brake >= pr.brake_hold:
+            # hill start: no further than the hill-hold torque while the brake holds the car
+            x_end = max(x_end, d.inverse.position(cal.references.hill_hold_torque, s.slip.shift))
+        x_ref = ramp_toward(r.x_ref, x_end, pr.final_rate, dt)
     refs = Refs(
         x_ref=x_ref,
         omega_e_ref=omega_e_ref,

@@ -133,10 +133,11 @@ def _from_standby(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibrati
 
 
 def _from_go_to_slipping(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
-    """The clutch starts to transmit torque (or the driver lifts off during a launch)."""
+    """The clutch starts to transmit torque (or the driver lifts off during a launch). A launch with the brake
+    held waits here at the hill-hold torque until the brake comes off (hill start)."""
     if s.launch and m.pedal < cal.phases.pedal_off:
         return _enter(s, Phase.STANDBY, u.t)
-    if u.torque_started:
+    if u.torque_started and not (s.launch and m.brake >= cal.phases.brake_hold):
         return _enter(s, Phase.SLIPPING_CLOSING, u.t)
     return s
 
