@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     """``plant-emulator run``: validate inputs, open bus, log and report, run, print KPIs."""
     from hilbus.cli.noderun import host_options, run_node, summary_lines, transport_spec
     from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
-    from plant_emulator.kpi import planned_shifts, unfinished, unfinished_line
+    from plant_emulator.kpi import planned_shifts, rollback_radius, unfinished, unfinished_line
     from plant_emulator.node import PlantApp, TruthRecorder, ecu_seen, shift_kpis, write_report, write_summary
 
     codec = common.load_codec("PLANT", args.dbc)
@@ -148,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
             bus_spec=args.bus,
             realtime=args.mode == "realtime",
             planned=planned_shifts(plant.scenario),
+            wheel_radius_m=rollback_radius(plant.params, plant.scenario),
             catch_up=args.catch_up,
         )
         node = run_node(app, args, codec, bus, log, master=True, peer="ECU", spec=spec)

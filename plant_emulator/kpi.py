@@ -14,6 +14,10 @@ Per shift (N-1 launch, then each upshift):
 - ``ShiftKpi.status``: ``complete`` or why not (stalled, gear not in, no clutch torque, no lock-up);
 - ``slip_accel_lockup`` = |d omega_sl/dt| just before lock-up, from the LOCKUP event (model derivative);
 - ``omega_e_min`` over [t_request, t_lockup + window]; ``stall`` = a STALL event happened during the shift;
+- ``rollback_m`` = the largest backward travel r_w*(theta(t_request) - min theta) over the samples in
+  [t_request, t_next) (launch: from the pedal press), theta the wheel angle integrated (trapezoid) over the
+  1 ms samples of omega_w; computed when the tracker is given the wheel radius (:func:`rollback_radius`: a
+  run on a grade or with the brake), else NaN;
 - ``jerk_peak`` = max |d a_vehicle/dt| over (t_lockup, min(t_lockup + window, next shift request)] (m/s^3),
   unfiltered: a_vehicle is the plant's true r_w*d(omega_w)/dt (the model's derivative at each 1 ms sample,
   tyre without slip), differenced between consecutive samples. The 1 s window covers two to three periods of
@@ -67,6 +71,7 @@ __all__ = [
     "ShiftKpiTracker",
     "format_table",
     "planned_shifts",
+    "rollback_radius",
     "shift_kpis",
     "unfinished",
     "unfinished_line",
@@ -117,8 +122,21 @@ class KpiRecorder:
         self.omega_w.append(truth["omega_w"])
 
 
+def rollback_radius(params: Any, scenario: Any) -> float | None:
+    """The wheel radius [m] the rows' rollback is computed with, for a run on a grade or with the brake; None
+    otherwise (on the flat without the brake there is nothing to roll back, and the tables stay as they were)."""
+    if params.vehicle.grade_rad != 0.0 or scenario.uses_brake:
+        return float(params.vehicle.wheel_radius_m)
+    return None
+
+
 def shift_kpis(
-    rec: KpiRecorder, events: Iterable[Any], torque_threshold: float = 2.0, window: float = 1.0, pedal_on: float = 0.01
+    rec: KpiRecorder,
+    events: Iterable[Any],
+    torque_threshold: float = 2.0,
+    window: float = 1.0,
+    pedal_on: float = 0.01,
+    wheel_radius_m: float | None = None,
 ) -> list[ShiftKpi]:
     """KPIs of every shift found in a recording: the launch from rest, then each shift request. Replays the
     recording through :class:`ShiftKpiTracker` (the one implementation): each event just before the first
@@ -127,7 +145,7 @@ def shift_kpis(
     n = len(rec.t)
     if not n:
         return []
-    tr = ShiftKpiTracker(torque_threshold, window, pedal_on)
+    tr = ShiftKpiTracker(torque_threshold, window, pedal_on, wheel_radius_m)
     # suffix minimum of the event times: events[:k] is the prefix that holds every event earlier than a sample
     suf = [math.inf] * (len(events) + 1)
     for k in range(len(events) - 1, -1, -1):

@@ -19,7 +19,7 @@ _BAND = 1e-3  #: s, a lock-up / break-away up to this long before t_torque still
 _KEEP = 2e-3  #: s, how far back the tracker keeps events and samples (the lock band's look-back + margin)
 
 # sample tuple layout (the KPI signals of one cycle)
-_T, _WE, _TC, _ED, _VA, _GEAR, _PEDAL, _WW = range(8)
+_T, _WE, _TC, _ED, _VA, _GEAR, _PEDAL, _WW, _TH = range(9)  # _TH: wheel angle [rad], integrated here
 _REPLAY = object()  # marks a look-back replay (no omega_e_min value for a window closing there)
 _KEPT_KINDS = ("LOCKUP", "BREAKAWAY", "STALL", "GEAR_IN")  # the events the tracker keeps for its look-back
 
@@ -68,6 +68,8 @@ class _Shift:
         "nl_open",
         "w_nl",
         "s_min",
+        "th0",
+        "th_min",
     )
 
     def __init__(self, key: int, name: str, g1: int, t_req: float) -> None:
@@ -89,6 +91,16 @@ class _Shift:
         self.nl_open = True  # the omega_e_min window without a lock-up (ends at t_next) still open
         self.w_nl: float | None = None
         self.s_min = math.inf  # earliest STALL at or after t_request
+        self.th0 = math.nan  # wheel angle at the request's sample [rad] (rollback)
+        self.th_min = math.inf  # least wheel angle over [t_request, t_next) [rad]
+
+
+def _track_rollback(s: _Shift, theta: float) -> None:
+    """The wheel angle [rad] at a sample of the shift's rollback window: the first sets the start."""
+    if s.th0 != s.th0:
+        s.th0 = theta
+    if theta < s.th_min:
+        s.th_min = theta
 
 
 class ShiftKpiTracker:
@@ -114,10 +126,18 @@ class ShiftKpiTracker:
     #: the true signals each sample needs (``plant.truth()`` keys)
     FIELDS = ("t", "omega_e", "T_c", "dissipated", "vehicle_accel", "gear", "pedal", "omega_w")
 
-    def __init__(self, torque_threshold: float = 2.0, window: float = 1.0, pedal_on: float = 0.01) -> None:
+    def __init__(
+        self,
+        torque_threshold: float = 2.0,
+        window: float = 1.0,
+        pedal_on: float = 0.01,
+        wheel_radius_m: float | None = None,
+    ) -> None:
         if not window >= _BAND:
             raise ValueError(f"KPI window {window!r} s: must be at least {_BAND:g} s")
         self.torque_threshold = torque_threshold
+        self.wheel_radius_m = wheel_radius_m  # rollback in m (None: rows carry NaN, the table has no column)
+        self._theta = 0.0  # wheel angle [rad]: trapezoidal integral of omega_w over the fed samples
         self.window = window
         self.pedal_on = pedal_on
         self._pending: tuple | None = None  # newest sample, processed when the next one arrives
@@ -187,6 +207,9 @@ class ShiftKpiTracker:
         t = float(t)
         if not t > self._t_new + 1e-9:
             raise ValueError(f"KPI sample at t={t!r} s: sample times must increase (last {self._t_new!r} s)")
+        last = self._pending
+        if last is not None:
+            self._theta += 0.5 * (last[_WW] + float(omega_w)) * (t - last[_T])
         cur = (
             t,
             float(omega_e),
@@ -196,6 +219,7 @@ class ShiftKpiTracker:
             int(gear),
             float(pedal),
             float(omega_w),
+            self._theta,
         )
         self._t_new = t
         self._n += 1
@@ -362,6 +386,8 @@ class ShiftKpiTracker:
             w = cur[_WE]
             if w_before is None or w < w_before:
                 s.wmin = w
+            if t < s.t_next:
+                _track_rollback(s, cur[_TH])
         if s.scan == 0 and not s.need_gin and math.isfinite(s.t_in) and not t < s.t_in - _TOL:
             s.scan = 1
             s.d_in = (prev if prev is not None else cur)[_ED]
@@ -439,6 +465,8 @@ class ShiftKpiTracker:
             t_win_end = s.t_next if math.isfinite(s.t_next) else _sample(last)[_T]
             w = s.w_nl if not s.nl_open else s.wmin
         stall = s.s_min <= max(t_win_end, s.t_req)
+        r_w = self.wheel_radius_m
+        rollback = r_w * (s.th0 - s.th_min) if r_w is not None and s.th0 == s.th0 else math.nan
         return ShiftKpi(
             s.name,
             s.g1,
@@ -454,4 +482,5 @@ class ShiftKpiTracker:
             jerk,
             stall,
             n_break,
+            rollback_m=rollback,
         )

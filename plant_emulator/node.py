@@ -161,6 +161,7 @@ class PlantApp:
         realtime: bool = False,
         catch_up: bool = False,
         planned: list[tuple[str, int]] | None = None,
+        wheel_radius_m: float | None = None,
     ) -> None:
         self.plant = plant
         #: the shifts the scenario plans (``kpi.planned_shifts``): a row each, "not reached" if never requested
@@ -185,7 +186,7 @@ class PlantApp:
         first = plant.truth()
         self._truth: Mapping[str, Any] | None = first
         if all(f in first for f in ShiftKpiTracker.FIELDS):
-            self.kpi = ShiftKpiTracker()
+            self.kpi = ShiftKpiTracker(wheel_radius_m=wheel_radius_m)  # kpi.rollback_radius (None: rows NaN)
 
     @property
     def done(self) -> bool:

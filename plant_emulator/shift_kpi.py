@@ -35,6 +35,7 @@ class ShiftKpi:
     stall: bool
     breakaways: int = 0  #: BREAKAWAY events between torque transmission and the final lock-up
     reached: bool = True  #: False: a shift the scenario plans that was never requested (the run ended first)
+    rollback_m: float = math.nan  #: m, largest backward travel from the start (launch: pedal press) to the next request
 
     @property
     def complete(self) -> bool:
@@ -97,11 +98,13 @@ DT_READINGS = (
 def format_table(rows: list[ShiftKpi], title: str = "") -> str:
     """The Table I comparison as printed by the bench (engineering units only here), Table I's dt in the
     strict reading with the whole-shift and first-torque readings beside it (:data:`DT_READINGS`); a
-    ``breaks`` column (break-aways before the final lock-up) only when some shift had one, a ``status``
-    column only when some shift did not complete."""
+    ``breaks`` column (break-aways before the final lock-up) only when some shift had one, a ``rollback``
+    column only when the rows carry it (a run on a grade or with the brake), a ``status`` column only when
+    some shift did not complete."""
     lines = []
     brk = any(r.breakaways for r in rows)
     bad = any(not r.complete for r in rows)
+    back = any(math.isfinite(r.rollback_m) for r in rows)
     if title:
         lines.append(title)
     hdr = (
@@ -114,6 +117,8 @@ def format_table(rows: list[ShiftKpi], title: str = "") -> str:
     )
     if brk:
         hdr, units = hdr + f"{'breaks':>8}", units + f"{'':>8}"
+    if back:
+        hdr, units = hdr + f"{'rollback':>10}", units + f"{'[m]':>10}"
     if bad:
         hdr, units = hdr + "  status", units
     lines += [hdr, units]
@@ -124,6 +129,7 @@ def format_table(rows: list[ShiftKpi], title: str = "") -> str:
             f"{r.dt_engagement:>9.3f}{pacc:>14.1f}{r.slip_accel_lockup:>13.1f}{r.omega_e_min * 30.0 / math.pi:>9.0f}"
             f"{r.jerk_peak:>8.1f}{('yes' if r.stall else 'no'):>7}"
             + (f"{r.breakaways:>8d}" if brk else "")
+            + (f"{r.rollback_m:>10.3f}" if back else "")
             + (f"  {r.status}" if bad else "")
         )
     lines.append(DT_READINGS)

@@ -571,3 +571,23 @@ def test_tracker_memory_does_not_grow_while_cruising():
     assert grown < 2000, f"{grown} B for 200 000 samples"
     rows = tracker.finish()
     assert [r.name for r in rows] == ["N-1", "1-2"] and all(r.complete for r in rows)
+
+
+def test_rollback_is_the_largest_backward_travel_from_the_launch_until_the_next_request():
+    """omega_w = -2 rad/s for 0.1 s after the pedal press, then forward: with r_w = 0.3 m the car went
+    0.3 * 2 * 0.1 = 0.06 m back (trapezoid on the 1 ms samples: exact for a piecewise-constant speed up to
+    the two ramp halves, 0.3 * 2 * 1e-3 = 0.6 mm); without the radius the rows carry NaN."""
+    samples = []
+    for k in range(1, 1201):
+        t = k * 1e-3
+        w = -2.0 if 0.2 < t <= 0.3 else (3.0 if t > 0.3 else 0.0)
+        samples.append(_sample(t, pedal=0.3 if t >= 0.1 else 0.0, omega_w=w, T_c=10.0 if t > 0.15 else 0.0))
+    with_radius = ShiftKpiTracker(wheel_radius_m=0.3)
+    plain = ShiftKpiTracker()
+    for s in samples:
+        with_radius.on_sample(s)
+        plain.on_sample(s)
+    (launch,) = with_radius.finish()
+    assert launch.name == "N-1" and launch.rollback_m == pytest.approx(0.06, abs=0.3 * 2.0 * 1e-3)
+    assert math.isnan(plain.finish()[0].rollback_m)
+    assert "rollback" in format_table([launch]) and "rollback" not in format_table(plain.finish())

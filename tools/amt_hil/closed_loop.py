@@ -31,6 +31,7 @@ from plant_emulator.kpi import (
     ShiftKpi,
     format_table,
     planned_shifts,
+    rollback_radius,
     shift_kpis,
     unfinished,
     unfinished_line,
@@ -125,7 +126,10 @@ def run_closed_loop(
     bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
     true_kiss = float(plant.params.clutch.curve(clutch).x_kiss_m)
     return ClosedLoopResult(
-        with_unreached(shift_kpis(rec.kpi, plant.events), planned_shifts(plant.scenario)),
+        with_unreached(
+            shift_kpis(rec.kpi, plant.events, wheel_radius_m=rollback_radius(plant.params, plant.scenario)),
+            planned_shifts(plant.scenario),
+        ),
         list(plant.events),
         rec.phases,
         rec.kiss,
