@@ -192,13 +192,11 @@ def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     hold = kiss.estimate + pr.hold_margin
     if not ready or r.x_ref > hold:
         x_ref = ramp_toward(r.x_ref, hold, pr.approach_rate, dt)
+    elif c.ph.launch and m.brake >= pr.brake_hold and c.tc_hat - kiss.bias >= cal.references.hill_hold_torque:
+        x_ref = r.x_ref  # hill start: the clutch stays where it transmits the hill-hold torque until the brake is off
     else:
         # creep on past the estimate until the torque is seen: x_c bar may be wrong
-        x_end = kiss.estimate - cal.clutch.engaged_travel
-        if c.ph.launch and m.brake >= pr.brake_hold:
-            # hill start: no further than the hill-hold torque while the brake holds the car
-            x_end = max(x_end, d.inverse.position(cal.references.hill_hold_torque, s.slip.shift))
-        x_ref = ramp_toward(r.x_ref, x_end, pr.final_rate, dt)
+        x_ref = ramp_toward(r.x_ref, kiss.estimate - cal.clutch.engaged_travel, pr.final_rate, dt)
     refs = Refs(
         x_ref=x_ref,
         omega_e_ref=omega_e_ref,

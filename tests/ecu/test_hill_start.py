@@ -39,3 +39,13 @@ def test_the_clutch_holds_the_car_before_the_brake_is_let_go(hill):
     t_release = next(r["true_t"] for r in rows if r["true_brake_pedal"] < rows[0]["true_brake_pedal"])
     t_lock = hill.kpis[0].t_lockup
     assert min(r["true_vehicle_speed"] for r in rows if t_release <= r["true_t"] <= t_lock) >= 0.0
+
+
+def test_hill_start_on_a_worn_clutch_the_ecu_was_not_tuned_on():
+    """High wear: the kiss point 4 mm from the ECU's start value. The hold is taken up on the measured torque
+    (T_c hat), not on the nominal characteristic, so the clutch still reaches it and the launch completes."""
+    res = run_closed_loop("hill_start", "high", duration=LAUNCH_S + 0.5)
+    launch = res.kpis[0]
+    assert launch.complete and not launch.stall and res.faults == 0
+    assert launch.rollback_m <= 0.05
+    assert launch.slip_accel_lockup <= 0.5 * PAPER_TABLE_I["N-1"][2]
