@@ -52,7 +52,8 @@ EVENT_NAMES = {
 @dataclass(frozen=True, slots=True)
 class PlantEvent:
     """Something discrete the plant did: t [s], kind (LOCKUP, BREAKAWAY, GEAR_OUT, GEAR_IN, STALL,
-    END_STOP, GEAR_OUT_BLOCKED, SLIP_REVERSAL, SHIFT_REQUEST) and a detail dict (SI units)."""
+    END_STOP, GEAR_OUT_BLOCKED, SLIP_REVERSAL, BRAKE_HOLD, BRAKE_SLIP, SHIFT_REQUEST) and a detail dict (SI
+    units)."""
 
     t: float
     kind: str
