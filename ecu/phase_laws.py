@@ -4,7 +4,8 @@ synchronizer references, and the loops that run only in one phase (C3, C4, the s
 - STANDBY / FAULT: clutch open, engine-speed reference at idle; STANDBY requests gear 1 (launch waits for
   the pedal) and synchronizes towards it. A FAULT entered while ENGAGED keeps the clutch locked instead.
 - GO_TO_SLIPPING (5): bearing to the learned kiss point x_c bar (held just outside it until the engine is
-  near the new synchronous speed), engine-speed reference towards that speed.
+  near the new synchronous speed), engine-speed reference towards that speed. A launch with the brake held
+  (hill start) takes up the hill-hold torque and waits there until the brake comes off.
 - SLIPPING_CLOSING (1): Fig. 6 - clutch-speed loop C3 (eq. 23) giving T_c^ref, torque loop C4 on T_c hat
   (eq. 24) and the inverse nominal characteristic giving x_c^ref; engine-speed reference from the plan.
 - ENGAGED (2): bearing to the engaged position (the engine torque hand-over is :mod:`ecu.engine_torque`).
@@ -191,6 +192,8 @@ def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
     hold = kiss.estimate + pr.hold_margin
     if not ready or r.x_ref > hold:
         x_ref = ramp_toward(r.x_ref, hold, pr.approach_rate, dt)
+    elif c.ph.launch and m.brake >= pr.brake_hold and c.tc_hat - kiss.bias >= cal.references.hill_hold_torque:
+        x_ref = r.x_ref  # hill start: the clutch stays where it transmits the hill-hold torque until the brake is off
     else:
         # creep on past the estimate until the torque is seen: x_c bar may be wrong
         x_ref = ramp_toward(r.x_ref, kiss.estimate - cal.clutch.engaged_travel, pr.final_rate, dt)
