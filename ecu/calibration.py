@@ -166,8 +166,9 @@ class References:
 class Phases:
     pedal_on: float  #: -, pedal that starts a launch
     pedal_off: float  #: -, pedal below which a launch is abandoned
-    slip_lock: float  #: rad/s
-    lock_dwell: float  #: s
+    slip_noise: float  #: rad/s, per-sample noise of the measured slip (the speed sensors' datasheets)
+    lock_window: float  #: s, lock-up is judged on this much of slip history (ecu/lock_detect.py)
+    lock_sigmas: float  #: -, a locked clutch's mean slip and slope lie within this many standard deviations
     slip_breakaway: float  #: rad/s
     breakaway_dwell: float  #: s
     torque_open: float  #: N*m

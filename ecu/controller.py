@@ -24,6 +24,8 @@ from ecu.estimator import EstimatorState, estimator_init, estimator_step, sample
 from ecu.faults import fault_word
 from ecu.input_monitor import MonitorState, Verdict, held_outputs, monitor_step, safe_state_outputs
 from ecu.kiss_point import KissState, kiss_init, kiss_step
+from ecu.lock_detect import SlipWindow, window_push
+from ecu.lock_detect import locked as lock_seen
 from ecu.phase_laws import CycleInputs, LawState, Refs, SlipLoops, SyncLoop, follow_observation, on_entry, phase_law
 from ecu.phases import STANDSTILL_SPEED, PhaseInputs, PhaseState, next_phase, phase_init, recovery_phase
 from ecu.position_loop import position_loop
@@ -56,6 +58,7 @@ class EcuState(NamedTuple):
     cmd: Commands | None = None  #: outputs of the last cycle (held while the inputs are late)
     status: EcuStatus | None = None
     lag: LagState | None = None  #: engine torque-response identification (None: from the first computed cycle)
+    slip_win: SlipWindow = SlipWindow()  #: slip history of this slipping-closing (lock-up detection)
 
 
 def ecu_init(d: Derived, m: Measurements) -> EcuState:
@@ -123,7 +126,11 @@ def ecu_step(
         s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h if h >= 0.5 * dt else 0.0, ages.speeds
     )
     kiss, observed, started = _learn_kiss(d, s, m, tc_hat)
-    ph = next_phase(s.ph, m, PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED), cal)
+    slipping = s.ph.phase == Phase.SLIPPING_CLOSING
+    win = window_push(s.slip_win, m.omega_e - m.omega_c, d.lock_n) if slipping else SlipWindow()
+    seen = lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt)
+    u = PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED, seen)
+    ph = next_phase(s.ph, m, u, cal)
     c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, tc_hat, kiss)
 
     # references: the phase's law (after its entry actions), then the engine torque and the position loop
@@ -144,7 +151,9 @@ def ecu_step(
     slow_out = (law.refs.ts, law.refs.gear_request) if slow_tick else s.slow_out
     cmd = Commands(cur, engine.te_ref, slow_out[0], slow_out[1])
     status = EcuStatus(ph.phase, ph.target_gear, tc_hat, kiss.estimate, faults, mon.episodes, False)
-    new = EcuState(k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, lag)
+    new = EcuState(
+        k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, lag, win
+    )
     return new, cmd, status
 
 

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 from ecu.calibration import N_GEARS, Calibration
 from ecu.clutch_map import InverseMap
+from ecu.lock_detect import thresholds
 from ecu.pi import PiGains
 
 
@@ -24,11 +25,16 @@ class Derived:
     clutch_gains: tuple[PiGains, ...]  #: C3 per gear (K_P3, K_I3 of eq. 23)
     torque_gains: PiGains  #: C4 (m/(N*m), m/(N*m*s))
     synchro_gains: PiGains  #: synchronizer PI (N*m*s/rad, N*m/rad)
+    lock_n: int  #: samples of the lock-up window
+    lock_mean_max: float  #: rad/s, a locked clutch's window mean slip at most this ...
+    lock_slope_max: float  #: rad/s^2, ... and its slope (ecu/lock_detect.py)
 
 
 def derive(cal: Calibration) -> Derived:
     """The constants of ``cal``."""
     inv = InverseMap.from_clutch(cal.clutch)
+    p = cal.phases
+    n = max(3, round(p.lock_window / cal.cycle.dt))
     es, cs = cal.engine_speed_loop, cal.clutch_speed_loop
     return Derived(
         cal,
@@ -38,4 +44,6 @@ def derive(cal: Calibration) -> Derived:
         tuple(PiGains(cs.kp[i], cs.ki[i]) for i in range(N_GEARS)),
         PiGains(cal.torque_loop.kp, cal.torque_loop.ki),
         PiGains(cal.synchro_loop.kp, cal.synchro_loop.ki),
+        n,
+        *thresholds(p.slip_noise, n, p.lock_sigmas, cal.cycle.dt),
     )

@@ -43,6 +43,7 @@ class PhaseInputs(NamedTuple):
     torque_started: bool  #: the clutch started to transmit torque (estimator / kiss learning)
     inputs_lost: bool = False  #: the input monitor's RX_TIMEOUT (inputs lost past the fault-tolerant time) -> FAULT
     recovered: bool = False  #: the input monitor cleared RX_TIMEOUT this cycle: resume from the measurements
+    locked: bool = False  #: the slip window shows a locked clutch (ecu/lock_detect.py)
 
 
 STANDSTILL_SPEED = 1.0  #: rad/s, wheel speed below which the car counts as standing (start-up, recovery)
@@ -65,7 +66,8 @@ def recovery_phase(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibrat
     if abs(m.omega_w) < STANDSTILL_SPEED:
         return _enter(s, Phase.STANDBY, t, target_gear=1, from_gear=m.gear, launch=True, timeout=Fault.NONE)
     if 1 <= m.gear <= N_GEARS and m.synchro == Synchro.IN_GEAR:
-        closed = m.x_c < u.kiss - cal.clutch.open_detect and abs(m.omega_e - m.omega_c) < p.slip_lock
+        slip_max = p.lock_sigmas * p.slip_noise  # one sample: within the sensors' noise of zero
+        closed = m.x_c < u.kiss - cal.clutch.open_detect and abs(m.omega_e - m.omega_c) < slip_max
         phase = Phase.ENGAGED if closed else Phase.GO_TO_SLIPPING
         return _enter(s, phase, t, target_gear=m.gear, from_gear=m.gear, launch=False, timeout=Fault.NONE)
     gear = _recovery_gear(m, cal)
@@ -143,14 +145,13 @@ def _from_go_to_slipping(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Ca
 
 
 def _from_slipping_closing(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
-    """Lock-up: slip below slip_lock for lock_dwell (or the driver lifts off during a launch)."""
+    """Lock-up as the slip window shows it (or the driver lifts off during a launch)."""
     p = cal.phases
     if s.launch and m.pedal < p.pedal_off:
         return _enter(s, Phase.STANDBY, u.t)
-    dwell = s.dwell + cal.cycle.dt if abs(m.omega_e - m.omega_c) < p.slip_lock else 0.0
-    if dwell >= p.lock_dwell:
+    if u.locked:
         return _enter(s, Phase.ENGAGED, u.t, launch=False)
-    return s._replace(dwell=dwell)
+    return s
 
 
 def _from_engaged(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:

@@ -40,8 +40,8 @@ def test_wrong_table_length_is_rejected():
 
 def test_missing_key_and_missing_file_are_one_line_errors(tmp_path):
     raw = _raw()
-    del raw["phases"]["slip_lock"]
-    with pytest.raises(CalibrationError, match="missing slip_lock"):
+    del raw["phases"]["lock_window"]
+    with pytest.raises(CalibrationError, match="missing lock_window"):
         calibration_from_dict(raw)
     with pytest.raises(CalibrationError, match="not found"):
         load_calibration(tmp_path / "nope.toml")

@@ -94,7 +94,7 @@ def test_a_200_ms_loss_in_mid_slip_faults_and_the_drive_finishes(lost):
     """Every plant frame lost for 200 ms ("measurements": the ECU's commands still reach the plant, so its
     safe state is what the clutch does), or the whole bus ("both directions": the plant's drivers hold the
     last command, then de-energise). Either way: FAULT after the fault-tolerant time, no stall, recovery."""
-    start, length = 10.55, 0.2  # mid-slip of the 2-3 upshift of the default drive
+    start, length = 10.05, 0.2  # mid-slip of the default drive's 2-3 (first torque 9.96 s, lock-up 10.32 s)
     names = MEASUREMENTS if lost == "measurements" else ("*",)
     spec = TransportSpec(seed=1, delay_cycles=1, rules=tuple(FaultRule(n, bursts=((start, length),)) for n in names))
     kpis, ecu, plant, pn = _run("default", spec, f"loss-{lost.split()[0]}")

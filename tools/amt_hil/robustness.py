@@ -9,7 +9,8 @@ is judged by the same criteria, the issue's:
 * every planned shift completes (a case may name a shift the car cannot make, with the reason);
 * no stall and no ECU fault bit;
 * lurch |dw_sl/dt| at lock-up at most half the paper's (Table I);
-* the strict engagement time (gear in -> lock-up; launch: pedal press -> lock-up) within the paper's.
+* the strict engagement time (gear in -> lock-up; launch: pedal press -> lock-up) within the paper's;
+* on a grade, the car rolls back at most ROLLBACK_MAX_M.
 
 E_d against the paper's is printed beside them, not judged (the paper's figures are for its own drive).
 
@@ -37,6 +38,7 @@ from plant_emulator.sensors import SensorSpec, load_sensor_set
 
 COAST = ("gearbox.wheel_held_out_of_gear", False)  #: every case: the car coasts while out of gear
 NEW_T_MAX_NM = 300.0  #: N*m, the new clutch's capacity in plant.toml (the gain cases scale it)
+ROLLBACK_MAX_M = 0.05  #: m, the issue's bound on a hill start's rollback
 
 
 @dataclass(frozen=True)
@@ -47,10 +49,15 @@ class Case:
     what: str  #: one line for the table: what differs from the default drive
     scenario: str = "default"
     clutch: str = "new"
+    nominal_offset_mm: float = 0.0  #: the ECU's nominal characteristic this far off the true one
     overrides: tuple[tuple[str, Any], ...] = ()
     sensors: str | None = None  #: a named sensor set
     torque_gain_error: float | None = None  #: -, the engine's reported torque reads this much high (+) or low
     cannot: tuple[tuple[str, str], ...] = ()  #: (shift, why the car cannot make it): not judged
+
+
+def _grade(percent: float) -> tuple[tuple[str, Any], ...]:
+    return (("vehicle.grade_rad", math.atan(percent / 100.0)),)
 
 
 def _pedal(p: int) -> Case:
@@ -68,10 +75,17 @@ MATRIX: tuple[Case, ...] = (
     Case("mass-1700", "vehicle 1700 kg", overrides=(("vehicle.mass_kg", 1700.0),)),
     Case("wear-medium", "medium-wear clutch (kiss 2 mm closer)", clutch="medium"),
     Case("wear-high", "high-wear clutch (kiss 4 mm closer)", clutch="high"),
-    Case("offset+3mm", "true kiss point 3 mm further closed (13 mm)", overrides=(("clutch.wear.new.shift_m", 0.003),)),
-    Case("offset-3mm", "true kiss point 3 mm further open (19 mm)", overrides=(("clutch.wear.new.shift_m", -0.003),)),
+    Case("offset+3mm", "the ECU's nominal characteristic 3 mm off (opening side)", nominal_offset_mm=3.0),
+    Case("offset-3mm", "the ECU's nominal characteristic 3 mm off (closing side)", nominal_offset_mm=-3.0),
     Case("gain+15", "clutch capacity +15 %", overrides=(("clutch.wear.new.t_max_nm", 1.15 * NEW_T_MAX_NM),)),
     Case("gain-15", "clutch capacity -15 %", overrides=(("clutch.wear.new.t_max_nm", 0.85 * NEW_T_MAX_NM),)),
+    Case("hill-4%", "hill start on 4 %: brake held, let go as the clutch takes up", "hill_start", overrides=_grade(4)),
+    Case(
+        "hill-8%",
+        "hill start on 8 % (1-2 and 2-3: in 3rd the car cannot climb to the 3-4 point)",
+        "hill_start",
+        overrides=_grade(8),
+    ),
     _pedal(15),
     _pedal(30),
     _pedal(50),
@@ -117,6 +131,8 @@ def judge_row(r: ShiftKpi) -> tuple[str, ...]:
         bad.append(f"lurch {r.slip_accel_lockup:.0f} > {0.5 * lurch:.0f}")
     if not r.dt_gear_in <= dt:
         bad.append(f"dt {r.dt_gear_in:.2f} > {dt:.2f}")
+    if math.isfinite(r.rollback_m) and r.rollback_m > ROLLBACK_MAX_M:
+        bad.append(f"rollback {r.rollback_m:.3f} m")
     return tuple(bad)
 
 
@@ -124,7 +140,11 @@ def run_case(case: Case) -> Verdict:
     """Run one case closed loop and judge it (picklable in and out: map it over a pool)."""
     try:
         res = run_closed_loop(
-            case.scenario, case.clutch, overrides=dict((*case.overrides, COAST)), sensors=_sensor_spec(case)
+            case.scenario,
+            case.clutch,
+            nominal_offset_mm=case.nominal_offset_mm,
+            overrides=dict((*case.overrides, COAST)),
+            sensors=_sensor_spec(case),
         )
     except (CalibrationError, ValueError) as exc:
         return Verdict(case, (), {"run": ("error",)}, error=str(exc))
