@@ -178,7 +178,7 @@ def format_matrix(verdicts: Sequence[Verdict]) -> str:
             lines.append(f"{v.case.name:18s} ERROR {v.error}")
             continue
         by = {r.name: r for r in v.rows}
-        cells = " | ".join(f"{n}: {_cell(by[n], v.failures.get(n, ())) if n in by else 'missing'}" for n in shifts)
+        cells = " | ".join(f"{n}: {_cell(by[n], v.failures.get(n, ())) if n in by else '-'}" for n in shifts)
         why = "; ".join(f"{k} {', '.join(b)}" for k, b in v.failures.items() if b)
         lines.append(f"{v.case.name:18s} {cells}  {'PASS' if v.passed else 'FAIL: ' + why}")
     n_pass = sum(v.passed for v in verdicts)
