@@ -14,8 +14,9 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hilbus.contract.signals import N_GEARS
+
 DEFAULT_PATH = Path(__file__).parent / "data" / "calibration.toml"
-N_GEARS = 5
 
 
 class CalibrationError(ValueError):
@@ -344,6 +345,11 @@ def _check_times_and_limits(cal: Calibration) -> None:
     p = cal.position_loop
     if not p.i_min < p.i_null < p.i_max:
         raise CalibrationError("calibration [position_loop] needs i_min < i_null < i_max")
+    ph = cal.phases
+    if ph.slip_noise <= 0.0 or ph.lock_sigmas <= 0.0 or ph.lock_window < 3 * cal.cycle.dt:
+        raise CalibrationError(
+            "calibration [phases] needs slip_noise > 0, lock_sigmas > 0 and lock_window >= 3 cycles (3 * dt)"
+        )
     lag = cal.engine_lag
     if not 0.0 < lag.min_s <= lag.nominal_s <= lag.max_s or lag.memory_s <= 0.0 or lag.crossover_lag <= 0.0:
         raise CalibrationError(

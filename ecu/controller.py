@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from ecu.calibration import N_GEARS, Calibration, load_calibration
+from ecu.calibration import Calibration, load_calibration
 from ecu.derived import Derived, derive
 from ecu.driver_demand import drag, full_load
 from ecu.engine_lag import LagState, lag_init, lag_step
@@ -31,7 +31,7 @@ from ecu.phases import STANDSTILL_SPEED, PhaseInputs, PhaseState, next_phase, ph
 from ecu.position_loop import position_loop
 from ecu.speed_loops import C3State
 from hilbus.contract.protocols import Controller
-from hilbus.contract.signals import FRESH, Commands, EcuStatus, InputAges, Measurements, Phase, Synchro
+from hilbus.contract.signals import FRESH, N_GEARS, Commands, EcuStatus, InputAges, Measurements, Phase, Synchro
 
 #: the 10 ms inputs as the slow task samples them: (gear, synchro, pedal, shift_request, brake)
 SlowInputs = tuple[int, Synchro, float, int, float]
@@ -126,7 +126,7 @@ def ecu_step(
         s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h if h >= 0.5 * dt else 0.0, ages.speeds
     )
     kiss, observed, started = _learn_kiss(d, s, m, tc_hat)
-    slipping = s.ph.phase == Phase.SLIPPING_CLOSING
+    slipping = s.ph.phase == Phase.SLIPPING_CLOSING and elapsed == 1  # the slope needs samples dt apart
     win = window_push(s.slip_win, m.omega_e - m.omega_c, d.lock_n) if slipping else SlipWindow()
     seen = lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt)
     u = PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED, seen)

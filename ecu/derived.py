@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ecu.calibration import N_GEARS, Calibration
+from ecu.calibration import Calibration
 from ecu.clutch_map import InverseMap
 from ecu.lock_detect import thresholds
 from ecu.pi import PiGains
+from hilbus.contract.signals import N_GEARS
 
 
 @dataclass(frozen=True, slots=True)
@@ -34,7 +35,7 @@ def derive(cal: Calibration) -> Derived:
     """The constants of ``cal``."""
     inv = InverseMap.from_clutch(cal.clutch)
     p = cal.phases
-    n = max(3, round(p.lock_window / cal.cycle.dt))
+    n = round(p.lock_window / cal.cycle.dt)
     es, cs = cal.engine_speed_loop, cal.clutch_speed_loop
     return Derived(
         cal,

@@ -17,9 +17,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple, TypedDict, Unpack
 
-from ecu.calibration import N_GEARS, Calibration, Phases
+from ecu.calibration import Calibration, Phases
 from ecu.nominal_model import omega_sync
-from hilbus.contract.signals import Fault, Measurements, Phase, Synchro
+from hilbus.contract.signals import N_GEARS, Fault, Measurements, Phase, Synchro
 
 
 class PhaseState(NamedTuple):

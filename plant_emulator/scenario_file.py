@@ -127,8 +127,9 @@ def brake(d: Mapping[str, Any], where: str) -> tuple[tuple[float, ...], tuple[fl
     b = d["brake"]
     times, values = _profile(b, w, "brake", tuple(_HILL_START))
     hill = _table(w, {k: v for k, v in b.items() if k in _HILL_START}, _HILL_START)
-    if hill and not hill.get("hill_start", False):
-        key = next(k for k in hill if k != "hill_start")
+    extra = [k for k in hill if k != "hill_start"]
+    if extra and not hill.get("hill_start", False):
+        key = extra[0]
         raise ScenarioError(f"{w}: {key}: only the hill-start driver uses it; add hill_start = true or remove it")
     return times, values, hill
 

@@ -83,6 +83,7 @@ KPI_UNITS: dict[str, str] = {
     "reached": "",
     "dt_gear_in": "s",
     "status": "",
+    "rollback_m": "m",
 }
 
 

@@ -24,9 +24,7 @@ from hilbus.contract.messages import (
     SPEEDS,
     STATUS,
 )
-from hilbus.contract.signals import Phase, Synchro
-
-N_GEARS = 5  #: forward gears the gear signals must carry (0 = neutral)
+from hilbus.contract.signals import N_GEARS, Phase, Synchro
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,6 +41,7 @@ def _speed(lo_rad_s: float, hi_rad_s: float) -> SignalNeed:
     return SignalNeed("rpm", lo_rad_s * RPM_PER_RAD_S, hi_rad_s * RPM_PER_RAD_S, 0.5)
 
 
+SYNCHRO_TORQUE_MAX = 100.0  #: N*m at the mainshaft: the command range the contract must carry (the ECU asks 40)
 _TORQUE = SignalNeed("Nm", -100.0, 350.0, 0.1)
 _GEAR = SignalNeed("", 0, N_GEARS)
 _BIT = SignalNeed("", 0, 1)
@@ -56,9 +55,13 @@ SIGNAL_NEEDS: dict[str, dict[str, SignalNeed]] = {
         "EngineTorqueActual": _TORQUE,
     },
     GEARBOX: {"GearEngaged": _GEAR, "SynchroState": SignalNeed("", min(Synchro), max(Synchro))},
-    DRIVER: {"AccelPedal": SignalNeed("%", 0, 100, 0.5), "ShiftRequest": SignalNeed("", -1, 1)},
+    DRIVER: {
+        "AccelPedal": SignalNeed("%", 0, 100, 0.5),
+        "ShiftRequest": SignalNeed("", -1, 1),
+        "BrakePedal": SignalNeed("%", 0, 100, 0.5),
+    },
     ACTUATION: {"SolenoidCurrent": SignalNeed("A", 0, 2, 0.001), "EngineTorqueRequest": _TORQUE},
-    GEARBOX_CMD: {"SynchroTorque": SignalNeed("Nm", 0, 0, 0.1), "GearRequest": _GEAR},
+    GEARBOX_CMD: {"SynchroTorque": SignalNeed("Nm", 0, SYNCHRO_TORQUE_MAX, 0.1), "GearRequest": _GEAR},
     STATUS: {
         "Phase": SignalNeed("", min(Phase), max(Phase)),
         "TargetGear": _GEAR,

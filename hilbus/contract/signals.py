@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 
+N_GEARS = 5  #: forward gears of the gearbox (gear signals carry 0 = neutral .. N_GEARS)
+
 
 class Phase(IntEnum):
     """ECU operating phase. 1-5 are the phases of Fig. 5 of the paper, numbered as there."""

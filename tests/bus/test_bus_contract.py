@@ -76,3 +76,19 @@ def test_the_id_changes_with_what_matters_and_only_with_that(tmp_path):
     }
     for name, text in other.items():
         assert Codec("ECU", _write(tmp_path, f"{name}.dbc", text)).contract_id != own, name
+
+
+def test_every_signal_the_mapping_carries_is_in_the_contract():
+    # the signals the nodes encode and decode (hilbus/contract/mapping.py) against the needs the start-up check
+    # enforces: a signal missing here would pass check_contract and fail mid-run with a KeyError
+    from hilbus.contract.mapping import commands_to_signals, measurements_to_signals, status_to_signals
+    from hilbus.contract.needs import SIGNAL_NEEDS
+    from hilbus.contract.signals import Commands, EcuStatus, Measurements, Phase
+
+    m = Measurements(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1, 0, 0.0, 0)
+    c = Commands(0.0, 0.0, 0.0, 1)
+    s = EcuStatus(Phase.STANDBY, 1, 0.0, 0.0, 0, 0, False)
+    for table in (measurements_to_signals(m), commands_to_signals(c), status_to_signals(s)):
+        for message, signals in table.items():
+            missing = set(signals) - set(SIGNAL_NEEDS[message])
+            assert not missing, (message, missing)

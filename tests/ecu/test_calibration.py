@@ -52,6 +52,14 @@ def test_missing_key_and_missing_file_are_one_line_errors(tmp_path):
     assert "\n" not in str(ei.value)
 
 
+@pytest.mark.parametrize("key, value", [("slip_noise", 0.0), ("lock_sigmas", -1.0), ("lock_window", 0.002)])
+def test_a_lock_test_that_could_never_pass_is_refused(key, value):
+    raw = _raw()
+    raw["phases"][key] = value
+    with pytest.raises(CalibrationError, match="lock_window >= 3 cycles"):
+        calibration_from_dict(raw)
+
+
 def test_nominal_offset_shifts_curve_and_kiss():
     cal = load_calibration()
     off = cal.with_nominal_offset(0.002)

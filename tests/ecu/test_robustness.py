@@ -39,3 +39,21 @@ def test_a_pattern_that_matches_nothing_is_one_line_and_exit_2(capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nope*" in err
     assert main(["--list"]) == 0
+
+
+def test_a_shift_without_a_paper_figure_is_judged_on_completion_only():
+    assert judge_row(_row(name="3-2", dt=5.0, lurch=500.0)) == ()
+
+
+def test_every_case_runs_coasting(monkeypatch):
+    import amt_hil.robustness as rb
+
+    seen = {}
+
+    def fake(scenario, clutch, **kw):
+        seen.update(kw["overrides"])
+        raise ValueError("stop here")
+
+    monkeypatch.setattr(rb, "run_closed_loop", fake)
+    v = rb.run_case(MATRIX[0])
+    assert seen["gearbox.wheel_held_out_of_gear"] is False and v.error == "stop here" and not v.passed

@@ -90,6 +90,13 @@ def test_every_bad_value_is_one_line_naming_the_file_and_the_key(tmp_path, old, 
     assert "\n" not in msg and str(f) in msg and names in msg, msg
 
 
+def test_hill_start_false_alone_is_the_plain_brake(tmp_path):
+    # "hill_start = false" with no other hill key is what a user writes to switch the driver off: not an error
+    f = tmp_path / "s.toml"
+    f.write_text(GOOD.replace("[[shift]]", "[brake]\ntime_s = [0.0]\nvalue = [0.3]\nhill_start = false\n[[shift]]", 1))
+    assert load_scenario(f).duration_s == 2.0
+
+
 def test_the_good_file_of_those_cases_loads(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(GOOD)

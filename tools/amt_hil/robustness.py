@@ -6,7 +6,7 @@ clutch's wear, the true characteristic's offset or gain, the pedal. The vehicle 
 (``gearbox.wheel_held_out_of_gear = false``): holding the wheel speed during a shift flatters it. Every case
 is judged by the same criteria, the issue's:
 
-* every planned shift completes (a case may name a shift the car cannot make, with the reason);
+* every planned shift completes;
 * no stall and no ECU fault bit;
 * lurch |dw_sl/dt| at lock-up at most half the paper's (Table I);
 * the strict engagement time (gear in -> lock-up; launch: pedal press -> lock-up) within the paper's;
@@ -27,7 +27,7 @@ import math
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from amt_hil.closed_loop import run_closed_loop
@@ -53,7 +53,6 @@ class Case:
     overrides: tuple[tuple[str, Any], ...] = ()
     sensors: str | None = None  #: a named sensor set
     torque_gain_error: float | None = None  #: -, the engine's reported torque reads this much high (+) or low
-    cannot: tuple[tuple[str, str], ...] = ()  #: (shift, why the car cannot make it): not judged
 
 
 def _grade(percent: float) -> tuple[tuple[str, Any], ...]:
@@ -103,7 +102,6 @@ class Verdict:
     failures: dict[str, tuple[str, ...]]  #: shift (or "run") -> failed criteria
     faults: int = 0  #: OR of the ECU's fault bits
     error: str = ""  #: the case could not run (bad input); then rows is empty
-    skipped: dict[str, str] = field(default_factory=dict)  #: shift -> why the car cannot make it
 
     @property
     def passed(self) -> bool:
@@ -120,13 +118,14 @@ def _sensor_spec(case: Case) -> SensorSpec | str | None:
 
 
 def judge_row(r: ShiftKpi) -> tuple[str, ...]:
-    """The criteria one shift fails (the issue's robustness criteria; module docstring)."""
-    e_d, dt, lurch = PAPER_TABLE_I.get(r.name, (math.nan, math.nan, math.nan))
+    """The criteria one shift fails (the issue's robustness criteria; module docstring). A shift the paper has
+    no figure for (a downshift) is judged on completion, stall and rollback only."""
     bad: list[str] = []
     if not r.complete:
         return (r.status,)
     if r.stall:
         bad.append("stall")
+    _, dt, lurch = PAPER_TABLE_I.get(r.name, (math.nan, math.inf, math.inf))
     if not r.slip_accel_lockup <= 0.5 * lurch:
         bad.append(f"lurch {r.slip_accel_lockup:.0f} > {0.5 * lurch:.0f}")
     if not r.dt_gear_in <= dt:
@@ -148,14 +147,13 @@ def run_case(case: Case) -> Verdict:
         )
     except (CalibrationError, ValueError) as exc:
         return Verdict(case, (), {"run": ("error",)}, error=str(exc))
-    skipped = dict(case.cannot)
-    failures = {r.name: judge_row(r) for r in res.kpis if r.name not in skipped}
+    failures = {r.name: judge_row(r) for r in res.kpis}
     if res.faults:
         failures["run"] = (f"ECU fault bits {res.faults:#x}",)
     if any(e.kind == "STALL" for e in res.events):
         failures.setdefault("run", ())
         failures["run"] += ("stall",)
-    return Verdict(case, tuple(res.kpis), failures, res.faults, skipped=skipped)
+    return Verdict(case, tuple(res.kpis), failures, res.faults)
 
 
 def _cell(r: ShiftKpi, bad: tuple[str, ...]) -> str:

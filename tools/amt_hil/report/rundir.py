@@ -93,6 +93,8 @@ def _columns(
 
         windows = spans or []
         for n, cells in enumerate(reader):
+            if len(cells) < len(header):  # a truncated last row (the run was killed mid-write)
+                continue
             changed = i_c >= 0 and cells[i_c] != last_change
             if changed:
                 last_change = cells[i_c]

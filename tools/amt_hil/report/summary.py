@@ -22,6 +22,7 @@ COLUMNS: tuple[tuple[str, str, str, float, str], ...] = (
     ("min ω_e", "omega_e_min", "rpm", RPM_PER_RAD_S, "{:.0f}"),
     ("jerk peak", "jerk_peak", "m/s³", 1.0, "{:.2f}"),
     ("t̄ lock-up", "t_lockup", "s", 1.0, "{:.3f}"),
+    ("rollback", "rollback_m", "m", 1.0, "{:.3f}"),
 )
 
 
