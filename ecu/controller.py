@@ -36,6 +36,9 @@ from hilbus.contract.signals import FRESH, N_GEARS, Commands, EcuStatus, InputAg
 #: the 10 ms inputs as the slow task samples them: (gear, synchro, pedal, shift_request, brake)
 SlowInputs = tuple[int, Synchro, float, int, float]
 
+#: -, the engine-lag fit uses cycles above this multiple of the idle speed only: below it the engine's own idle
+#: governor adds torque the ECU did not ask for
+LAG_FIT_ABOVE_IDLE = 1.15
 _KISS_OPEN_PHASES = (Phase.STANDBY, Phase.SYNCHRONIZATION, Phase.FAULT, Phase.GO_TO_SLIPPING)  #: bias, arming
 _KISS_DETECT_PHASES = (Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING)  #: engagement approaching the kiss point
 
@@ -191,7 +194,7 @@ def _learn_lag(d: Derived, s: EcuState, m: Measurements, k: int) -> LagState:
     u = s.engine.te_ref
     margin = lag_cal.min_step
     usable = (
-        m.omega_e > 1.15 * en.omega_idle
+        m.omega_e > LAG_FIT_ABOVE_IDLE * en.omega_idle
         and drag(en, m.omega_e) + margin < u < full_load(en, m.omega_e) - margin
         and s.cmd is not None
     )

@@ -137,9 +137,15 @@ def test_ecu_status_shows_the_paper_phase_sequence(capture, db, vcan_run: VcanRu
     vcan_run.stats["phases"] = phases
     assert phases == PAPER_PHASES_LAUNCH_AND_ONE_UPSHIFT
     assert decoded[-1]["TargetGear"] == 2  # the upshift went to 2nd
-    assert not any(d[s.name] for d in decoded for s in status.signals if s.name.startswith("Fault")), (
-        "an ECU fault bit was set during the run"
-    )
+    # the only fault bit: FaultE2E, for the injected ECU_Actuation (a foreign frame on the ECU's own id, which the
+    # ECU reports as an intruder), and only after it went on the bus
+    others = [s.name for s in status.signals if s.name.startswith("Fault") and s.name != "FaultE2E"]
+    assert not any(d[name] for d in decoded for name in others), "an ECU fault bit other than FaultE2E was set"
+    actuation = db.get_message_by_name("ECU_Actuation").frame_id
+    t_intrusion = min(f.timestamp for f in capture[1] if f.frame_id == actuation)
+    e2e_at = [f.timestamp for f, d in zip(seq, decoded, strict=True) if d["FaultE2E"]]
+    assert e2e_at, "the foreign ECU_Actuation frame was not reported in ECU_Status.FaultE2E"
+    assert min(e2e_at) >= t_intrusion
 
 
 def test_kpis_equal_the_virtual_bus_run(vcan_run: VcanRun) -> None:
