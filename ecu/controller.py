@@ -129,7 +129,10 @@ def ecu_step(
         s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h if h >= 0.5 * dt else 0.0, ages.speeds
     )
     kiss, observed, started = _learn_kiss(d, s, m, tc_hat)
-    slipping = s.ph.phase == Phase.SLIPPING_CLOSING and elapsed == 1  # the slope needs samples dt apart
+    # after an overrun the window takes the new sample as the next one: for a slipping clutch the compressed gap
+    # steepens the slope (never an early lock-up), for a locked one the slip is zero either way; restarting the
+    # window instead would never let it fill on a loaded host that overruns every few tens of ms
+    slipping = s.ph.phase == Phase.SLIPPING_CLOSING
     win = window_push(s.slip_win, m.omega_e - m.omega_c, d.lock_n) if slipping else SlipWindow()
     seen = lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt)
     u = PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED, seen)
