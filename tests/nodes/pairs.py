@@ -4,6 +4,8 @@ plant in the caller, each with its own bus handle (python-can ``virtual`` or udp
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -135,3 +137,17 @@ def run_realtime_pair(
         th.join(timeout=10)
         pn.recorder.close()
     return pr, box["r"], pn, en
+
+
+@contextmanager
+def in_background(loop: Callable[[threading.Event], None]) -> Iterator[None]:
+    """Run ``loop(stop)`` in a thread for the body of the ``with`` (an intruder, a junk sender): ``stop`` is set
+    and the thread joined on the way out, whatever the body raised."""
+    stop = threading.Event()
+    th = threading.Thread(target=loop, args=(stop,))
+    th.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        th.join()

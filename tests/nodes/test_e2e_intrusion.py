@@ -20,7 +20,7 @@ from hilbus.bus.interface import open_bus
 from hilbus.contract.messages import ACTUATION
 from hilbus.runtime.endpoint import Endpoint
 from tests.nodes.fakes import FakeEcu, FakePlant
-from tests.nodes.pairs import run_lockstep_pair, run_realtime_pair
+from tests.nodes.pairs import in_background, run_lockstep_pair, run_realtime_pair
 
 SPOOF_A = 2.0  #: the intruder's solenoid current [A]; the FakeEcu commands 0.2 A per gear (<= 1 A)
 
@@ -125,9 +125,8 @@ def test_a_fixed_counter_spoof_is_not_obeyed_and_both_nodes_report_it(quick_thre
     pb, eb, ib = open_bus(channel), open_bus(channel), open_bus(channel)
     plant, ecu = RecordingPlant(), RecordingEcu()
     intruder = Codec("ECU")
-    stop = threading.Event()
 
-    def inject() -> None:
+    def inject(stop: threading.Event) -> None:
         while not stop.is_set() and plant.k < 200:
             time.sleep(1e-3)
         layout = intruder._by_name[ACTUATION]
@@ -136,13 +135,10 @@ def test_a_fixed_counter_spoof_is_not_obeyed_and_both_nodes_report_it(quick_thre
             ib.send(intruder.encode(ACTUATION, {"SolenoidCurrent": SPOOF_A, "EngineTorqueRequest": 0.0}))
             time.sleep(5e-4)
 
-    th = threading.Thread(target=inject)
-    th.start()
     try:
-        pr, er, pn, en = run_realtime_pair(plant, ecu, pb, eb, 800)
+        with in_background(inject):
+            pr, er, pn, en = run_realtime_pair(plant, ecu, pb, eb, 800)
     finally:
-        stop.set()
-        th.join()
         for b in (pb, eb, ib):
             b.shutdown()
     assert pr.exit_code == 0

@@ -14,7 +14,7 @@ from hilbus.bus.codec import Codec
 from hilbus.bus.interface import open_bus
 from hilbus.contract import mapping
 from tests.nodes.fakes import FakeEcu, FakePlant
-from tests.nodes.pairs import run_lockstep_pair
+from tests.nodes.pairs import in_background, run_lockstep_pair
 from tests.nodes.reference import closed_loop
 
 N = 600  # steps (0.6 s simulated): every message period occurs many times
@@ -89,21 +89,15 @@ def test_rejected_frames_are_counted_and_do_not_disturb():
         can.Message(arbitration_id=0x100, data=bytes(bad_crc), is_extended_id=False),
         can.Message(arbitration_id=command.frame_id, data=bytes(command.length), is_extended_id=False),
     ]
-    stop = threading.Event()
 
-    def inject():
+    def inject(stop: threading.Event) -> None:
         while not stop.is_set():
             for msg in garbage:
                 intruder.send(msg)
             time.sleep(0.002)
 
-    th = threading.Thread(target=inject)
-    th.start()
-    try:
+    with in_background(inject):
         pr, er, pn, en = run_lockstep_pair(FakePlant(), FakeEcu(), pb, eb, N)
-    finally:
-        stop.set()
-        th.join()
     for b in (pb, eb, intruder):
         b.shutdown()
     assert pr.exit_code == 0
@@ -165,22 +159,18 @@ def test_a_peer_that_sends_only_invalid_or_foreign_frames_counts_as_silent(who):
         can.Message(arbitration_id=marker.arbitration_id, data=bytes(bad), is_extended_id=False),
         can.Message(arbitration_id=0x5A5, data=b"\x00" * 8, is_extended_id=False),
     ]
-    stop = threading.Event()
 
-    def spam():
+    def spam(stop: threading.Event) -> None:
         while not stop.is_set():
             for msg in frames:
                 junk.send(msg)
             time.sleep(0.002)
 
-    th = threading.Thread(target=spam)
-    th.start()
     lines: list[str] = []
     try:
-        node, result = _alone(who, bus, lines)
+        with in_background(spam):
+            node, result = _alone(who, bus, lines)
     finally:
-        stop.set()
-        th.join()
         bus.shutdown(), junk.shutdown()
     assert result.exit_code == 2 and result.steps == 0, result.reason
     counts = node.supervisor.counts["HIL_Step" if who == "ecu" else "HIL_StepAck"]
