@@ -167,12 +167,14 @@ class References:
 class Phases:
     pedal_on: float  #: -, pedal that starts a launch
     pedal_off: float  #: -, pedal below which a launch is abandoned
-    slip_noise: float  #: rad/s, per-sample noise of the measured slip (the speed sensors' datasheets)
+    omega_e_noise: float  #: rad/s, per-sample noise of the measured engine speed (the sensor's datasheet)
+    omega_c_noise: float  #: rad/s, per-sample noise of the measured clutch (input-shaft) speed
     lock_window: float  #: s, lock-up is judged on this much of slip history (ecu/lock_detect.py)
     lock_sigmas: float  #: -, a locked clutch's mean slip and slope lie within this many standard deviations
     slip_breakaway: float  #: rad/s
     breakaway_dwell: float  #: s
-    torque_open: float  #: N*m
+    torque_open: float  #: N*m, a clutch carrying at most this (beyond the estimate's noise) counts as open
+    open_window: float  #: s, the open test judges the clutch torque over this much history (ecu/open_detect.py)
     open_dwell: float  #: s
     omega_engaged_min: float  #: rad/s
     approach_rate: float  #: m/s
@@ -185,6 +187,11 @@ class Phases:
     timeout_slipping_opening: float  #: s
     timeout_synchronization: float  #: s
     timeout_go_to_slipping: float  #: s
+
+    @property
+    def slip_noise(self) -> float:
+        """rad/s, per-sample noise of the measured slip omega_e - omega_c (two independent sensors)."""
+        return math.hypot(self.omega_e_noise, self.omega_c_noise)
 
 
 @dataclass(frozen=True, slots=True)
@@ -346,9 +353,11 @@ def _check_times_and_limits(cal: Calibration) -> None:
     if not p.i_min < p.i_null < p.i_max:
         raise CalibrationError("calibration [position_loop] needs i_min < i_null < i_max")
     ph = cal.phases
-    if ph.slip_noise <= 0.0 or ph.lock_sigmas <= 0.0 or ph.lock_window < 3 * cal.cycle.dt:
+    noise_ok = ph.omega_e_noise > 0.0 and ph.omega_c_noise > 0.0
+    if not noise_ok or ph.lock_sigmas <= 0.0 or min(ph.lock_window, ph.open_window) < 3 * cal.cycle.dt:
         raise CalibrationError(
-            "calibration [phases] needs slip_noise > 0, lock_sigmas > 0 and lock_window >= 3 cycles (3 * dt)"
+            "calibration [phases] needs omega_e_noise > 0, omega_c_noise > 0, lock_sigmas > 0, and lock_window"
+            " and open_window >= 3 cycles (3 * dt)"
         )
     lag = cal.engine_lag
     if not 0.0 < lag.min_s <= lag.nominal_s <= lag.max_s or lag.memory_s <= 0.0 or lag.crossover_lag <= 0.0:

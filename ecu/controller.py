@@ -24,11 +24,12 @@ from ecu.estimator import EstimatorState, estimator_init, estimator_step, sample
 from ecu.faults import fault_word
 from ecu.input_monitor import MonitorState, Verdict, held_outputs, monitor_step, safe_state_outputs
 from ecu.kiss_point import KissState, kiss_init, kiss_step
-from ecu.lock_detect import SlipWindow, window_push
 from ecu.lock_detect import locked as lock_seen
+from ecu.open_detect import OpenWindow, no_torque, open_push
 from ecu.phase_laws import CycleInputs, LawState, Refs, SlipLoops, SyncLoop, follow_observation, on_entry, phase_law
 from ecu.phases import STANDSTILL_SPEED, PhaseInputs, PhaseState, next_phase, phase_init, recovery_phase
 from ecu.position_loop import position_loop
+from ecu.sample_window import SampleWindow, window_push
 from ecu.speed_loops import C3State
 from hilbus.contract.protocols import Controller
 from hilbus.contract.signals import FRESH, N_GEARS, Commands, EcuStatus, InputAges, Measurements, Phase, Synchro
@@ -61,7 +62,8 @@ class EcuState(NamedTuple):
     cmd: Commands | None = None  #: outputs of the last cycle (held while the inputs are late)
     status: EcuStatus | None = None
     lag: LagState | None = None  #: engine torque-response identification (None: from the first computed cycle)
-    slip_win: SlipWindow = SlipWindow()  #: slip history of this slipping-closing (lock-up detection)
+    slip_win: SampleWindow = SampleWindow()  #: slip history of this slipping-closing (lock-up detection)
+    open_win: OpenWindow = OpenWindow()  #: engine speed and torque of this slipping-opening (clutch-open test)
 
 
 def ecu_init(d: Derived, m: Measurements) -> EcuState:
@@ -133,9 +135,12 @@ def ecu_step(
     # steepens the slope (never an early lock-up), for a locked one the slip is zero either way; restarting the
     # window instead would never let it fill on a loaded host that overruns every few tens of ms
     slipping = s.ph.phase == Phase.SLIPPING_CLOSING
-    win = window_push(s.slip_win, m.omega_e - m.omega_c, d.lock_n) if slipping else SlipWindow()
+    win = window_push(s.slip_win, m.omega_e - m.omega_c, d.lock_n) if slipping else SampleWindow()
     seen = lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt)
-    u = PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED, seen)
+    opening = s.ph.phase == Phase.SLIPPING_OPENING
+    owin = open_push(s.open_win, m.omega_e, m.engine_torque, d.open_n) if opening else OpenWindow()
+    no_tc = no_torque(owin, d.open_n, cal.model.J_e, d.open_bound, dt)
+    u = PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED, seen, no_tc)
     ph = next_phase(s.ph, m, u, cal)
     c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, tc_hat, kiss)
 
@@ -158,7 +163,7 @@ def ecu_step(
     cmd = Commands(cur, engine.te_ref, slow_out[0], slow_out[1])
     status = EcuStatus(ph.phase, ph.target_gear, tc_hat, kiss.estimate, faults, mon.episodes, False)
     new = EcuState(
-        k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, lag, win
+        k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, lag, win, owin
     )
     return new, cmd, status
 
@@ -226,7 +231,11 @@ def _learn_kiss(d: Derived, s: EcuState, m: Measurements, tc_hat: float) -> tupl
         cal.estimator.tau,
         cal.cycle.dt,
     )
-    return kiss, observed, observed or (tc_hat - kiss.bias > 2.0 * cal.kiss_point.threshold)
+    # torque without an observation (learning not armed: the clutch was never seen open): twice the threshold,
+    # debounced like an observation, since one sample of T_c hat carries the crank wheel's noise (~5 N*m)
+    high = tc_hat - kiss.bias > 2.0 * cal.kiss_point.threshold
+    kiss = kiss._replace(run_high=s.kiss.run_high + 1 if high else 0)
+    return kiss, observed, observed or kiss.run_high >= cal.kiss_point.debounce
 
 
 def _bearing(d: Derived, s: EcuState, c: CycleInputs, x_ref: float) -> tuple[float, float, float]:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from ecu.calibration import Calibration
 from ecu.clutch_map import InverseMap
 from ecu.lock_detect import thresholds
+from ecu.open_detect import torque_bound
 from ecu.pi import PiGains
 from hilbus.contract.signals import N_GEARS
 
@@ -29,6 +30,8 @@ class Derived:
     lock_n: int  #: samples of the lock-up window
     lock_mean_max: float  #: rad/s, a locked clutch's window mean slip at most this ...
     lock_slope_max: float  #: rad/s^2, ... and its slope (ecu/lock_detect.py)
+    open_n: int  #: samples of the clutch-open window
+    open_bound: float  #: N*m, an open clutch's window torque at most this (ecu/open_detect.py)
 
 
 def derive(cal: Calibration) -> Derived:
@@ -36,6 +39,7 @@ def derive(cal: Calibration) -> Derived:
     inv = InverseMap.from_clutch(cal.clutch)
     p = cal.phases
     n = round(p.lock_window / cal.cycle.dt)
+    n_open = round(p.open_window / cal.cycle.dt)
     es, cs = cal.engine_speed_loop, cal.clutch_speed_loop
     return Derived(
         cal,
@@ -47,4 +51,6 @@ def derive(cal: Calibration) -> Derived:
         PiGains(cal.synchro_loop.kp, cal.synchro_loop.ki),
         n,
         *thresholds(p.slip_noise, n, p.lock_sigmas, cal.cycle.dt),
+        n_open,
+        torque_bound(p.torque_open, p.omega_e_noise, cal.model.J_e, n_open, p.lock_sigmas, cal.cycle.dt),
     )

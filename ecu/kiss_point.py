@@ -25,6 +25,7 @@ class KissState(NamedTuple):
     x_run: float  #: m, x_f at the first cycle of that run
     n_obs: int  #: number of observations so far
     last_obs: float  #: m, last raw observation (nan before the first)
+    run_high: int = 0  #: consecutive cycles with T_c hat - bias above twice the threshold, in any phase
 
 
 def kiss_init(estimate: float, x_c: float) -> KissState:

@@ -44,6 +44,7 @@ class PhaseInputs(NamedTuple):
     inputs_lost: bool = False  #: the input monitor's RX_TIMEOUT (inputs lost past the fault-tolerant time) -> FAULT
     recovered: bool = False  #: the input monitor cleared RX_TIMEOUT this cycle: resume from the measurements
     locked: bool = False  #: the slip window shows a locked clutch (ecu/lock_detect.py)
+    no_torque: bool = False  #: the slipping-opening window shows no clutch torque (ecu/open_detect.py)
 
 
 STANDSTILL_SPEED = 1.0  #: rad/s, wheel speed below which the car counts as standing (start-up, recovery)
@@ -170,9 +171,9 @@ def _from_engaged(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibrati
 
 
 def _from_slipping_opening(s: PhaseState, m: Measurements, u: PhaseInputs, cal: Calibration) -> PhaseState:
-    """The clutch is seen open (position past the kiss point, no torque) for open_dwell."""
+    """The clutch is seen open (position past the kiss point, no torque over the open window) for open_dwell."""
     p = cal.phases
-    open_now = m.x_c >= u.kiss + cal.clutch.open_detect and abs(u.t_c_hat) < p.torque_open
+    open_now = m.x_c >= u.kiss + cal.clutch.open_detect and u.no_torque
     dwell = s.dwell + cal.cycle.dt if open_now else 0.0
     if dwell >= p.open_dwell:
         return _enter(s, Phase.SYNCHRONIZATION, u.t)

@@ -52,11 +52,20 @@ def test_missing_key_and_missing_file_are_one_line_errors(tmp_path):
     assert "\n" not in str(ei.value)
 
 
-@pytest.mark.parametrize("key, value", [("slip_noise", 0.0), ("lock_sigmas", -1.0), ("lock_window", 0.002)])
-def test_a_lock_test_that_could_never_pass_is_refused(key, value):
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("omega_e_noise", 0.0),
+        ("omega_c_noise", -0.1),
+        ("open_window", 0.002),
+        ("lock_sigmas", -1.0),
+        ("lock_window", 0.002),
+    ],
+)
+def test_a_window_test_that_could_never_pass_is_refused(key, value):
     raw = _raw()
     raw["phases"][key] = value
-    with pytest.raises(CalibrationError, match="lock_window >= 3 cycles"):
+    with pytest.raises(CalibrationError, match="open_window >= 3 cycles"):
         calibration_from_dict(raw)
 
 

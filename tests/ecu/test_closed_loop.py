@@ -65,7 +65,7 @@ def test_default_drive_beats_table_I_from_the_first_clutch_torque(default_run):
 #: the upshifts that do not yet meet the strict reading (measured on the default drive; docs/ecu.md, "Table I
 #: under the strict reading"): the go-to-slipping wait for the engine's drag-limited fall is inside it
 STRICT_MISSES = {
-    "4-5": "gear in -> lock-up 0.65 s against the paper's 0.51 s: at gear in the engine is 68 rad/s above 5th's "
+    "4-5": "gear in -> lock-up 0.67 s against the paper's 0.51 s: at gear in the engine is 68 rad/s above 5th's "
     "speed; it falls on its drag until the slip is 37 rad/s, and the clutch, carrying 30 % of the driver's torque "
     "to stay within 117 J, takes it the rest of the way (docs/ecu.md, the 4-5 bound)",
 }

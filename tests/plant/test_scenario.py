@@ -145,7 +145,7 @@ def test_speed_burst_scenario_is_launch_1_2_plus_a_transport_burst():
     assert sc.name == "launch_1_2_speed_burst"
     assert replace(sc, name=base.name, description=base.description, transport=None) == base
     assert sc.transport == TransportSpec(
-        seed=1, delay_cycles=1, rules=(FaultRule("PLANT_Speeds", bursts=((5.125, 0.010),)),)
+        seed=1, delay_cycles=1, rules=(FaultRule("PLANT_Speeds", bursts=((5.063, 0.010),)),)
     )
     assert sc.transport.source.endswith("launch_1_2_speed_burst.toml")
     # valid for both nodes: the ECU receives PLANT_Speeds, the plant skips the rule
