@@ -40,13 +40,13 @@ def _kpi_json(run: RunData) -> None:
         path.write_text(json.dumps({"units": run.units, "shifts": rows}, indent=1) + "\n")
 
 
-def make_report(folder: str | Path) -> ReportResult:
-    """Read the run folder and write its report into it; RunDirError when it is no run folder."""
-    run = load_run(folder)
-    _kpi_json(run)
+def draw_figures(run: RunData) -> tuple[list[tuple[str, Path]], Path | None, list[str]]:
+    """Each requested shift's figure and the kiss-point figure into the run's folder; what was not drawn.
+    Shared by the run-folder report and the capture report (:mod:`amt_hil.report.capture_report`)."""
     figures: list[tuple[str, Path]] = []
     notes: list[str] = []
-    for kpi, span in zip(run.kpis, shift_spans(run.kpis, float(run.truth["t_s"][-1])), strict=True):
+    t_end = float(run.truth["t_s"][-1])
+    for kpi, span in zip(run.kpis, shift_spans(run.kpis, t_end), strict=True):
         if span is None:
             notes.append(f"shift {kpi['name']}: no figure, it was never requested ({kpi.get('status', '')})")
             continue
@@ -57,6 +57,14 @@ def make_report(folder: str | Path) -> ReportResult:
     if not kiss_figure(run, run.folder / KISS_FIGURE):
         kiss = None
         notes.append("kiss-point estimate: the run holds no ECU estimate")
+    return figures, kiss, notes
+
+
+def make_report(folder: str | Path) -> ReportResult:
+    """Read the run folder and write its report into it; RunDirError when it is no run folder."""
+    run = load_run(folder)
+    _kpi_json(run)
+    figures, kiss, notes = draw_figures(run)
     report = run.folder / REPORT_NAME
     write_markdown(run, figures, kiss, notes, report)
     return ReportResult(report, figures, kiss, notes)

@@ -1,4 +1,5 @@
-"""``amt-report RUN_DIR``: (re)make a run folder's report (figures, report.md, kpi.json) from its files.
+"""``amt-report RUN_DIR``: (re)make a run folder's report (figures, report.md, kpi.json) from its files;
+``amt-report --capture FILE [--out DIR] [--dbc FILE]``: the report of a CAN capture alone.
 
 Also :func:`report_after_run`, which the run commands call at their end: a failed report is a one-line
 warning, never a lost run (every other output is written before it).
@@ -6,6 +7,7 @@ warning, never a lost run (every other output is written before it).
 
 from __future__ import annotations
 
+import argparse
 import sys
 from pathlib import Path
 
@@ -16,9 +18,38 @@ EXIT_FAILED = 1  #: the folder was readable but the report could not be made (e.
 
 
 def _parser():
-    p = make_parser(PROG, "Make the report of a run folder: per-shift figures (PNG), report.md, kpi.json.")
-    p.add_argument("run_dir", metavar="RUN_DIR", help="a run folder (hil_run --out, closed_loop --out)")
+    p = make_parser(
+        PROG,
+        "Make the report of a run folder (per-shift figures as PNG, report.md, kpi.json), or with --capture "
+        "that of a CAN capture alone (the same figures and KPIs as far as the bus carries them, and the "
+        "capture's quality: CRC failures, counter gaps, missing cycles, period jitter).",
+    )
+    p.add_argument("run_dir", metavar="RUN_DIR", nargs="?", help="a run folder (hil_run --out, closed_loop --out)")
+    p.add_argument("--capture", metavar="FILE", help="a candump -L .log, .asc or .blf of the bench's bus")
+    p.add_argument("--out", metavar="DIR", help="with --capture: the report folder (default: FILE's stem + -report)")
+    p.add_argument("--dbc", metavar="FILE", help="with --capture: the DBC to decode with (default: the bench's)")
     return p
+
+
+def _capture(args: argparse.Namespace) -> int:
+    """``--capture FILE``: its report into --out (default beside the capture)."""
+    from amt_hil.report.capture_read import CaptureError
+    from hilbus.bus.codec import DEFAULT_DBC
+
+    path = Path(args.capture)
+    out = Path(args.out) if args.out else path.with_name(f"{path.stem}-report")
+    try:
+        from amt_hil.report.capture_report import make_capture_report
+
+        result = make_capture_report(path, out, Path(args.dbc) if args.dbc else DEFAULT_DBC)
+    except CaptureError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ImportError as exc:
+        print(f"{PROG}: cannot plot: {exc}; install matplotlib (pip install 'amt-hil')", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"{PROG}: {result.report} ({len(result.figures)} shift figures{', kiss point' if result.kiss else ''})")
+    return 0
 
 
 def report_after_run(folder: Path, prog: str) -> Path | None:
@@ -37,7 +68,14 @@ def report_after_run(folder: Path, prog: str) -> Path | None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``amt-report``: exit 0, 2 for a folder that is no run folder, 1 if plotting failed."""
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if (args.run_dir is None) == (args.capture is None):
+        parser.error("give either RUN_DIR or --capture FILE")
+    if args.capture is not None:
+        return _capture(args)
+    if args.out or args.dbc:
+        parser.error("--out and --dbc go with --capture (a run folder's report is written into it)")
     from amt_hil.report.rundir import RunDirError
 
     try:

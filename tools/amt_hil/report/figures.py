@@ -85,6 +85,9 @@ def _lockup_panel(ax: Any, run: RunData, kpi: dict[str, Any]) -> None:
     ax.axvline(tl, color="k", ls="--", lw=0.8)
     ax.set_ylabel("slip ω_sl [rad/s]")
     ax.set_xlabel(f"t [s] (lock-up t̄ = {tl:.3f} s, |dω_sl/dt(t̄⁻)| = {kpi['slip_accel_lockup']:.1f} rad/s²)")
+    if "vehicle_accel" not in run.truth:  # a capture: the bus does not carry the vehicle's acceleration
+        ax.set_title("around lock-up: slip (the vehicle acceleration is not in this data)", fontsize=9)
+        return
     acc = ax.twinx()
     _plot(acc, run.truth, "vehicle_accel", span, 1.0, color="C4", label="vehicle acceleration")
     acc.set_ylabel("vehicle accel. [m/s²]", color="C4")

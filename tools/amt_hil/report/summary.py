@@ -32,16 +32,17 @@ def _num(value: Any, scale: float, fmt: str) -> str:
     return "–"
 
 
-def kpi_table(kpis: list[dict[str, Any]]) -> list[str]:
-    """The KPI rows as a Markdown table, the paper's Table I beside (E_d, Δt, |dω_sl/dt|)."""
-    head = ["shift", "status", *(f"{h} [{u}]" for h, _, u, _, _ in COLUMNS), "stall"]
+def kpi_table(kpis: list[dict[str, Any]], stall: bool = True) -> list[str]:
+    """The KPI rows as a Markdown table, the paper's Table I beside (E_d, Δt, |dω_sl/dt|); ``stall=False``
+    leaves out the stall column (a capture does not carry the plant's STALL event)."""
+    head = ["shift", "status", *(f"{h} [{u}]" for h, _, u, _, _ in COLUMNS), *(["stall"] if stall else [])]
     head += ["paper E_d [J]", "paper Δt [s]", "paper \\|dω_sl/dt\\| [rad/s²]"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for k in kpis:
         paper = PAPER_TABLE_I.get(str(k["name"]), (math.nan, math.nan, math.nan))
         cells = [str(k["name"]), str(k.get("status", ""))]
         cells += [_num(k.get(f), s, fmt) for _, f, _, s, fmt in COLUMNS]
-        cells.append("yes" if k.get("stall") else "no")
+        cells += ["yes" if k.get("stall") else "no"] if stall else []
         cells += [_num(paper[0], 1.0, "{:.0f}"), _num(paper[1], 1.0, "{:.2f}"), _num(paper[2], 1.0, "{:.1f}")]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
