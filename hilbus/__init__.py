@@ -4,6 +4,7 @@
 - :mod:`hilbus.bus`: opening a bus from a spec, the DBC and its codec with E2E, receive supervision, logs, bus load;
 - :mod:`hilbus.runtime`: the node runtime (cycle clock, realtime loop, lockstep master/follower, host settings);
 - :mod:`hilbus.cli`: what both command lines share (options, doctor, run info, summaries);
+- :mod:`hilbus.exit_codes`: the exit codes of every command (imports nothing);
 - :mod:`hilbus.bench`: the in-process closed loop (a plant model and a controller in one process, no bus) and
   its hooks (sensor models, the DBC link, lost inputs, observers).
 

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 from hilbus.cli import common
 from hilbus.cli.common import UserError, fail
 from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.exit_codes import EXIT_FAILED
 from plant_emulator.param_file import default_params_path
 from plant_emulator.param_overrides import add_set_option
 from plant_emulator.sensors import add_sensors_option
@@ -22,7 +23,7 @@ if TYPE_CHECKING:
     from plant_emulator.plant import Plant
 
 PROG = "plant-emulator"
-EXIT_UNFINISHED = 1  #: the run ended normally, but a shift did not complete (the KPI table says why)
+EXIT_UNFINISHED = EXIT_FAILED  #: the run ended normally, but a shift did not complete (the KPI table says why)
 
 
 def _parser():

@@ -27,8 +27,7 @@ if TYPE_CHECKING:
     from hilbus.bus.log import BusLog
     from hilbus.runtime.app import RunResult
 
-EXIT_OK = 0
-EXIT_USAGE = 2  #: bad usage, unavailable bus, unreadable input, missing peer
+from hilbus.exit_codes import EXIT_OK, EXIT_USAGE
 
 
 class UserError(Exception):
@@ -213,8 +212,10 @@ def fail(prog: str, message: str) -> int:
 
 
 def finish(prog: str, result: RunResult) -> int:
-    """A node run's outcome: its reason on stdout and exit 0, or a one-line error and exit 2."""
+    """A node run's outcome: its reason on stdout and exit 0, or a one-line error and the run's exit code
+    (``hilbus.exit_codes``: 2 a peer on another DBC, 3 the peer missing, silent or restarted)."""
     if result.exit_code != EXIT_OK:
-        return fail(prog, result.reason)
+        fail(prog, result.reason)
+        return result.exit_code
     print(result.reason)
     return EXIT_OK

@@ -55,8 +55,8 @@ def after_send(app: object) -> None:
 
 @dataclass
 class RunResult:
-    """How a node run ended: exit code (0 done or stopped, 2 peer missing or lost), one-line reason, and
-    what the summary needs."""
+    """How a node run ended: exit code (``hilbus.exit_codes``: 0 done or stopped, 2 a peer on another DBC,
+    3 the peer missing, silent or restarted), one-line reason, and what the summary needs."""
 
     exit_code: int
     reason: str

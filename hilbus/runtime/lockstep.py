@@ -23,8 +23,8 @@ out) instead of waiting for each other.
 
 Peer silence: the master counts the time since the last complete answer, the follower the time since
 the last valid marker; frames that fail their checks, or ids the node does not expect, keep nobody
-alive. ``timeout_s`` then ends the run with a one-line reason (exit code 2 when the peer never came or
-the master went silent mid-run; a follower whose master stopped ends with 0).
+alive. ``timeout_s`` then ends the run with a one-line reason (exit code 3, ``EXIT_PEER``, when the peer
+never came or the follower went silent mid-run; a follower whose master stopped ends with 0).
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import can
 
 from hilbus.bus.codec import Decoded, Rejected
 from hilbus.contract.messages import LOCKSTEP_MESSAGES, MARKER_SIGNALS, STEP, STEP_ACK
+from hilbus.exit_codes import EXIT_OK, EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.app import NodeApp, RunResult, after_send
 from hilbus.runtime.endpoint import Endpoint
 from hilbus.runtime.peer import PeerWatch
@@ -243,11 +244,11 @@ def run_master(
             sup.update(k * dt)
         if sup.contract_mismatch is not None:
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
             break
         if answer is None:
             if not stop.is_set():
-                code = 2
+                code = EXIT_PEER
                 reason = watch.never_came() if link.stats["answered"] == 0 else watch.went_silent(f"at step {k}")
             break
         k += 1
@@ -325,12 +326,15 @@ def run_follower(
         if last is None:
             watch.report(now - start, f"no valid {STEP}", sup)
         if watch.expired(now - last_marker):  # checked whatever arrives: junk keeps nobody alive
-            code, reason = (2, watch.never_came()) if last is None else (0, watch.went_silent(f"after step {last}"))
+            if last is None:
+                code, reason = EXIT_PEER, watch.never_came()
+            else:  # the master finished (or died) after a step: the follower's run is over
+                code, reason = EXIT_OK, watch.went_silent(f"after step {last}")
             break
         got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
         if sup.contract_mismatch is not None:  # the master's DBC is another: refuse, and tell it ours
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
             break
         if got is None:
             continue
@@ -339,7 +343,7 @@ def run_follower(
         if last is not None and j <= last:
             if j == 0 and last > 0:
                 code, reason = (
-                    2,
+                    EXIT_PEER,
                     (
                         f"{app.name}: the {peer} restarted (step 0 after step {last}); start the "
                         f"{app.name} again for a fresh run"

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hilbus.bus.supervision import RxSupervisor
+from hilbus.exit_codes import EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.app import NodeApp, RunResult, after_send
 from hilbus.runtime.clock import CycleClock
 from hilbus.runtime.endpoint import Endpoint
@@ -65,7 +66,7 @@ def run_realtime(
         sup.update(now)
         if sup.contract_mismatch is not None:  # the peer's DBC is another: refuse, and tell it ours
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
             break
         if options.duration_s is not None and now >= options.duration_s:
             reason = f"{app.name}: {options.duration_s:g} s done"
@@ -75,7 +76,7 @@ def run_realtime(
             if started:
                 reason = watch.went_silent(f"at cycle {clock.k - k0}")
             else:
-                code, reason = 2, watch.never_came()
+                code, reason = EXIT_PEER, watch.never_came()
             break
         if not started:
             if not sup.all_received(app.start_messages):

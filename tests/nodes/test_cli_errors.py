@@ -1,4 +1,5 @@
-"""Bad input gives one line on stderr and exit 2, and loses nothing; Ctrl-C is a clean exit 0."""
+"""Bad input gives one line on stderr and exit 2, a missing peer one line and exit 3 (hilbus.exit_codes), and
+neither loses anything; Ctrl-C is a clean exit 0."""
 
 from __future__ import annotations
 
@@ -8,11 +9,12 @@ from pathlib import Path
 
 import pytest
 
+from hilbus.exit_codes import EXIT_FAILED, EXIT_PEER, EXIT_USAGE
 from tests.nodes.nodetools import cli, popen, read_candump
 
 
-def _one_line_error(proc, *needles: str) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stdout[-500:], proc.stderr)
+def _one_line_error(proc, *needles: str, code: int = EXIT_USAGE) -> str:
+    assert proc.returncode == code, (proc.returncode, proc.stdout[-500:], proc.stderr)
     err = proc.stderr.strip()
     assert "Traceback" not in proc.stderr and len(err.splitlines()) == 1, proc.stderr
     for needle in needles:
@@ -90,7 +92,7 @@ def test_plant_alone_reports_the_missing_ecu_and_keeps_its_log(udp_bus, tmp_path
         "--report",
         str(tmp_path),
     )
-    _one_line_error(proc, "no ECU", "ecu run")
+    _one_line_error(proc, "no ECU", "ecu run", code=EXIT_PEER)
     frames = read_candump(log)  # every line parses: the log is complete
     assert frames and log.read_text().endswith("\n")
     assert (tmp_path / "runinfo-plant.json").exists()
@@ -109,7 +111,7 @@ def test_ecu_alone_reports_the_missing_plant(udp_bus, tmp_path):
         "--log",
         str(tmp_path / "ecu.log"),
     )
-    _one_line_error(proc, "no plant", "plant-emulator run")
+    _one_line_error(proc, "no plant", "plant-emulator run", code=EXIT_PEER)
     assert "waiting for the plant" in proc.stdout  # said while it waited, before giving up
     assert (tmp_path / "ecu.log").exists() and (tmp_path / "runinfo-ecu.json").exists()
 
@@ -247,9 +249,25 @@ def test_set_is_recorded_in_the_plant_runinfo_and_passed_on_by_hil_run(udp_bus, 
         str(tmp_path),
         *[a for s in sets for a in ("--set", s)],
     )
-    _one_line_error(proc, "no ECU")
+    _one_line_error(proc, "no ECU", code=EXIT_PEER)
     info = json.loads((tmp_path / "runinfo-plant.json").read_text())
     assert info["extra"]["plant_overrides"] == {"vehicle.mass_kg": 1600, "engine.torque_lag_s": 0.08}
     args = hil_run._parser().parse_args([a for s in sets for a in ("--set", s)])
     _, plant_cmd = hil_run._node_commands(args, tmp_path, "udp:239.0.0.1:5000")
     assert plant_cmd[-4:] == ["--set", sets[0], "--set", sets[1]]
+
+
+@pytest.mark.parametrize(
+    ("plant_rc", "ecu_rc", "job_rc"),
+    [
+        (EXIT_PEER, 0, EXIT_PEER),  # the plant gave up on the ECU
+        (0, EXIT_PEER, EXIT_PEER),  # the ECU gave up on the plant
+        (EXIT_USAGE, -9, EXIT_USAGE),  # a bad input of the plant; the ECU then killed
+        (-9, 0, EXIT_FAILED),  # the plant killed by a signal: a runtime failure
+        (0, 1, EXIT_FAILED),  # the ECU crashed
+    ],
+)
+def test_hil_run_passes_on_the_nodes_failure(plant_rc, ecu_rc, job_rc):
+    from amt_hil.hil_run import node_failure
+
+    assert node_failure(plant_rc, ecu_rc) == job_rc

@@ -13,6 +13,7 @@ import pytest
 from hilbus.bus.codec import Codec
 from hilbus.bus.interface import open_bus
 from hilbus.contract import mapping
+from hilbus.exit_codes import EXIT_PEER
 from tests.nodes.fakes import FakeEcu, FakePlant
 from tests.nodes.pairs import in_background, run_lockstep_pair
 from tests.nodes.reference import closed_loop
@@ -141,7 +142,7 @@ def test_node_alone_reports_missing_peer_and_gives_up(who):
         bus.shutdown()
     if who == "plant":
         assert sum(node.endpoint.counts.resent.values()) > 0  # it kept offering step 0
-    assert result.exit_code == 2 and result.steps == 0
+    assert result.exit_code == EXIT_PEER and result.steps == 0
     assert ("plant" if who == "ecu" else "ECU") in result.reason and "\n" not in result.reason
 
 
@@ -172,7 +173,7 @@ def test_a_peer_that_sends_only_invalid_or_foreign_frames_counts_as_silent(who):
             node, result = _alone(who, bus, lines)
     finally:
         bus.shutdown(), junk.shutdown()
-    assert result.exit_code == 2 and result.steps == 0, result.reason
+    assert result.exit_code == EXIT_PEER and result.steps == 0, result.reason
     counts = node.supervisor.counts["HIL_Step" if who == "ecu" else "HIL_StepAck"]
     assert counts.rejected["crc"] > 10 and node.supervisor.unknown.get(0x5A5, 0) > 10
 

@@ -30,6 +30,7 @@ from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
 from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.exit_codes import EXIT_FAILED, EXIT_USAGE
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import (
     KpiRecorder,
@@ -252,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             print(f"closed_loop: cannot create run folder {out}: {exc.strerror or exc}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     try:
         res = run_closed_loop(
             args.scenario,
@@ -269,14 +270,14 @@ def main(argv: list[str] | None = None) -> int:
         )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     _print_result(res, args)
     if args.csv:
         try:
             write_csv(args.csv, res.trace)
         except OSError as exc:
             print(f"closed_loop: cannot write {args.csv}: {exc.strerror}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
         print(f"trace written to {args.csv}")
     scenario_s = load_scenario(args.scenario).duration_s
     if out is not None:
@@ -290,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
             f"closed_loop: {len(bad)} of {len(res.kpis)} shifts did not complete: {unfinished_line(bad)}",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_FAILED
     return 0
 
 

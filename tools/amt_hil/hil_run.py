@@ -34,13 +34,12 @@ from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
 from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
+from hilbus.exit_codes import EXIT_FAILED, EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.host import Cyclictest
 from plant_emulator.param_file import default_params_path, load_params
 from plant_emulator.param_overrides import add_set_option, apply_overrides, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
 from plant_emulator.sensors import add_sensors_option, load_sensor_set
-
-EXIT_USAGE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -282,6 +281,15 @@ def _supervise(
     return plant_rc, ecu_rc, interrupted
 
 
+def node_failure(plant_rc: int, ecu_rc: int) -> int:
+    """The job's exit code when a node failed: the plant's code, else the ECU's (2 bad input, 3 peer missing);
+    a node killed by a signal or crashed is a runtime failure (1)."""
+    for rc in (plant_rc, ecu_rc):
+        if rc in (EXIT_USAGE, EXIT_PEER):
+            return rc
+    return EXIT_FAILED
+
+
 def _run_dir(out: str | None) -> Path:
     """The run folder: ``out``, or runs/<UTC timestamp>."""
     return Path(out) if out else Path("runs") / time.strftime("%Y%m%d-%H%M%S", time.gmtime())
@@ -328,13 +336,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if plant_rc == 1 and ecu_rc in (0, -signal.SIGINT):
         print(f"hil_run: the drive ended, but not every shift completed (kpi.txt says why); see {run_dir}")
-        return 1
+        return EXIT_FAILED
     if plant_rc != 0 or ecu_rc not in (0, -signal.SIGINT):
         print(
             f"hil_run: failed (plant exit {plant_rc}, ecu exit {ecu_rc}: {' '.join(ecu_lines[-1:])}); see {run_dir}",
             file=sys.stderr,
         )
-        return plant_rc or EXIT_USAGE
+        return node_failure(plant_rc, ecu_rc)
     print(f"hil_run: done; bus log {run_dir / 'bus.log'}, true states {run_dir / 'truth.csv'}")
     return 0
 

@@ -11,10 +11,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from hilbus.cli.common import EXIT_USAGE, make_parser
+from hilbus.cli.common import make_parser
+from hilbus.exit_codes import EXIT_FAILED, EXIT_USAGE
 
 PROG = "amt-report"
-EXIT_FAILED = 1  #: the folder was readable but the report could not be made (e.g. no matplotlib)
 
 
 def _parser():
