@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     ecu = _create_ecu(args.calibration)
     host_options(args)
     spec = transport_spec(args.transport)
-    bus = common.open_bus(args.bus)
+    bus = common.open_bus(args, codec)
     log = None
     try:
         log = common.open_log(args.log, args.mode, args.dbc)

@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     n_steps = round(duration / BASE_PERIOD_S)
     host_options(args)
     spec = transport_spec(args.transport, plant.scenario.transport)
-    bus = common.open_bus(args.bus)
+    bus = common.open_bus(args, codec)
     log = recorder = None
     report_dir = Path(args.report) if args.report else None
     try:

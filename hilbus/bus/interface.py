@@ -20,6 +20,9 @@ UDP_GROUP_IPV4 = "239.74.163.2"  #: python-can's default IPv4 group; host-local 
 UDP_DEFAULT_PORT = 43113  #: python-can's default port (what can_logger/cantools use without --bus-kwargs)
 VIRTUAL_DEFAULT_CHANNEL = "amt-hil"
 _SOCKETCAN_RE = re.compile(r"^(v?can|vxcan)\d+$")
+_BUS_KWARG_RE = re.compile(r"^(?P<name>[_a-zA-Z][_a-zA-Z0-9]*)=(?P<value>\S*)$")  #: as python-can's --bus-kwargs
+#: buses whose bitrate is not the bench's to set: host-local ones have none, a SocketCAN link's is set by `ip link`
+NO_BITRATE = frozenset(("virtual", "udp_multicast", "socketcan"))
 _VCAN_FIX = "sudo modprobe vcan && sudo ip link add dev {ch} type vcan && sudo ip link set up {ch}"
 
 
@@ -106,6 +109,30 @@ def parse_bus_spec(spec: str | None) -> BusSpec:
     )
 
 
+def options_spec(spec: str, interface: str | None, channel: str | None) -> str:
+    """The bus spec of ``--bus SPEC`` or of python-can's ``-i INTERFACE [-c CHANNEL]`` (one, not both)."""
+    if interface is None:
+        if channel is not None:
+            raise BusUnavailable(f"-c {channel} needs -i INTERFACE (or give --bus INTERFACE:{channel})")
+        return spec
+    if spec:
+        raise BusUnavailable(f"give the bus either as --bus {spec} or as -i {interface} [-c CHANNEL], not both")
+    return f"{interface}:{channel}" if channel else interface
+
+
+def parse_bus_kwargs(items: list[str]) -> dict[str, Any]:
+    """``--bus-kwargs KEY=VALUE ...`` as python-can's tools read them (values cast by can.util.cast_from_string)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        match = _BUS_KWARG_RE.match(item)
+        if match is None:
+            raise BusUnavailable(
+                f"bad --bus-kwargs item {item!r}: use KEY=VALUE, e.g. --bus-kwargs app_name=amt serial=1"
+            )
+        out[match["name"]] = can.util.cast_from_string(match["value"])
+    return out
+
+
 def _check_socketcan(channel: str) -> None:
     """Fail early, with the fix, when the kernel has no AF_CAN or the interface is missing or down."""
     virtual = channel.startswith(("vcan", "vxcan"))
@@ -149,8 +176,40 @@ def _udp_kwargs(spec: BusSpec, kwargs: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def open_bus(spec: str | BusSpec | None, **kwargs: Any) -> can.BusABC:
-    """Open the bus ``spec`` names; extra ``kwargs`` go to the python-can constructor.
+def _from_config(merged: dict[str, Any]) -> BusSpec:
+    """The bus of python-can's configuration (can.ini, ~/.canrc, CAN_INTERFACE/CAN_CHANNEL), ``merged`` on top."""
+    try:
+        config = dict(can.util.load_config())
+    except can.exceptions.CanInterfaceNotImplementedError as exc:
+        if '"None"' in str(exc):
+            raise BusUnavailable(
+                "no bus given and no python-can configuration (can.ini, ~/.canrc, "
+                "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
+            ) from None
+        raise BusUnavailable(
+            f"python-can configuration names an unknown interface ({exc}); fix "
+            f"CAN_INTERFACE or ~/.canrc, or pass --bus vcan0/udp/virtual"
+        ) from None
+    except Exception as exc:  # bad ports, unreadable config files
+        raise BusUnavailable(
+            f"no usable bus in the python-can configuration ({exc}); pass --bus vcan0, "
+            f"--bus udp or --bus virtual, or set CAN_INTERFACE/CAN_CHANNEL"
+        ) from None
+    interface = config.pop("interface", None)
+    channel = config.pop("channel", None)
+    if interface is None:
+        raise BusUnavailable(
+            "no bus given and no python-can configuration (can.ini, ~/.canrc, "
+            "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
+        )
+    merged = {**{k: v for k, v in config.items() if v is not None}, **merged}
+    return BusSpec(interface, None if channel is None else str(channel), tuple(merged.items()), "")
+
+
+def open_bus(spec: str | BusSpec | None, *, default_bitrate: int | None = None, **kwargs: Any) -> can.BusABC:
+    """Open the bus ``spec`` names; extra ``kwargs`` go to the python-can constructor. ``default_bitrate``
+    (the DBC's) is the adapter's bitrate unless ``kwargs`` or python-can's configuration give one, on every
+    interface but :data:`NO_BITRATE`.
 
     Raises :class:`BusUnavailable` with a one-line reason and fix; never opens udp_multicast with a
     hop_limit other than 0.
@@ -159,33 +218,13 @@ def open_bus(spec: str | BusSpec | None, **kwargs: Any) -> can.BusABC:
     interface, channel = bus_spec.interface, bus_spec.channel
     merged = {**bus_spec.kwargs, **kwargs}
     if interface is None:
-        try:
-            config = dict(can.util.load_config())
-        except can.exceptions.CanInterfaceNotImplementedError as exc:
-            if '"None"' in str(exc):
-                raise BusUnavailable(
-                    "no bus given and no python-can configuration (can.ini, ~/.canrc, "
-                    "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
-                ) from None
-            raise BusUnavailable(
-                f"python-can configuration names an unknown interface ({exc}); fix "
-                f"CAN_INTERFACE or ~/.canrc, or pass --bus vcan0/udp/virtual"
-            ) from None
-        except Exception as exc:  # bad ports, unreadable config files
-            raise BusUnavailable(
-                f"no usable bus in the python-can configuration ({exc}); pass --bus vcan0, "
-                f"--bus udp or --bus virtual, or set CAN_INTERFACE/CAN_CHANNEL"
-            ) from None
-        interface = config.pop("interface", None)
-        channel = config.pop("channel", None)
-        if interface is None:
-            raise BusUnavailable(
-                "no bus given and no python-can configuration (can.ini, ~/.canrc, "
-                "CAN_INTERFACE/CAN_CHANNEL): pass --bus vcan0, --bus udp or --bus virtual"
-            )
-        merged = {**{k: v for k, v in config.items() if v is not None}, **merged}
-        bus_spec = BusSpec(interface, None if channel is None else str(channel), tuple(merged.items()), "")
+        bus_spec = _from_config(merged)
+        interface, channel, merged = bus_spec.interface, bus_spec.channel, bus_spec.kwargs
+    if default_bitrate is not None and interface not in NO_BITRATE:
+        merged.setdefault("bitrate", default_bitrate)
     where = bus_spec.describe()
+    if "bitrate" in merged and "bitrate" not in bus_spec.kwargs:
+        where += f" bitrate={merged['bitrate']}"
     if interface == "socketcan":
         if channel is None:
             raise BusUnavailable("SocketCAN needs an interface name: pass --bus vcan0 (or can0)")

@@ -76,6 +76,37 @@ def add_doctor_parser(sub: argparse._SubParsersAction) -> None:
     )
 
 
+def bitrate(value: str) -> int:
+    """argparse type: a CAN bitrate in bit/s (a positive integer)."""
+    try:
+        rate = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a bitrate in bit/s (e.g. 1000000)") from None
+    if rate <= 0:
+        raise argparse.ArgumentTypeError(f"{value!r}: a bitrate must be positive (e.g. 1000000)")
+    return rate
+
+
+def add_bus_options(p: argparse.ArgumentParser) -> None:
+    """python-can's standard bus options, beside ``--bus``: the flags, names and meaning of
+    ``can.cli.add_bus_arguments`` (``-i``, ``-c``, ``-b``, ``--bus-kwargs``), declared here rather than
+    imported from it so that ``--help`` does not pay for importing python-can (0.3 s on a quick host)."""
+    g = p.add_argument_group("python-can bus options (as python-can's can_logger/can_viewer take them)")
+    g.add_argument(
+        "-i", "--interface", default=None, metavar="INTERFACE",
+        help="a python-can interface (pcan, kvaser, vector, ixxat, socketcan, ...); instead of --bus",
+    )  # fmt: skip
+    g.add_argument("-c", "--channel", default=None, metavar="CHANNEL", help="its channel (PCAN_USBBUS1, 0, can0)")
+    g.add_argument(
+        "-b", "--bitrate", type=bitrate, default=None, metavar="BITRATE",
+        help="bit/s the adapter is opened at (default: the DBC's Baudrate, 1000000; not for virtual, udp, SocketCAN)",
+    )  # fmt: skip
+    g.add_argument(
+        "--bus-kwargs", nargs="+", default=[], metavar="KEY=VALUE",
+        help="more keyword arguments for the python-can bus, e.g. --bus-kwargs app_name=amt serial=1234",
+    )  # fmt: skip
+
+
 def add_run_arguments(p: argparse.ArgumentParser) -> None:
     """Options every ``run`` subcommand has."""
     p.add_argument(
@@ -86,6 +117,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         "virtual[:CH], IFACE:CHANNEL, or empty for python-can's config "
         "(CAN_INTERFACE/CAN_CHANNEL, ~/.canrc)",
     )
+    add_bus_options(p)
     p.add_argument(
         "--mode",
         choices=("realtime", "lockstep"),
@@ -106,7 +138,7 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
         type=positive,
         default=None,
         metavar="S",
-        help="give up when the peer sent nothing valid for S seconds (exit 2 if it never appeared)",
+        help="give up when the peer sent nothing valid for S seconds (exit 3 if it never appeared)",
     )
     p.add_argument(
         "--transport",
@@ -178,13 +210,20 @@ def load_codec(node: str, dbc: str | None) -> Codec:
         raise UserError(str(exc)) from None
 
 
-def open_bus(spec: str) -> can.BusABC:
-    """Open the bus of ``spec``; an unavailable bus becomes a UserError with the fix."""
-    from hilbus.bus.interface import BusUnavailable
+def open_bus(args: argparse.Namespace, codec: Codec) -> can.BusABC:
+    """Open the bus of ``--bus`` or ``-i/-c``, with ``-b`` (else the DBC's bitrate) and ``--bus-kwargs``; an
+    unavailable bus or a bad option becomes a UserError with the fix. ``args.bus`` is set to the spec the bus
+    was opened from (``pcan:PCAN_USBBUS1`` for ``-i pcan -c PCAN_USBBUS1``): the run info and the peer
+    hints name it."""
+    from hilbus.bus.interface import BusUnavailable, options_spec, parse_bus_kwargs
     from hilbus.bus.interface import open_bus as _open
 
     try:
-        return _open(spec)
+        args.bus = options_spec(args.bus, args.interface, args.channel)
+        kwargs = parse_bus_kwargs(args.bus_kwargs)
+        if args.bitrate is not None:
+            kwargs["bitrate"] = args.bitrate
+        return _open(args.bus, default_bitrate=codec.bitrate, **kwargs)
     except BusUnavailable as exc:
         raise UserError(str(exc)) from None
 

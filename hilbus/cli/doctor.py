@@ -1,15 +1,19 @@
 """``doctor``: probe which CAN buses this host offers and say which one to use and how to get vcan.
 
-Probes: an AF_CAN raw socket (kernel CAN support), the vcan0 interface (present, up), and python-can's
-host-local ``udp_multicast`` loopback with ``hop_limit=0`` (frames never leave the host). Also
-recognises WSL2, containers and CI runners, where vcan is usually missing, and prints the fix.
+Probes: an AF_CAN raw socket (kernel CAN support), the vcan0 interface (present, up), python-can's
+host-local ``udp_multicast`` loopback with ``hop_limit=0`` (frames never leave the host), and the CAN
+adapters python-can detects (``can.detect_available_configs``, bounded in time: some backends probe
+hardware slowly). Also recognises WSL2, containers and CI runners, where vcan is usually missing, and
+prints the fix.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import socket
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,6 +85,45 @@ def probe_udp_multicast(timeout_s: float = 1.0) -> Probe:
                 bus.shutdown()
 
 
+ADAPTER_TIMEOUT_S = 5.0  #: how long doctor waits for python-can's adapter detection [s]
+HOST_LOCAL = frozenset(("virtual", "udp_multicast"))  #: python-can "configs" that are no attached adapter
+
+
+def detect_adapters(timeout_s: float = ADAPTER_TIMEOUT_S) -> list[dict[str, object]] | None:
+    """The attached adapters python-can detects (interface, channel, ...), host-local buses left out;
+    None when the detection did not finish within ``timeout_s`` (it runs on in a daemon thread)."""
+    box: list[list[dict[str, object]]] = []
+
+    def detect() -> None:
+        log = logging.getLogger("can")  # each backend without its driver logs a warning: not doctor's report
+        level = log.level
+        log.setLevel(logging.CRITICAL + 1)
+        try:
+            box.append([dict(c) for c in can.detect_available_configs()])
+        except Exception:  # noqa: BLE001 - a backend failing to probe is "none from it"
+            box.append([])
+        finally:
+            log.setLevel(level)
+
+    worker = threading.Thread(target=detect, name="doctor-detect", daemon=True)
+    worker.start()
+    worker.join(timeout_s)
+    if not box:
+        return None
+    return [c for c in box[0] if c.get("interface") not in HOST_LOCAL]
+
+
+def probe_adapters(timeout_s: float = ADAPTER_TIMEOUT_S) -> Probe:
+    """The detected adapters as one probe, each as the ``-i``/``-c`` options that open it."""
+    found = detect_adapters(timeout_s)
+    if found is None:
+        return Probe("CAN adapters (python-can)", False, f"detection did not finish within {timeout_s:g} s")
+    if not found:
+        return Probe("CAN adapters (python-can)", False, "none detected (drivers of pcan, kvaser, vector, ...)")
+    opts = [f"-i {c['interface']} -c {c.get('channel')}" for c in found]
+    return Probe("CAN adapters (python-can)", True, "; ".join(opts))
+
+
 def host_kind() -> list[str]:
     """Which kinds of host this looks like: "wsl2", "container", "ci" (possibly several)."""
     kinds = []
@@ -126,10 +169,12 @@ def diagnose() -> tuple[list[Probe], list[str]]:
     af_can = probe_af_can()
     vcan = probe_interface("vcan0") if af_can.ok else Probe("vcan0 interface", False, "needs kernel CAN support first")
     udp = probe_udp_multicast()
+    adapters = probe_adapters()
     probes = [
         af_can,
         vcan,
         udp,
+        adapters,
         Probe(
             "can-utils (candump)",
             shutil.which("candump") is not None,
@@ -138,6 +183,9 @@ def diagnose() -> tuple[list[Probe], list[str]]:
     ]
     kinds = host_kind()
     advice: list[str] = []
+    if adapters.ok:
+        first = adapters.detail.split(";")[0]
+        advice.append(f"a real adapter: run both nodes with {first} (opened at the DBC's 1 Mbit/s; -b to change)")
     if vcan.ok:
         advice.append("use --bus vcan0 (SocketCAN; candump vcan0 can watch it)")
     elif udp.ok:
