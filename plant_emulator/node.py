@@ -57,8 +57,28 @@ def _plain(s: str) -> str:
 _FAST: dict[type, Any] = {float: float.__repr__, int: int.__repr__, bool: lambda b: "1" if b else "0", str: _plain}
 
 
+#: truth.csv floats: 12 significant digits (``%.12g``), 7 orders of magnitude finer than the finest DBC
+#: resolution relative to its range (0.125 rpm in 8000 rpm: 1.6e-5) and coarser than the float noise of
+#: a time summed over ms steps (2.113999999999878 is written 2.114); every backend writes the same digits,
+#: so truth files still compare byte for byte between backends. Integral floats lose their ".0" (150).
+TRUTH_DIGITS = 12
+_TRUTH_FLOAT = f"%.{TRUTH_DIGITS}g".__mod__
+_TRUTH_FAST: dict[type, Any] = {**_FAST, float: _TRUTH_FLOAT}
+BUS_TIME_FORMAT = "%.6f"  #: truth.csv bus_time_s (realtime wall time): to the µs, as candump -L stamps
+
+
+def _truth_cell(value: Any) -> Any:
+    """A truth.csv cell: floats to :data:`TRUTH_DIGITS` significant digits, the rest as ``_cell``."""
+    return _TRUTH_FLOAT(value) if isinstance(value, float) else _cell(value)
+
+
+def truth_round_trip(value: Any) -> Any:
+    """What truth.csv gives back for ``value`` (floats to TRUTH_DIGITS significant digits)."""
+    return _parse(str(_truth_cell(value)))
+
+
 def _parse(cell: str) -> Any:
-    """A truth.csv cell back to its value: int, float (written by repr: exact) or string."""
+    """A truth.csv cell back to its value: int, float (to the digits written) or string."""
     for kind in (int, float):
         try:
             return kind(cell)
@@ -98,18 +118,22 @@ class TruthRecorder:
         self.n_rows = 0
 
     def record(self, step: int, t_s: float, truth: Mapping[str, Any], bus_time_s: float | None = None) -> None:
-        """Add one row: write it, keep it only if asked to."""
-        head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
+        """Add one row: write it, keep it only if asked to. ``t_s`` should be step·dt (the file gets it to
+        TRUTH_DIGITS significant digits, so step·1e-3 is written as its decimal)."""
         if self._kept is not None:
+            head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
             self._kept.append({**dict(zip(self._head_names, head, strict=True)), **truth})
         if self._file is not None:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
                 self._writer.writerow([*self._head_names, *truth])
-            try:  # the common case without csv quoting: ~2x faster than csv.writer over _cell
-                self._file.write(",".join([_FAST[type(v)](v) for v in (*head, *truth.values())]) + "\n")
+            cells = [str(step), _TRUTH_FLOAT(t_s)]
+            if self.realtime:
+                cells.append("" if bus_time_s is None else BUS_TIME_FORMAT % bus_time_s)
+            try:  # the common case without csv quoting: ~2x faster than csv.writer over _truth_cell
+                self._file.write(",".join(cells + [_TRUTH_FAST[type(v)](v) for v in truth.values()]) + "\n")
             except KeyError:
-                self._writer.writerow([_cell(v) for v in (*head, *truth.values())])
+                self._writer.writerow(cells + [_truth_cell(v) for v in truth.values()])
             if (self.n_rows + 1) % self.flush_every == 0:
                 self._file.flush()
         self.n_rows += 1
@@ -120,7 +144,7 @@ class TruthRecorder:
 
     @property
     def rows(self) -> list[dict[str, Any]]:
-        """All rows: the kept ones, or read back from the CSV file (values parsed back exactly)."""
+        """All rows: the kept ones, or read back from the CSV file (floats to the digits written)."""
         if self._kept is not None:
             return self._kept
         if self.path is None:

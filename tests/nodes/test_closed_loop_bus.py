@@ -16,7 +16,7 @@ import pytest
 from ecu import Ecu
 from hilbus.bus.interface import open_bus
 from plant_emulator import Plant
-from plant_emulator.node import shift_kpis
+from plant_emulator.node import shift_kpis, truth_round_trip
 from tests.nodes.pairs import run_lockstep_pair
 from tests.nodes.reference import run_reference
 
@@ -58,9 +58,14 @@ def test_bus_run_equals_in_process_with_the_contracts_effects(bus_run):
     ref = run_reference("default", quantize=True, hold=True)
     rows = pn.recorder.rows
     assert len(rows) == len(ref.truth)
+    # the rows come back from truth.csv, to its 12 significant digits (plant_emulator.node.TRUTH_DIGITS)
     for k in (0, 1, 2, len(rows) // 2, len(rows) - 1):
-        assert {key: rows[k][key] for key in ref.truth[k]} == ref.truth[k], f"step {k}"
-    assert all(r["omega_e"] == t["omega_e"] and r["x_c"] == t["x_c"] for r, t in zip(rows, ref.truth, strict=True))
+        want = {key: truth_round_trip(v) for key, v in ref.truth[k].items()}
+        assert {key: rows[k][key] for key in ref.truth[k]} == want, f"step {k}"
+    assert all(
+        r["omega_e"] == truth_round_trip(t["omega_e"]) and r["x_c"] == truth_round_trip(t["x_c"])
+        for r, t in zip(rows, ref.truth, strict=True)
+    )
     assert [(s.name, s.E_d, s.t_lockup) for s in kpis] == [(s.name, s.E_d, s.t_lockup) for s in ref.kpis]
 
 

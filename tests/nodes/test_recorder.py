@@ -1,14 +1,16 @@
 """The plant node's truth recorder streams: with a file it keeps no rows (memory does not grow with the run
 beyond the KPI signals), flushes at a bounded interval, writes the same bytes as a recorder that keeps its
-rows, and reads them back exactly."""
+rows, and reads them back to the digits written: floats to 12 significant digits, t_s as the decimal
+k/1000 of its step, the realtime bus time to the µs."""
 
 from __future__ import annotations
 
 import csv
 import tracemalloc
+from decimal import Decimal
 from pathlib import Path
 
-from plant_emulator.node import FLUSH_EVERY, TruthRecorder
+from plant_emulator.node import FLUSH_EVERY, TruthRecorder, truth_round_trip
 
 
 def _truth(k: int) -> dict:
@@ -59,7 +61,8 @@ def test_streamed_file_equals_the_kept_rows_file_and_reads_back_exactly(tmp_path
     back = streamed.rows  # read from the file while it is still open
     streamed.close(), kept.close()
     assert (tmp_path / "s.csv").read_bytes() == (tmp_path / "k.csv").read_bytes()
-    assert back == kept.rows and back[7]["omega_e"] == _truth(7)["omega_e"] and back[8]["locked"]
+    assert back == [{k: truth_round_trip(v) for k, v in row.items()} for row in kept.rows] and back[8]["locked"]
+    assert abs(back[7]["omega_e"] - _truth(7)["omega_e"]) <= 5e-12 * _truth(7)["omega_e"]  # half a 12th digit
     assert TruthRecorder(None, realtime=False).rows == []  # without a file the rows are kept (tests)
 
 
@@ -72,3 +75,23 @@ def test_csv_is_flushed_at_a_bounded_interval(tmp_path):
         on_disk = list(csv.reader(f))
     rec.close()
     assert FLUSH_EVERY <= len(on_disk) - 1 <= FLUSH_EVERY + FLUSH_EVERY // 2  # a hard kill now loses < 100
+
+
+def _wall(k: int) -> float:
+    return 1.7e9 + k * 1.0000003e-3  # a wall clock near 2024, off the ms grid
+
+
+def test_times_are_written_without_float_noise(tmp_path):
+    """t_s = k ms is written as the decimal k/1000, a float summed over steps (2.113999999999878, the
+    issue's example) at 12 significant digits, the realtime bus time (~1e9 s) to the µs."""
+    path = tmp_path / "t.csv"
+    rec = TruthRecorder(path, realtime=True)
+    steps = [0, 1, 7, 2114, 45_000, 99_999]
+    for k in steps:
+        rec.record(k, k * 1e-3, {"t": 2.113999999999878, "omega_e": 1.0 / 3.0}, bus_time_s=_wall(k))
+    rec.close()
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [Decimal(r["t_s"]) for r in rows] == [Decimal(k) / 1000 for k in steps]
+    assert {r["t"] for r in rows} == {"2.114"} and rows[0]["omega_e"] == "0.333333333333"
+    assert [r["bus_time_s"] for r in rows] == [str(Decimal(_wall(k)).quantize(Decimal("0.000001"))) for k in steps]
