@@ -9,10 +9,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from hilbus.cli.common import make_parser
 from hilbus.exit_codes import EXIT_FAILED, EXIT_USAGE
+
+if TYPE_CHECKING:
+    from amt_hil.report.build import ReportResult
 
 PROG = "amt-report"
 
@@ -31,6 +36,22 @@ def _parser():
     return p
 
 
+def _made(make: Callable[[], ReportResult], bad_input: type[Exception]) -> int:
+    """Run ``make`` and say what it wrote; its bad-input error is one line and exit 2, no matplotlib exit 1."""
+    try:
+        result = make()
+    except bad_input as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ImportError as exc:
+        print(f"{PROG}: cannot plot: {exc}; install matplotlib (pip install 'amt-hil')", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"{PROG}: {result.report} ({len(result.figures)} shift figures{', kiss point' if result.kiss else ''})")
+    for note in result.notes:
+        print(f"{PROG}: {note}")
+    return 0
+
+
 def _capture(args: argparse.Namespace) -> int:
     """``--capture FILE``: its report into --out (default beside the capture)."""
     from amt_hil.report.capture_read import CaptureError
@@ -38,18 +59,14 @@ def _capture(args: argparse.Namespace) -> int:
 
     path = Path(args.capture)
     out = Path(args.out) if args.out else path.with_name(f"{path.stem}-report")
-    try:
+    dbc = Path(args.dbc) if args.dbc else DEFAULT_DBC
+
+    def make() -> ReportResult:
         from amt_hil.report.capture_report import make_capture_report
 
-        result = make_capture_report(path, out, Path(args.dbc) if args.dbc else DEFAULT_DBC)
-    except CaptureError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except ImportError as exc:
-        print(f"{PROG}: cannot plot: {exc}; install matplotlib (pip install 'amt-hil')", file=sys.stderr)
-        return EXIT_FAILED
-    print(f"{PROG}: {result.report} ({len(result.figures)} shift figures{', kiss point' if result.kiss else ''})")
-    return 0
+        return make_capture_report(path, out, dbc)
+
+    return _made(make, CaptureError)
 
 
 def report_after_run(folder: Path, prog: str) -> Path | None:
@@ -78,20 +95,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--out and --dbc go with --capture (a run folder's report is written into it)")
     from amt_hil.report.rundir import RunDirError
 
-    try:
+    def make() -> ReportResult:
         from amt_hil.report.build import make_report
 
-        result = make_report(args.run_dir)
-    except RunDirError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except ImportError as exc:
-        print(f"{PROG}: cannot plot: {exc}; install matplotlib (pip install 'amt-hil')", file=sys.stderr)
-        return EXIT_FAILED
-    print(f"{PROG}: {result.report} ({len(result.figures)} shift figures{', kiss point' if result.kiss else ''})")
-    for note in result.notes:
-        print(f"{PROG}: {note}")
-    return 0
+        return make_report(args.run_dir)
+
+    return _made(make, RunDirError)
 
 
 if __name__ == "__main__":
