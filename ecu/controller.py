@@ -115,7 +115,10 @@ def ecu_step(
     (Phase.FAULT) and their return to a recovery (``ecu/input_monitor.py``). ``e2e_error``: the node's
     debounced E2E fault, reported in the status. ``elapsed``: base cycles since the last call (more than
     1 after a realtime overrun: the ECU's clock, its phase times and the estimator's sample interval
-    follow the time that passed; its loops and ramps take one step)."""
+    follow the time that passed; its loops and ramps take one step).
+
+    The stages: input monitor and slow task, estimates (T_c hat, engine lag, kiss point, the lock-up and
+    clutch-open windows), the phase (Fig. 5), the phase's references, the outputs (engine torque, bearing)."""
     cal = d.cal
     dt = cal.cycle.dt
     mon, verdict = monitor_step(s.mon, ages, cal.rx, elapsed * dt)
@@ -125,6 +128,44 @@ def ecu_step(
     m, slow_in, slow_tick = _slow_task(s, m, cal.cycle.slow_every, elapsed)
     k = s.k + elapsed
     t = k * dt
+    e = _estimate(d, s, m, ages, elapsed, k)
+    u = PhaseInputs(t, e.tc_hat, e.kiss.estimate, e.started, lost, verdict is Verdict.RECOVERED, e.locked, e.no_torque)
+    ph = next_phase(s.ph, m, u, cal)
+    c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, e.tc_hat, e.kiss)
+    law = _references(d, s.law, c, e)
+    engine, cur, i_pos, sat_time = _outputs(d, s, c, law, e.lag.tau, ages, lost)
+
+    faults = fault_word(cal, m, ph.timeout, lost, e2e_error, sat_time)
+    slow_out = (law.refs.ts, law.refs.gear_request) if slow_tick else s.slow_out
+    cmd = Commands(cur, engine.te_ref, slow_out[0], slow_out[1])
+    status = EcuStatus(ph.phase, ph.target_gear, e.tc_hat, e.kiss.estimate, faults, mon.episodes, False)
+    new = EcuState(
+        k, ph, e.est, e.kiss, e.tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, e.lag,
+        e.slip_win, e.open_win,
+    )  # fmt: skip
+    return new, cmd, status
+
+
+class Estimates(NamedTuple):
+    """What the ECU estimates from this cycle's measurements, before the phase is decided."""
+
+    est: EstimatorState
+    tc_hat: float  #: N*m, T_c hat (eq. 24)
+    lag: LagState  #: engine torque-response identification
+    kiss: KissState
+    observed: bool  #: a new kiss observation this cycle
+    started: bool  #: the clutch started to transmit torque
+    slip_win: SampleWindow  #: slip history of this slipping-closing
+    open_win: OpenWindow  #: engine speed and torque of this slipping-opening
+    locked: bool  #: the slip window shows a locked clutch
+    no_torque: bool  #: the open window shows no clutch torque
+
+
+def _estimate(d: Derived, s: EcuState, m: Measurements, ages: InputAges, elapsed: int, k: int) -> Estimates:
+    """T_c hat over the time between the speed samples, the engine lag, the kiss point, and the windows of the
+    phases that judge a noisy signal over time (lock-up in slipping-closing, no torque in slipping-opening)."""
+    cal = d.cal
+    dt = cal.cycle.dt
     h = sample_interval(s.est, ages.speeds, elapsed * dt)
     lag = _learn_lag(d, s, m, k)
     est, tc_hat = estimator_step(
@@ -136,36 +177,43 @@ def ecu_step(
     # window instead would never let it fill on a loaded host that overruns every few tens of ms
     slipping = s.ph.phase == Phase.SLIPPING_CLOSING
     win = window_push(s.slip_win, m.omega_e - m.omega_c, d.lock_n) if slipping else SampleWindow()
-    seen = lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt)
     opening = s.ph.phase == Phase.SLIPPING_OPENING
     owin = open_push(s.open_win, m.omega_e, m.engine_torque, d.open_n) if opening else OpenWindow()
-    no_tc = no_torque(owin, d.open_n, cal.model.J_e, d.open_bound, dt)
-    u = PhaseInputs(t, tc_hat, kiss.estimate, started, lost, verdict is Verdict.RECOVERED, seen, no_tc)
-    ph = next_phase(s.ph, m, u, cal)
-    c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, tc_hat, kiss)
+    return Estimates(
+        est,
+        tc_hat,
+        lag,
+        kiss,
+        observed,
+        started,
+        win,
+        owin,
+        lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt),
+        no_torque(owin, d.open_n, cal.model.J_e, d.open_bound, dt),
+    )
 
-    # references: the phase's law (after its entry actions), then the engine torque and the position loop
-    law = s.law
-    if observed:  # use this engagement's own observation for the curve shift at once
-        law = follow_observation(law, kiss.last_obs - d.inverse.kiss)
+
+def _references(d: Derived, law: LawState, c: CycleInputs, e: Estimates) -> LawState:
+    """The phase's law after its entry actions; a kiss observation moves the curve shift at once."""
+    if e.observed:  # use this engagement's own observation for the curve shift at once
+        law = follow_observation(law, e.kiss.last_obs - d.inverse.kiss)
     if c.entered:
         law = on_entry(d, c, law)
-    law = phase_law(d, c, law)
-    engine = engine_torque(d, c, law, s.engine, s.ph.phase, lag.tau)
-    cur, i_pos, sat_time = _bearing(d, s, c, law.refs.x_ref)
-    if ph.phase == Phase.FAULT and lost:
-        locked = (cal.position_loop, s.i_pos) if ph.closed else None
-        cur, i_pos, sat_time, te_ref = safe_state_outputs(cal.rx, ages, cur, i_pos, sat_time, engine.te_ref, locked)
-        engine = engine._replace(te_ref=te_ref)
+    return phase_law(d, c, law)
 
-    faults = fault_word(cal, m, ph.timeout, lost, e2e_error, sat_time)
-    slow_out = (law.refs.ts, law.refs.gear_request) if slow_tick else s.slow_out
-    cmd = Commands(cur, engine.te_ref, slow_out[0], slow_out[1])
-    status = EcuStatus(ph.phase, ph.target_gear, tc_hat, kiss.estimate, faults, mon.episodes, False)
-    new = EcuState(
-        k, ph, est, kiss, tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, lag, win, owin
-    )
-    return new, cmd, status
+
+def _outputs(
+    d: Derived, s: EcuState, c: CycleInputs, law: LawState, tau: float, ages: InputAges, lost: bool
+) -> tuple[EngineTorqueState, float, float, float]:
+    """(engine torque state, solenoid current A, position integrator A, time saturated s): the engine torque
+    and the position loop on the references, or the safe state's outputs while the inputs are lost."""
+    engine = engine_torque(d, c, law, s.engine, s.ph.phase, tau)
+    cur, i_pos, sat_time = _bearing(d, s, c, law.refs.x_ref)
+    if c.ph.phase == Phase.FAULT and lost:
+        locked = (d.cal.position_loop, s.i_pos) if c.ph.closed else None
+        cur, i_pos, sat_time, te_ref = safe_state_outputs(d.cal.rx, ages, cur, i_pos, sat_time, engine.te_ref, locked)
+        engine = engine._replace(te_ref=te_ref)
+    return engine, cur, i_pos, sat_time
 
 
 def _hold(
