@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from ecu.calibration import per_gear
+from ecu.clutch_map import nominal_torque
 from ecu.derived import Derived
 from ecu.driver_demand import drag, full_load, pedal_torque
 from ecu.engine_lag import loop_scale
@@ -69,7 +70,7 @@ def _speed_loop(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState,
     g = per_gear(d.engine_gains, c.ph.target_gear)
     f = loop_scale(cal.engine_lag, tau, g.kp / md.J_e) if c.ph.phase == Phase.SLIPPING_CLOSING else 1.0
     g_e = g if f == 1.0 else PiGains(f * g.kp, f * f * g.ki)
-    decouple, d_ff = _decoupling(tau, c, law)
+    decouple, d_ff = _decoupling(d, tau, c, law)
     i_engine = e.i_engine
     if c.entered:
         i_engine = pi_bumpless(g_e, e.te_ref, r.omega_e_ref - m.omega_e, decouple + md.J_e * d_ff)
@@ -88,17 +89,22 @@ def _speed_loop(d: Derived, c: CycleInputs, law: LawState, e: EngineTorqueState,
     return EngineTorqueState(te_ref, e.te_lock, i_engine)
 
 
-def _decoupling(lead: float, c: CycleInputs, law: LawState) -> tuple[float, float]:
+def _decoupling(d: Derived, lead: float, c: CycleInputs, law: LawState) -> tuple[float, float]:
     """Decoupling torque (N*m) and C1's feedforward acceleration (rad/s^2): T_c hat and the reference slope.
 
     In slipping-closing T_c hat lags the clutch torque (estimator filter) and the engine lags its request:
     add the part of the planned torque rise that the estimate does not show yet, and feed the planned engine
-    acceleration forward ``lead`` s ahead.
+    acceleration forward ``lead`` s ahead. In slipping-opening the clutch torque falls as the bearing
+    opens: the request follows the nominal curve at the position the bearing reference reaches ``lead`` s
+    ahead, so the lagging engine does not flare up once the clutch lets go.
     """
     r = law.refs
     decouple = c.tc_hat
     d_ff = r.d_omega_e_ref
     plan = law.slip.plan
+    if c.ph.phase == Phase.SLIPPING_OPENING:
+        x_ahead = r.x_ref + d.cal.phases.open_rate * lead
+        decouple = min(decouple, nominal_torque(d.cal.clutch, x_ahead, law.slip.shift) + c.kiss.bias)
     if c.ph.phase == Phase.SLIPPING_CLOSING and plan is not None:
         tp = c.t - c.ph.t_entry
         decouple += r.tc_ref + clutch_torque_ff(plan, tp + lead) - clutch_torque_ff(plan, tp) - law.slip.tc_ref_f

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from amt_hil.closed_loop import run_closed_loop
+from ecu import load_calibration
 from hilbus.contract.signals import Phase
 from plant_emulator.kpi import PAPER_TABLE_I
 
@@ -62,22 +63,7 @@ def test_default_drive_beats_table_I_from_the_first_clutch_torque(default_run):
     assert not any(e.kind == "STALL" for e in default_run.events)
 
 
-#: the upshifts that do not yet meet the strict reading (measured on the default drive; docs/ecu.md, "Table I
-#: under the strict reading"): the go-to-slipping wait for the engine's drag-limited fall is inside it
-STRICT_MISSES = {
-    "4-5": "gear in -> lock-up 0.67 s against the paper's 0.51 s: at gear in the engine is 68 rad/s above 5th's "
-    "speed; it falls on its drag until the slip is 37 rad/s, and the clutch, carrying 30 % of the driver's torque "
-    "to stay within 117 J, takes it the rest of the way (docs/ecu.md, the 4-5 bound)",
-}
-
-
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=STRICT_MISSES[n])) if n in STRICT_MISSES else n
-        for n in SHIFTS
-    ],
-)
+@pytest.mark.parametrize("name", SHIFTS)
 def test_default_drive_beats_table_I_under_the_strict_reading(default_run, name):
     """The headline: dt = new gear in (launch: pedal press) -> lock-up, with E_d, lurch and no stall."""
     r = _by_name(default_run)[name]
@@ -143,11 +129,30 @@ def test_kiss_point_converges_from_a_2mm_wrong_start(clutch, start_mm):
     assert not any(e.kind == "STALL" for e in res.events)
 
 
+def test_the_engine_does_not_flare_when_the_clutch_lets_go(default_run):
+    """Slipping-opening: an engine request that only follows T_c hat comes one engine lag late, and the engine
+    gains about T_c * tau / J_e once the clutch has let go (8-9 rad/s here, each rad/s ~8 ms more of the
+    drag-limited fall in the strict engagement time). Following the nominal curve ahead of the bearing must
+    keep the rise over the phase's entry speed (the speed loop holds it) below half that."""
+    cal = load_calibration()
+    tr = default_run.trace
+    phase = [row["ecu_phase"] for row in tr]
+    entries = [i for i in range(1, len(tr)) if phase[i] == Phase.SLIPPING_OPENING != phase[i - 1]]
+    assert len(entries) == 4
+    for i in entries:
+        j = i
+        while phase[j] in (Phase.SLIPPING_OPENING, Phase.SYNCHRONIZATION):
+            j += 1
+        rise = max(row["true_omega_e"] for row in tr[i:j]) - tr[i]["true_omega_e"]
+        uncompensated = tr[i]["true_T_c"] * cal.engine_lag.nominal_s / cal.model.J_e
+        assert rise < 0.5 * uncompensated, (tr[i]["true_t"], rise, uncompensated)
+
+
 @pytest.mark.parametrize("clutch, offset_mm", [("medium", 0.0), ("high", 0.0), ("new", 2.0), ("new", -2.0)])
 def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, offset_mm):
     """Same calibration, not retuned: all shifts complete, no stall; E_d and engagement time within 25 % of
     the new clutch's; lurch under half the paper's and the strict engagement time within the paper's (the
-    issue's robustness criteria; the shifts that miss it nominally, STRICT_MISSES, excepted); peak jerk after
+    issue's robustness criteria); peak jerk after
     lock-up inside the comfort bound of test_lockup_is_smooth_for_the_occupants."""
     res = run_closed_loop("default", clutch, nominal_offset_mm=offset_mm)
     base = _by_name(default_run)
@@ -159,7 +164,7 @@ def test_robust_to_wear_and_a_wrong_nominal_characteristic(default_run, clutch, 
         assert abs(r.E_d - b.E_d) <= 0.25 * b.E_d, name
         assert abs(r.dt_engagement - b.dt_engagement) <= 0.25 * b.dt_engagement, name
         assert r.slip_accel_lockup <= 0.5 * PAPER_TABLE_I[name][2], name
-        assert name in STRICT_MISSES or r.dt_gear_in <= PAPER_TABLE_I[name][1], name
+        assert r.dt_gear_in <= PAPER_TABLE_I[name][1], name
         assert 0.0 < r.jerk_peak < JERK_COMFORT, name
     assert not any(e.kind == "STALL" for e in res.events)
 
