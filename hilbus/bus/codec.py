@@ -45,6 +45,7 @@ from hilbus.bus.dbc import (
     load_dbc,
     message_spec,
 )
+from hilbus.bus.secoc import KEY_ENV, NO_CHALLENGE, Challenges, Mac, RxFreshness, SecOCKeyError, fingerprint, load_key
 from hilbus.contract.messages import CONTRACT_ID_MESSAGES
 
 REJECT_REASONS: tuple[str, ...] = (
@@ -56,10 +57,14 @@ REJECT_REASONS: tuple[str, ...] = (
     "range",
     "not_rx",
     "e2e_invalid",
+    "mac",
+    "replay",
 )
 #: the rejections that say the real sender's sequence is disturbed (fed to the message's E2E state machine).
 #: A frame failing its CRC or length carries no counter to trust: it is dropped and counted, not judged.
-SEQUENCE_FAILURES: frozenset[str] = frozenset(("counter_repeat", "counter_jump"))
+#: An authenticated frame failing its MAC (``mac``) or replaying an old freshness value (``replay``) is
+#: another sender's: fed as a failure too.
+SEQUENCE_FAILURES: frozenset[str] = frozenset(("counter_repeat", "counter_jump", "mac", "replay"))
 P11_COUNTER_MODULO = 15  #: E2E P11 alive counter runs 0..14
 RANGE_EPS = 1e-9  #: relative slack of the [min|max] check (scaled raw values are floats)
 
@@ -73,6 +78,7 @@ class Decoded:
     counter: int
     timestamp: float
     lost: int = 0  #: frames missing before this one, inferred from the counter
+    raw: bytes | None = None  #: an authenticated frame decoded with ``sequence=False``: its bytes, for ``sequence``
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,33 +94,47 @@ class _Layout:
     """Per-message pre-resolved state (mutable: the TX counter / RX last counter live here)."""
 
     __slots__ = (
+        "challenge_start",
         "clamp",
         "counter",
         "counter_name",
         "crc_name",
+        "freshness",
+        "hidden",
         "is_rx",
         "last_rx_counter",
+        "mac",
         "message",
         "spec",
         "template",
+        "tx_count",
     )
 
     def __init__(self, spec: MessageSpec, message: Message, is_rx: bool) -> None:
         self.spec = spec
         self.message = message
-        self.template = {spec.crc_signal: 0, spec.counter_signal: 0, **spec.initial}
+        #: the signals that are not application signals (E2E header, SecOC MAC and challenge)
+        self.hidden = (spec.crc_signal, spec.counter_signal) + tuple(
+            n for n in (spec.secoc.mac_signal if spec.secoc else "", spec.challenge_signal) if n
+        )
+        self.template = {**dict.fromkeys(self.hidden, 0), **spec.initial}
         self.clamp = tuple((n, spec.minimum[n], spec.maximum[n]) for n in spec.signals)
         self.counter = 0
         self.last_rx_counter: int | None = None
         self.crc_name = spec.crc_signal
         self.counter_name = spec.counter_signal
         self.is_rx = is_rx
+        self.mac: Mac | None = None  #: SecOC: the message's MAC (TX and RX)
+        self.freshness: RxFreshness | None = None  #: SecOC RX: the receiver's freshness state
+        self.tx_count = 0  #: SecOC TX: frames sent under the current challenge
+        sig = message.get_signal_by_name(spec.challenge_signal) if spec.challenge_signal else None
+        self.challenge_start = sig.start if sig is not None else -1
 
 
 class Codec:
     """Encoder/decoder for one node ("ECU" or "PLANT"): TX counters, RX counter checks, E2E CRC."""
 
-    def __init__(self, node: str, dbc: Path | str = DEFAULT_DBC) -> None:
+    def __init__(self, node: str, dbc: Path | str = DEFAULT_DBC, key: bytes | None = None) -> None:
         path = Path(dbc)
         db = load_dbc(path)
         nodes = [n.name for n in db.nodes]
@@ -147,6 +167,35 @@ class Codec:
         self.contract_tx: tuple[str, str] | None = CONTRACT_ID_MESSAGES.get(node)
         peers = [v for n, v in CONTRACT_ID_MESSAGES.items() if n != node and v[0] in self.rx]
         self.contract_rx: tuple[str, str] | None = peers[0] if peers else None
+        self.challenges: Challenges | None = None  #: SecOC receiver: the challenges this node issues
+        self.challenge = NO_CHALLENGE  #: SecOC sender: the peer's latest challenge
+        self.key_fingerprint: str | None = None  #: SecOC: a hash of the key's hash (the key is never shown)
+        self._setup_secoc(key)
+
+    def _setup_secoc(self, key: bytes | None) -> None:
+        """SecOC for the authenticated messages this node sends or receives: the key (``key``, else
+        ``AMT_SECOC_KEY``; none is a DbcError) and one MAC per message, freshness state per RX one."""
+        secured = [lay for lay in self._by_name.values() if lay.spec.secoc and (lay.is_rx or lay.spec.sender == self.node)]
+        if not secured:
+            return
+        try:
+            key = key if key is not None else load_key(None)
+        except SecOCKeyError as exc:
+            raise DbcError(str(exc)) from None
+        if key is None:
+            names = ", ".join(lay.spec.name for lay in secured)
+            raise DbcError(
+                f"DBC {self.dbc_path} enables SecOC on {names}: give the key with --secoc-key FILE (32 hex "
+                f"digits) or {KEY_ENV}; it is never read from the code or the DBC"
+            )
+        self.key_fingerprint = fingerprint(key)
+        for lay in secured:
+            assert lay.spec.secoc is not None
+            lay.mac = Mac(key, lay.spec.secoc.mac_bits)
+        self.challenges = Challenges(secured[0].mac)  # type: ignore[arg-type]
+        for lay in secured:
+            if lay.is_rx:
+                lay.freshness = RxFreshness(lay.mac, self.challenges, lay.spec.secoc.data_id)  # type: ignore[arg-type,union-attr]
 
     # --- send -------------------------------------------------------------------------------------
     def encode(self, name: str, signals: Mapping[str, float], timestamp: float | None = None) -> can.Message:
@@ -168,10 +217,17 @@ class Codec:
             elif v != v:  # noqa: PLR0124  (NaN: the only value not equal to itself)
                 raise ValueError(f"{name}.{sig} is NaN")
             values[sig] = v
-        counter = layout.counter
+        mac = layout.mac
+        counter = layout.counter if mac is None else layout.tx_count % P11_COUNTER_MODULO
         values[layout.counter_name] = counter
         layout.counter = (counter + 1) % P11_COUNTER_MODULO
+        if layout.challenge_start >= 0 and self.challenges is not None:
+            values[layout.spec.challenge_signal] = self.challenges.issue()
         data = bytearray(layout.message.encode(values, scaling=True, padding=False, strict=False))
+        if mac is not None:
+            n = mac.nbytes
+            data[-n:] = mac.tag(layout.spec.secoc.data_id, data[1:-n], self.challenge, layout.tx_count)  # type: ignore[union-attr]
+            layout.tx_count += 1
         e2e_p11_protect(data, layout.spec.data_id, increment_counter=False)
         return can.Message(
             timestamp=time.time() if timestamp is None else timestamp,
@@ -224,24 +280,52 @@ class Codec:
             return Rejected("crc", frame_id, spec.name)
         counter = data[1] & 0x0F
         lost = 0
+        raw = None
         if sequence:
-            seq = self._advance(layout, counter)
+            seq = self._advance(layout, counter) if layout.freshness is None else self._authenticate(layout, data)
             if isinstance(seq, Rejected):
                 return seq
             lost = seq
+        elif layout.freshness is not None:
+            raw = bytes(data)
         values = self._values(layout, data)
         for sig, lo, hi in layout.clamp:
             v = values[sig]
             if v < lo - RANGE_EPS * (1.0 + abs(lo)) or v > hi + RANGE_EPS * (1.0 + abs(hi)):
                 return Rejected("range", frame_id, spec.name)
-        return Decoded(spec.name, values, counter, msg.timestamp, lost)
+        if layout.challenge_start >= 0:
+            self._adopt((int.from_bytes(data, "little") >> layout.challenge_start) & 0xFFFF)
+        return Decoded(spec.name, values, counter, msg.timestamp, lost, raw)
+
+    def _adopt(self, challenge: int) -> None:
+        """SecOC sender: the peer's new challenge; the authenticated messages' counts start again under it."""
+        if challenge != self.challenge:
+            self.challenge = challenge
+            for layout in self._by_name.values():
+                layout.tx_count = 0
+
+    def _authenticate(self, layout: _Layout, data: bytes | bytearray) -> Rejected | int:
+        """The receive rule's counter part for an authenticated message: the MAC under the next fresh FV
+        (``hilbus.bus.secoc``), then the E2E counter step as ``_advance`` judges it; the frames lost."""
+        spec = layout.spec
+        counter = data[1] & 0x0F
+        got = layout.freshness.check(data, counter)  # type: ignore[union-attr]
+        if isinstance(got, str):
+            return Rejected(got, spec.frame_id, spec.name)
+        delta, fresh = got
+        layout.last_rx_counter = counter
+        if fresh:
+            return counter  # the first frame under a new challenge: its count is the frames lost before it
+        if delta > spec.max_delta_counter:
+            return Rejected("counter_jump", spec.frame_id, spec.name)
+        return delta - 1
 
     @staticmethod
     def _values(layout: _Layout, data: bytearray) -> dict[str, float]:
         """The application signals of a plain message (no container, no multiplexing), choices undecoded."""
         values = cast("dict[str, float]", layout.message.decode(cast(bytes, data), decode_choices=False, scaling=True))
-        del values[layout.counter_name]
-        del values[layout.crc_name]
+        for name in layout.hidden:
+            del values[name]
         return values
 
     def _advance(self, layout: _Layout, counter: int) -> Rejected | int:
@@ -264,10 +348,14 @@ class Codec:
     def sequence(self, decoded: Decoded) -> Decoded | Rejected:
         """The counter check of a frame decoded with ``sequence=False``: what ``decode`` would have returned.
         Lets a transport layer decode frames as they arrive and check their order once a step is complete."""
-        lost = self._advance(self._by_name[decoded.name], decoded.counter)
+        layout = self._by_name[decoded.name]
+        if layout.freshness is not None and decoded.raw is not None:
+            lost = self._authenticate(layout, decoded.raw)
+        else:
+            lost = self._advance(layout, decoded.counter)
         if isinstance(lost, Rejected):
             return lost
-        if lost:
+        if lost or decoded.raw is not None:
             return Decoded(decoded.name, decoded.signals, decoded.counter, decoded.timestamp, lost)
         return decoded
 

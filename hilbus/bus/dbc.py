@@ -19,7 +19,7 @@ import cantools
 from cantools.database import Database, Message, Signal
 
 from hilbus.contract.messages import CONTRACT_MESSAGES, SENDERS
-from hilbus.contract.needs import SIGNAL_NEEDS
+from hilbus.contract.needs import CHALLENGE_MESSAGE, SECOC_MESSAGES, SIGNAL_NEEDS
 
 
 def _contract_file() -> Path:
@@ -33,6 +33,7 @@ def _contract_file() -> Path:
 DEFAULT_DBC: Path = _contract_file()
 
 E2E_HEADER = {"MessageChecksum": (0, 8), "MessageCounter": (8, 4)}  #: E2E P11 CRC at 0|8, counter at 8|4
+CHALLENGE_BITS = 16  #: the SecOCChallenge signal's length (hilbus.bus.secoc)
 
 
 class DbcError(Exception):
@@ -48,6 +49,16 @@ class E2EConfig:
     max_error_valid: int  #: E2EMaxErrorStateValid: more failed frames in the window -> INVALID
     min_ok_init: int  #: E2EMinOkStateInit: consecutive good frames to VALID at start / after a timeout
     min_ok_invalid: int  #: E2EMinOkStateInvalid: consecutive good frames to leave INVALID
+
+
+@dataclass(frozen=True, slots=True)
+class SecOCConfig:
+    """An authenticated message (``SecOCEnabled`` 1): its SecOC data id and MAC length, the MAC signal in
+    its last bytes (hilbus.bus.secoc)."""
+
+    data_id: int  #: SecOCDataID (16 bit), first input of the MAC
+    mac_bits: int  #: SecOCMacBits: truncated CMAC length, whole bytes
+    mac_signal: str
 
 
 @dataclass(frozen=True, slots=True)
@@ -73,6 +84,8 @@ class MessageSpec:
     counter_signal: str = ""
     crc_signal: str = ""
     is_extended_id: bool = False
+    secoc: SecOCConfig | None = None  #: None: not authenticated (a plain-CAN DBC)
+    challenge_signal: str = ""  #: SigType SecOCChallenge: the SecOC challenge this node issues in the message
 
 
 AttrValue = int | float | str | None
@@ -126,6 +139,8 @@ class _Signals:
 
     counter: str = ""
     crc: str = ""
+    mac: Signal | None = None
+    challenge: str = ""
     app: list[str] = field(default_factory=list)
     initial: dict[str, float] = field(default_factory=dict)
     minimum: dict[str, float] = field(default_factory=dict)
@@ -180,6 +195,12 @@ def _signals(db: Database, msg: Message, where: str) -> _Signals:
         role = _attr(sig, db, "SigType")
         if role in E2E_HEADER:
             _header_signal(found, str(role), sig, where)
+        elif role == "SecOCMac" and found.mac is None:
+            found.mac = sig
+        elif role == "SecOCChallenge" and not found.challenge and sig.length == CHALLENGE_BITS:
+            found.challenge = sig.name
+        elif role in ("SecOCMac", "SecOCChallenge"):
+            raise DbcError(f"{where}: one {role} signal{' of 16 bits' if role == 'SecOCChallenge' else ''} expected")
         else:
             _app_signal(found, sig, where)
     if not found.counter or not found.crc:
@@ -217,6 +238,24 @@ def _e2e_config(db: Database, msg: Message, where: str) -> E2EConfig:
     return E2EConfig(window, max_error, min_init, min_invalid)
 
 
+def _secoc(db: Database, msg: Message, found: _Signals, where: str) -> SecOCConfig | None:
+    """The SecOC attributes of ``msg``: None unless ``SecOCEnabled`` is 1 (a DBC without them is plain CAN);
+    then a ``SigType SecOCMac`` signal of ``SecOCMacBits`` (whole bytes) must fill the frame's last bytes."""
+    enabled = _attr(msg, db, "SecOCEnabled")
+    if not enabled:
+        if found.mac is not None:
+            raise DbcError(f"{where} has a SecOCMac signal {found.mac.name} but SecOCEnabled is not 1; set it or drop it")
+        return None
+    bits = _int_attr(msg, db, "SecOCMacBits", where)
+    mac = found.mac
+    if mac is None or bits % 8 or not 8 <= bits <= 64 or (mac.start, mac.length) != (msg.length * 8 - bits, bits):
+        raise DbcError(
+            f"{where} enables SecOC with SecOCMacBits {bits!r}; declare one SigType SecOCMac signal of that many "
+            f"bits (8..64, whole bytes) in the frame's last bytes, at {msg.length * 8 - bits}|{bits}"
+        )
+    return SecOCConfig(_int_attr(msg, db, "SecOCDataID", where), bits, mac.name)
+
+
 def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
     """Validate one message against the contract (E2E P11 header, Intel integer signals) and describe it."""
     where = f"DBC {path}: message {msg.name}"
@@ -249,6 +288,8 @@ def message_spec(db: Database, msg: Message, path: Path) -> MessageSpec:
         timeout_s=timeout_s,
         timeout_action=action,
         e2e=_e2e_config(db, msg, where),
+        secoc=_secoc(db, msg, found, where),
+        challenge_signal=found.challenge,
     )
 
 
@@ -320,6 +361,7 @@ def check_contract(db: Database, specs: Mapping[str, MessageSpec], path: Path | 
         other = data_ids.setdefault(spec.data_id, spec.name)
         if other != spec.name:
             raise DbcError(f"{where} has E2EDataID {spec.data_id}, as {other}; give each message its own data id")
+    _check_secoc(specs, path)
     for name in CONTRACT_MESSAGES:
         needed = specs.get(name)
         if needed is None:
@@ -327,6 +369,28 @@ def check_contract(db: Database, specs: Mapping[str, MessageSpec], path: Path | 
                 f"DBC {path} has no message {name}, which hilbus.contract.messages names; add it or use {DEFAULT_DBC}"
             )
         _check_message(db, name, needed, path)
+
+
+def _check_secoc(specs: Mapping[str, MessageSpec], path: Path | str) -> None:
+    """Authenticated messages only where the code verifies them (``hilbus.contract.needs.SECOC_MESSAGES``),
+    each with its own SecOC data id, and then the receiver's challenge in ``CHALLENGE_MESSAGE``."""
+    secured = {n: s.secoc for n, s in specs.items() if s.secoc is not None}
+    data_ids: dict[int, str] = {}
+    for name, config in secured.items():
+        if name not in SECOC_MESSAGES:
+            raise DbcError(
+                f"DBC {path}: message {name} enables SecOC; only {', '.join(sorted(SECOC_MESSAGES))} are "
+                f"authenticated by the code: set its SecOCEnabled to 0"
+            )
+        other = data_ids.setdefault(config.data_id, name)
+        if other != name:
+            raise DbcError(f"DBC {path}: message {name} has SecOCDataID {config.data_id}, as {other}; give each its own")
+    challenge = specs.get(CHALLENGE_MESSAGE)
+    if secured and (challenge is None or not challenge.challenge_signal):
+        raise DbcError(
+            f"DBC {path} enables SecOC on {', '.join(sorted(secured))} but {CHALLENGE_MESSAGE} has no 16-bit "
+            f"SigType SecOCChallenge signal, which the freshness needs; add it or use {DEFAULT_DBC}"
+        )
 
 
 def contract_id(db: Database, specs: Mapping[str, MessageSpec]) -> int:
@@ -351,6 +415,8 @@ def contract_id(db: Database, specs: Mapping[str, MessageSpec]) -> int:
                     spec.timeout_s,
                     spec.timeout_action,
                     spec.e2e,
+                    spec.secoc,
+                    spec.challenge_signal,
                 )
             )
         )

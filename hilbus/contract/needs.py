@@ -21,6 +21,7 @@ from hilbus.contract.messages import (
     GEARBOX,
     GEARBOX_CMD,
     MARKER_SIGNALS,
+    PLANT_CONTRACT,
     SPEEDS,
     STATUS,
 )
@@ -45,6 +46,11 @@ SYNCHRO_TORQUE_MAX = 100.0  #: N*m at the mainshaft: the command range the contr
 _TORQUE = SignalNeed("Nm", -100.0, 350.0, 0.1)
 _GEAR = SignalNeed("", 0, N_GEARS)
 _BIT = SignalNeed("", 0, 1)
+
+#: the messages the code can authenticate (SecOC, hilbus.bus.secoc): the ECU's commands to the plant, which
+#: issues the freshness challenges in its contract id message. A DBC enabling SecOC elsewhere is refused.
+SECOC_MESSAGES: frozenset[str] = frozenset((ACTUATION, GEARBOX_CMD))
+CHALLENGE_MESSAGE = PLANT_CONTRACT
 
 #: message -> signal -> need (the E2E counter and CRC are checked by their roles, not here)
 SIGNAL_NEEDS: dict[str, dict[str, SignalNeed]] = {
