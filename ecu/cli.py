@@ -65,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from ecu.node import EcuApp
     from hilbus.cli.noderun import host_options, log_time_base, run_node, summary_lines, transport_spec
 
-    codec = common.load_codec("ECU", args.dbc)
+    codec = common.load_codec("ECU", args.dbc, args.secoc_key)
     ecu = _create_ecu(args.calibration)
     host_options(args)
     spec = transport_spec(args.transport)
@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
                     extra={
                         "transport": spec.to_mapping() if spec is not None else None,
                         "log_time_base": log_time_base(args.mode),
+                        "secoc_key_fingerprint": codec.key_fingerprint,
                     },
                 ),
                 name="runinfo-ecu.json",

@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> int:
         write_summary,
     )
 
-    codec = common.load_codec("PLANT", args.dbc)
+    codec = common.load_codec("PLANT", args.dbc, args.secoc_key)
     plant, scenario_file = _create_plant(args.scenario, args.clutch, args.overrides, args.sensors)
     duration = args.duration if args.duration is not None else plant.scenario.duration_s
     n_steps = round(duration / BASE_PERIOD_S)
@@ -143,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
                 "sensors": plant.sensor_spec.describe(),
                 "clutch_kiss_m": float(plant.params.clutch.curve(args.clutch).x_kiss_m),  # the true kiss point
                 "log_time_base": log_time_base(args.mode),
+                "secoc_key_fingerprint": codec.key_fingerprint,  # a hash of its hash: never the key
             },
         )
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:

@@ -302,6 +302,8 @@ def e2e_summary(rx: RxSupervisor) -> dict[str, Any]:
                 "counter_repeat": c.rejected["counter_repeat"],
                 "counter_jump": c.rejected["counter_jump"],
                 "crc": c.rejected["crc"],
+                "mac": c.rejected["mac"],  # SecOC: failed the MAC (no key: a forgery)
+                "replay": c.rejected["replay"],  # SecOC: an authenticated frame accepted before
             }
             for name, c in rx.counts.items()
             if name not in LOCKSTEP_MESSAGES  # markers are checked by the lockstep protocol, not E2E-supervised

@@ -175,7 +175,9 @@ class Codec:
     def _setup_secoc(self, key: bytes | None) -> None:
         """SecOC for the authenticated messages this node sends or receives: the key (``key``, else
         ``AMT_SECOC_KEY``; none is a DbcError) and one MAC per message, freshness state per RX one."""
-        secured = [lay for lay in self._by_name.values() if lay.spec.secoc and (lay.is_rx or lay.spec.sender == self.node)]
+        secured = [
+            lay for lay in self._by_name.values() if lay.spec.secoc and (lay.is_rx or lay.spec.sender == self.node)
+        ]
         if not secured:
             return
         try:

@@ -244,7 +244,9 @@ def _secoc(db: Database, msg: Message, found: _Signals, where: str) -> SecOCConf
     enabled = _attr(msg, db, "SecOCEnabled")
     if not enabled:
         if found.mac is not None:
-            raise DbcError(f"{where} has a SecOCMac signal {found.mac.name} but SecOCEnabled is not 1; set it or drop it")
+            raise DbcError(
+                f"{where} has a SecOCMac signal {found.mac.name} but SecOCEnabled is not 1; set it or drop it"
+            )
         return None
     bits = _int_attr(msg, db, "SecOCMacBits", where)
     mac = found.mac
@@ -384,7 +386,9 @@ def _check_secoc(specs: Mapping[str, MessageSpec], path: Path | str) -> None:
             )
         other = data_ids.setdefault(config.data_id, name)
         if other != name:
-            raise DbcError(f"DBC {path}: message {name} has SecOCDataID {config.data_id}, as {other}; give each its own")
+            raise DbcError(
+                f"DBC {path}: message {name} has SecOCDataID {config.data_id}, as {other}; give each its own"
+            )
     challenge = specs.get(CHALLENGE_MESSAGE)
     if secured and (challenge is None or not challenge.challenge_signal):
         raise DbcError(

@@ -56,7 +56,9 @@ def load_key(path: str | Path | None, env: Mapping[str, str] = os.environ) -> by
         try:
             text = Path(path).read_text()
         except (OSError, UnicodeDecodeError) as exc:
-            raise SecOCKeyError(f"--secoc-key {path}: cannot read it ({exc.__class__.__name__}); give a key file") from None
+            raise SecOCKeyError(
+                f"--secoc-key {path}: cannot read it ({exc.__class__.__name__}); give a key file"
+            ) from None
         return parse_key(text, f"--secoc-key {path}")
     value = env.get(KEY_ENV)
     return parse_key(value, KEY_ENV) if value else None

@@ -96,6 +96,12 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--dbc", default=None, metavar="FILE", help="bus contract (default: dbc/amt.dbc)")
     p.add_argument(
+        "--secoc-key",
+        default=None,
+        metavar="FILE",
+        help="SecOC key file, 32 hex digits (default: $AMT_SECOC_KEY); needed when the DBC authenticates commands",
+    )
+    p.add_argument(
         "--log",
         default=None,
         metavar="FILE",
@@ -168,14 +174,17 @@ def stop_on_signals() -> Iterator[threading.Event]:
             signal.signal(s, h)
 
 
-def load_codec(node: str, dbc: str | None) -> Codec:
-    """The node's codec; a bad DBC becomes a UserError."""
+def load_codec(node: str, dbc: str | None, secoc_key: str | None = None) -> Codec:
+    """The node's codec with its SecOC key (the file ``secoc_key``, else $AMT_SECOC_KEY); a bad DBC or key
+    becomes a UserError."""
     from hilbus.bus.codec import Codec
     from hilbus.bus.dbc import DEFAULT_DBC, DbcError
+    from hilbus.bus.secoc import SecOCKeyError, load_key
 
     try:
-        return Codec(node, dbc if dbc is not None else DEFAULT_DBC)
-    except DbcError as exc:
+        key = load_key(secoc_key) if secoc_key is not None else None
+        return Codec(node, dbc if dbc is not None else DEFAULT_DBC, key=key)
+    except (DbcError, SecOCKeyError) as exc:
         raise UserError(str(exc)) from None
 
 

@@ -19,6 +19,8 @@ def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = Non
         "counter_jump": "jmp",
         "range": "rng",
         "e2e_invalid": "inv",
+        "mac": "mac",
+        "replay": "rpl",
     }
     head = (
         f"{'message':<22} {'id':>5} {'dir':>3} {'sent':>8} {'recv':>8} {'lost':>6} {'e2e':>5} {'tmo':>4} "
@@ -46,7 +48,8 @@ def traffic_table(supervisor: RxSupervisor, sent: Mapping[str, int] | None = Non
     lines.append(
         f"total rejected: {supervisor.total_rejected()} (len = wrong DLC, crc = E2E check failed, "
         f"rep = repeated counter, jmp = counter jump, rng = value outside the DBC range, inv = passed but "
-        f"not used while the message was E2E INVALID; lost = counter gaps of used frames, e2e = times INVALID)"
+        f"not used while the message was E2E INVALID, mac = SecOC MAC failed, rpl = SecOC replay; "
+        f"lost = counter gaps of used frames, e2e = times INVALID)"
     )
     return "\n".join(lines)
 

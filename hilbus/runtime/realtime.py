@@ -46,6 +46,8 @@ def run_realtime(
     """Run ``app`` on its own cycle until it is done, stopped, ``duration_s`` passed or the peer is silent."""
     stop = stop or threading.Event()
     endpoint.sim_clock = None
+    if endpoint.codec.challenges is not None:  # SecOC: unpredictable challenges (lockstep's repeat run to run)
+        endpoint.codec.challenges.randomize()
     sup: RxSupervisor = receiver.supervisor
     schedule = Schedule.from_specs(endpoint.codec.tx, options.period_s)
     peer_messages = tuple(endpoint.codec.rx)

@@ -15,12 +15,14 @@ from hypothesis import strategies as st
 
 from hilbus.bus.codec import DEFAULT_DBC, REJECT_REASONS, Codec, Decoded, Rejected
 from tests.e2e_oracle import crc8_sae_j1850, p11_crc
+from tests.secoc_helpers import synced
 
 DB = cantools.database.load_file(str(DEFAULT_DBC), strict=True)
 NODES = ("ECU", "PLANT")
 
 
 _CODECS = {node: Codec(node) for node in NODES}  # shared by the hypothesis tests (loading a DBC takes ~20 ms)
+synced(*_CODECS.values())
 
 
 def tx_messages():
@@ -37,7 +39,7 @@ def grid_value(s, value: float) -> float:
 
 
 def app_signals(msg):
-    return [s for s in msg.signals if not s.name.endswith(("_CRC", "_Counter"))]
+    return [s for s in msg.signals if not s.name.endswith(("_CRC", "_Counter", "_MAC")) and s.name != "SecOCChallenge"]
 
 
 @pytest.mark.parametrize("node,name", tx_messages())
@@ -65,6 +67,7 @@ def test_round_trip_over_the_whole_range(node, name, data):
 @pytest.mark.parametrize("node,name", tx_messages())
 def test_extremes_and_saturation(node, name):
     tx, rx = Codec(node), Codec("ECU" if node == "PLANT" else "PLANT")
+    synced(tx, rx)
     msg = DB.get_message_by_name(name)
     for pick in (lambda s: s.minimum, lambda s: s.maximum, lambda s: s.minimum - 1e6, lambda s: s.maximum + 1e6):
         values = {s.name: pick(s) for s in app_signals(msg)}
@@ -128,6 +131,7 @@ def test_bit_flips_are_rejected(node, name):
     codec must reject every other one, and the undetectable share must stay near the 1/256 of a random
     pattern (measured 0.44-0.50 %); the DBC range check rejects some of those too."""
     tx, rx = Codec(node), Codec("ECU" if node == "PLANT" else "PLANT")
+    synced(tx, rx)
     spec = tx.tx[name]
     rng = random.Random(spec.data_id)
     good = bytes(tx.encode(name, {s: rng.uniform(spec.minimum[s], spec.maximum[s]) for s in spec.signals}).data)
@@ -144,8 +148,10 @@ def test_bit_flips_are_rejected(node, name):
             total += 1
             if undetectable_by_crc8(bytes(error)):
                 assert nbits == 3, f"{nbits}-bit pattern {error.hex()} must never pass a CRC-8"
-                # past the CRC, only the DBC range check can still catch it
-                assert isinstance(out, Decoded) or out.reason == "range"
+                if spec.secoc is not None:  # past the CRC the MAC catches it (SecOC: docs/secoc.md)
+                    assert isinstance(out, Rejected) and out.reason == "mac", error.hex()
+                else:  # past the CRC, only the DBC range check can still catch it
+                    assert isinstance(out, Decoded) or out.reason == "range"
                 passed += isinstance(out, Decoded)
             else:
                 assert isinstance(out, Rejected) and out.reason == "crc", (nbits, error.hex())
@@ -165,6 +171,7 @@ def test_masquerade_with_another_data_id_is_rejected(plant, ecu):
 @pytest.mark.parametrize("node,name", tx_messages())
 def test_wrong_length_is_rejected_short_and_long(node, name):
     tx, rx = Codec(node), Codec("ECU" if node == "PLANT" else "PLANT")
+    synced(tx, rx)
     spec = tx.tx[name]
     good = bytes(tx.encode(name, {}).data)
     for n in range(9):
@@ -310,6 +317,7 @@ def test_a_crc_valid_frame_with_an_out_of_range_value_is_rejected(ecu):
 def test_values_at_the_dbc_limits_are_not_range_rejected(node, name):
     tx = Codec(node)
     rx = Codec("PLANT" if node == "ECU" else "ECU")
+    synced(tx, rx)
     spec = tx.tx[name]
     if name not in rx.rx:
         pytest.skip(f"{name} has no receiver node")

@@ -30,7 +30,7 @@ BROKEN = {
     "unit": (TEXT.replace('[0|8000] "rpm"', '[0|8000] "rad/s"'), ("EngineSpeed", "unit", "rpm")),
     "range": (TEXT.replace("(0.0005,0) [0|2]", "(0.0005,0) [0|1.5]"), ("SolenoidCurrent", "range")),
     "factor": (TEXT.replace("AccelPedal : 16|10@1+ (0.1,0)", "AccelPedal : 16|10@1+ (1,0)"), ("AccelPedal", "factor")),
-    "sender": (TEXT.replace("BO_ 272 ECU_Actuation: 5 ECU", "BO_ 272 ECU_Actuation: 5 PLANT"), ("ECU_Actuation",)),
+    "sender": (TEXT.replace("BO_ 272 ECU_Actuation: 8 ECU", "BO_ 272 ECU_Actuation: 8 PLANT"), ("ECU_Actuation",)),
     "gear_range": (
         TEXT.replace("GearRequest : 12|3@1+ (1,0) [0|5]", "GearRequest : 12|3@1+ (1,0) [0|4]"),
         ("GearRequest",),

@@ -1,7 +1,8 @@
 """E2E supervision per RX message (hilbus.bus.e2e, run by the receive supervision), judged against the
 state machine the DBC declares (window 8, more than 1 failure -> INVALID, 3 good frames in a row to leave
 INVALID, 1 at start-up) and against the attacks of issue 11: a spoof stream with a valid CRC and a fixed
-counter, and one with the correct next counter, interleaved with the real sender's frames."""
+counter, and one with the correct next counter, interleaved with the real sender's frames. On the contract
+without SecOC (E2E alone); what the MAC adds is tests/bus/test_secoc.py's."""
 
 from __future__ import annotations
 
@@ -13,12 +14,15 @@ from hilbus.bus.dbc import E2EConfig
 from hilbus.bus.e2e import E2EMachine, E2EState
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract.messages import ACTUATION
+from tests.secoc_helpers import plain_dbc
+
+PLAIN = plain_dbc()
 
 REAL_A, SPOOF_A = 0.5, 2.0  #: solenoid currents of the real ECU and of the intruder [A]
 
 
 def test_the_contract_declares_the_state_machine():
-    cfg = Codec("PLANT").rx[ACTUATION].e2e
+    cfg = Codec("PLANT", PLAIN).rx[ACTUATION].e2e
     assert cfg == E2EConfig(window=8, max_error_valid=1, min_ok_init=1, min_ok_invalid=3)
 
 
@@ -64,7 +68,7 @@ DT = 5e-4  #: frame spacing: real and spoofed frames interleaved in the 1 ms per
 
 def _used_currents(frames: list[can.Message]) -> tuple[list[float], RxSupervisor, int]:
     """The currents the plant's supervision lets through, and the index of the last frame used."""
-    plant = Codec("PLANT")
+    plant = Codec("PLANT", PLAIN)
     sup = RxSupervisor(plant, start=0.0)
     used, last = [], -1
     for i, msg in enumerate(frames):
@@ -80,7 +84,7 @@ def test_a_fixed_counter_spoof_with_a_valid_crc_is_not_obeyed_and_is_flagged():
     Two consecutive good frames would need counter steps real -> spoof -> next real of 1..2 each, which sum
     to 1 mod 15: impossible, so once INVALID the message never validates while the spoofing goes on."""
     for fixed in range(15):
-        ecu = Codec("ECU")
+        ecu = Codec("ECU", PLAIN)
         frames = [_actuation(ecu, REAL_A) for _ in range(20)]  # a clean start: VALID
         for _ in range(200):
             frames += [_actuation(ecu, REAL_A), _actuation(ecu, SPOOF_A, counter=fixed)]
@@ -100,7 +104,7 @@ def test_a_fixed_counter_spoof_with_a_valid_crc_is_not_obeyed_and_is_flagged():
 def test_a_next_counter_spoof_does_not_take_over():
     """The intruder sends the real sender's next counter just before it: the real frames are REPEATED
     from then on, and the message goes INVALID instead of following the intruder."""
-    ecu, intruder = Codec("ECU"), Codec("ECU")
+    ecu, intruder = Codec("ECU", PLAIN), Codec("ECU", PLAIN)
     frames = [_actuation(ecu, REAL_A) for _ in range(20)]
     for _ in range(200):
         frames.append(_actuation(intruder, SPOOF_A, counter=ecu._by_name[ACTUATION].counter))
@@ -116,9 +120,9 @@ def test_a_legitimate_restart_resynchronises_within_three_frames():
     """A peer that restarts without a receive timeout (lockstep: simulated time waits) starts its counter
     anew: one WRONGSEQUENCE (one failure in the window is tolerated), and its frames are used again from the
     third on; after a receive timeout the first frame is used at once."""
-    ecu = Codec("ECU")
+    ecu = Codec("ECU", PLAIN)
     frames = [_actuation(ecu, REAL_A) for _ in range(9)]  # counters 0..8
-    restarted = Codec("ECU")  # counters from 0 again: a step of 15 - 9 + 0 = 6 > MaxDeltaCounter
+    restarted = Codec("ECU", PLAIN)  # counters from 0 again: a step of 15 - 9 + 0 = 6 > MaxDeltaCounter
     frames += [_actuation(restarted, 1.0) for _ in range(3)]
     used, sup, _ = _used_currents(frames)
     # the jump is not used and takes the frame before it back; the next is not trusted alone; the third is
@@ -127,11 +131,11 @@ def test_a_legitimate_restart_resynchronises_within_three_frames():
     plant = sup.codec
     sup.update(1.0)  # long silence: deadline passed, the machine back to NODATA
     assert sup.e2e[ACTUATION].state is E2EState.NODATA
-    assert sup.on_frame(plant.decode(_actuation(Codec("ECU"), 1.5)), 1.0) is not None
+    assert sup.on_frame(plant.decode(_actuation(Codec("ECU", PLAIN), 1.5)), 1.0) is not None
 
 
 def test_corrupted_frames_are_dropped_without_invalidating_the_real_stream():
-    ecu = Codec("ECU")
+    ecu = Codec("ECU", PLAIN)
     frames = []
     for _ in range(50):
         good = _actuation(ecu, REAL_A)
@@ -145,7 +149,7 @@ def test_corrupted_frames_are_dropped_without_invalidating_the_real_stream():
 
 @pytest.mark.parametrize("kind", ["repeat", "jump"])
 def test_repeated_and_jumping_frames_are_never_used(kind):
-    plant, ecu = Codec("PLANT"), Codec("ECU")
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
     first = _actuation(ecu, REAL_A)
     assert isinstance(plant.decode(first), Decoded)
     again = first if kind == "repeat" else _actuation(ecu, SPOOF_A, counter=5)

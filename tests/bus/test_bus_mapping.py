@@ -23,6 +23,7 @@ from hilbus.contract.mapping import (
     status_to_signals,
 )
 from hilbus.contract.signals import Commands, EcuStatus, Fault, Measurements, Phase, Synchro
+from tests.secoc_helpers import synced
 
 RPM = 60.0 / (2 * math.pi)
 
@@ -98,6 +99,7 @@ def test_bus_trip_costs_at_most_half_a_resolution_step():
 
 def test_commands_and_status_round_trip():
     plant, ecu = Codec("PLANT"), Codec("ECU")
+    synced(plant, ecu)
     rng = random.Random(11)
     for _ in range(200):
         c = Commands(

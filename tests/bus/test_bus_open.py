@@ -21,6 +21,7 @@ from hilbus.contract.mapping import (
 )
 from hilbus.contract.signals import Commands, Measurements, Synchro
 from hilbus.runtime.endpoint import Endpoint
+from tests.secoc_helpers import synced
 
 
 @pytest.mark.parametrize(
@@ -164,6 +165,7 @@ def _drain(bus: can.BusABC, codec: Codec, sup: RxSupervisor, want: int, timeout:
 def _exchange(spec: str, cycles: int = 20) -> tuple[int, int]:
     plant_bus, ecu_bus = open_bus(spec), open_bus(spec)
     plant, ecu = Codec("PLANT"), Codec("ECU")
+    synced(plant, ecu)
     now = time.monotonic()
     ecu_sup, plant_sup = RxSupervisor(ecu, now), RxSupervisor(plant, now)
     echoes = [0, 0]

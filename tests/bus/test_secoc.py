@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import itertools
 import random
-import re
-from pathlib import Path
 
 import pytest
 
@@ -15,6 +13,7 @@ from hilbus.bus.dbc import DEFAULT_DBC, DbcError
 from hilbus.bus.secoc import KEY_ENV, Challenges, Mac, new_key_hex
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract.messages import ACTUATION, GEARBOX_CMD, PLANT_CONTRACT
+from tests.secoc_helpers import plain_dbc
 
 KEY = bytes.fromhex(new_key_hex())
 SPOOF = {"SolenoidCurrent": 2.0, "EngineTorqueRequest": 0.0}
@@ -119,21 +118,9 @@ def test_lockstep_challenges_repeat_run_to_run_realtime_ones_do_not_and_none_rec
     assert [random_.issue() for _ in range(3000)] != runs[0]
 
 
-def plain_dbc(tmp_path: Path) -> Path:
-    """The contract without any SecOC attribute, MAC or challenge signal: plain CAN E2E."""
-    lines = [
-        line
-        for line in DEFAULT_DBC.read_text().splitlines()
-        if not re.search(r'"SecOC(Enabled|DataID|MacBits)"|_MAC\b|SecOCChallenge "|SecOCChallenge [:0-9]', line)
-    ]
-    path = tmp_path / "plain.dbc"
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def test_a_plain_dbc_runs_unauthenticated_without_a_key(tmp_path, monkeypatch):
+def test_a_plain_dbc_runs_unauthenticated_without_a_key(monkeypatch):
     monkeypatch.delenv(KEY_ENV)
-    path = plain_dbc(tmp_path)
+    path = plain_dbc()
     plant, ecu = Codec("PLANT", path), Codec("ECU", path)
     assert plant.key_fingerprint is None and plant.contract_id != Codec("PLANT", key=KEY).contract_id
     msg = ecu.encode(ACTUATION, REAL)
@@ -154,7 +141,9 @@ def test_a_dbc_enabling_secoc_without_a_key_is_one_line_naming_both_ways_to_give
 
 
 def test_secoc_enabled_on_a_message_the_code_does_not_authenticate_is_refused(tmp_path):
-    text = DEFAULT_DBC.read_text().replace('BA_ "SecOCEnabled" BO_ 528 1;', 'BA_ "SecOCEnabled" BO_ 528 1;\nBA_ "SecOCEnabled" BO_ 544 1;')
+    text = DEFAULT_DBC.read_text().replace(
+        'BA_ "SecOCEnabled" BO_ 528 1;', 'BA_ "SecOCEnabled" BO_ 528 1;\nBA_ "SecOCEnabled" BO_ 544 1;'
+    )
     path = tmp_path / "status.dbc"
     path.write_text(text)
     with pytest.raises(DbcError, match="ECU_Status enables SecOC"):

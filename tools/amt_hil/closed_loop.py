@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import secrets
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +28,7 @@ from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from ecu.calibration import Calibration
 from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
+from hilbus.bus.secoc import KEY_BYTES
 from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.contract.messages import BASE_PERIOD_S
@@ -135,7 +137,8 @@ def run_closed_loop(
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
     plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides, sensors=sensors)
     rec = EcuRecorder(trace, out)
-    link = DbcLink(Codec("PLANT")) if dbc_effects else None
+    # the in-process loop sends no frame (the link only quantises and holds): a throwaway SecOC key
+    link = DbcLink(Codec("PLANT", key=secrets.token_bytes(KEY_BYTES))) if dbc_effects else None
     bench = Bench(plant, ecu, link=link, observers=[rec])
     if rec.truth_csv is not None:
         rec.truth_csv.record(0, 0.0, plant.truth())  # row 0: the initial state, as the plant node writes it

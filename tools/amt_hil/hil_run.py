@@ -23,6 +23,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import IO
 
@@ -32,6 +33,7 @@ from ecu import CalibrationError, load_calibration
 from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
+from hilbus.bus.secoc import KEY_ENV, load_key, new_key_hex
 from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.runtime.host import Cyclictest
@@ -63,6 +65,12 @@ def _parser() -> argparse.ArgumentParser:
     add_set_option(p, "; passed to the plant")
     add_sensors_option(p, "; passed to the plant")
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<UTC timestamp>)")
+    p.add_argument(
+        "--secoc-key",
+        default=None,
+        metavar="FILE",
+        help="SecOC key file (32 hex digits) for both nodes (default: $AMT_SECOC_KEY, else a new key per run)",
+    )
     p.add_argument("--port", type=int, default=None, help="udp port (default: a free one)")
     p.add_argument(
         "--no-report", action="store_true", help="skip the figures and report.md (amt-report DIR remakes them)"
@@ -121,15 +129,24 @@ def _pump(stream: IO[str], sinks: list[IO[str]], prefix: str = "") -> None:
     stream.close()
 
 
-def _start(cmd: list[str], console: IO[str], echo: bool, prefix: str) -> tuple[subprocess.Popen, threading.Thread]:
-    """Start ``cmd`` with its output copied to ``console`` (and to our stdout with ``echo``)."""
+def _secoc_env(args: argparse.Namespace) -> dict[str, str]:
+    """The SecOC key both nodes get, through their environment (never on a command line, which runinfo
+    records): --secoc-key's file, else $AMT_SECOC_KEY, else a random key for this run only."""
+    key = load_key(args.secoc_key) if args.secoc_key else None
+    return {KEY_ENV: key.hex() if key is not None else os.environ.get(KEY_ENV) or new_key_hex()}
+
+
+def _start(
+    cmd: list[str], console: IO[str], echo: bool, prefix: str, env: Mapping[str, str]
+) -> tuple[subprocess.Popen, threading.Thread]:
+    """Start ``cmd`` with ``env`` added to ours, its output copied to ``console`` (and to our stdout with ``echo``)."""
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
         bufsize=1,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        env={**os.environ, "PYTHONUNBUFFERED": "1", **env},
     )
     sinks = [console, sys.stdout] if echo else [console]
     t = threading.Thread(target=_pump, args=(proc.stdout, sinks, prefix), daemon=True)
@@ -163,6 +180,8 @@ def _check_inputs(args: argparse.Namespace) -> str:
             load_sensor_set(args.sensors)
         if args.calibration:
             load_calibration(args.calibration)
+        if args.secoc_key:
+            load_key(args.secoc_key)
     except (CalibrationError, ValueError, OSError) as exc:
         return " ".join(str(exc).split())
     return ""
@@ -253,16 +272,16 @@ def _write_info(args: argparse.Namespace, run_dir: Path, bus: str, ecu_cmd: list
 
 
 def _supervise(
-    ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path, progress: Progress | None = None
+    ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path, progress: Progress | None, env: Mapping[str, str]
 ) -> tuple[int, int, bool]:
     """Run both nodes until the plant ends (or the ECU dies, or Ctrl-C): (plant exit, ECU exit, interrupted);
     ``progress`` is ticked meanwhile."""
     interrupted = False
     with open(run_dir / "ecu-console.txt", "w") as ecu_file, open(run_dir / "plant-console.txt", "w") as plant_file:
-        ecu, ecu_pump = _start(ecu_cmd, ecu_file, echo=False, prefix="")
+        ecu, ecu_pump = _start(ecu_cmd, ecu_file, echo=False, prefix="", env=env)
         plant = plant_pump = None
         try:
-            plant, plant_pump = _start(plant_cmd, plant_file, echo=True, prefix="")
+            plant, plant_pump = _start(plant_cmd, plant_file, echo=True, prefix="", env=env)
             while plant.poll() is None:
                 if ecu.poll() is not None:  # the ECU died (e.g. a bad calibration): do not wait for the timeout
                     _stop(plant)
@@ -313,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
         cyclictest = Cyclictest(args.duration or _scenario_duration(args.scenario))
     duration = args.duration or _scenario_duration(args.scenario)
     progress = None if args.quiet else Progress(run_dir / "truth.csv", duration)
-    plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir, progress)
+    plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir, progress, _secoc_env(args))
     if not args.no_report and (run_dir / "kpi.csv").is_file():
         report = report_after_run(run_dir, "hil_run")
         if report is not None:
