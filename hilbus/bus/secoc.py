@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import os
 import secrets
+import struct
 from collections import deque
 from collections.abc import Mapping
 from pathlib import Path
@@ -31,6 +32,7 @@ KEY_BYTES = 16  #: AES-128
 CHALLENGE_BITS = 16
 NO_CHALLENGE = 0  #: what a sender that has not heard a challenge yet uses (never issued)
 COUNTER_MODULO = 15  #: the E2E P11 alive counter carries count mod 15
+_ID, _FV = struct.Struct(">H"), struct.Struct(">HI")  #: data id; freshness value (challenge, count)
 REPLAY_MEMORY = 4096  #: accepted frames remembered per message to tell an exact replay from a forgery
 
 
@@ -86,7 +88,7 @@ class Mac:
     def tag(self, data_id: int, payload: bytes | bytearray, challenge: int, count: int) -> bytes:
         """The MAC of one frame: data id, payload, then the FV (challenge, count), big-endian."""
         c = self._base.copy()
-        c.update(data_id.to_bytes(2, "big") + bytes(payload) + challenge.to_bytes(2, "big") + count.to_bytes(4, "big"))
+        c.update(_ID.pack(data_id) + payload + _FV.pack(challenge, count))
         return c.finalize()[: self.nbytes]
 
 
@@ -143,7 +145,8 @@ class RxFreshness:
         """(count delta, fresh start) of a frame whose MAC verifies under a fresh FV, else ``mac`` or ``replay``.
         Takes the count: call it once per frame, after the CRC check."""
         n = self.mac.nbytes
-        body, tag = data[1:-n], bytes(data[-n:])
+        frame = bytes(data)
+        body, tag = frame[1:-n], frame[-n:]
         current, previous = self.challenges.current, self.challenges.previous
         for challenge in (current, previous):
             if challenge is None:
@@ -159,9 +162,9 @@ class RxFreshness:
                     continue
                 count = last + delta
             if self.mac.tag(self.data_id, body, challenge, count) == tag:
-                self._take(challenge, count, bytes(data))
+                self._take(challenge, count, frame)
                 return delta, last is None
-        return "replay" if bytes(data) in self._seen else "mac"
+        return "replay" if frame in self._seen else "mac"
 
     def _take(self, challenge: int, count: int, frame: bytes) -> None:
         if challenge == self.challenges.current:
