@@ -17,6 +17,7 @@ import pytest
 from hilbus.bus.codec import Codec
 from hilbus.bus.dbc import DEFAULT_DBC
 from hilbus.bus.interface import open_bus
+from hilbus.bus.secoc import new_key_hex
 from hilbus.contract.messages import ACTUATION
 from hilbus.runtime.endpoint import Endpoint
 from tests.nodes.fakes import FakeEcu, FakePlant
@@ -116,22 +117,22 @@ class RecordingEcu(FakeEcu):
 
 def test_a_fixed_counter_spoof_is_not_obeyed_and_both_nodes_report_it(quick_thread_switches):
     """Realtime on the virtual bus; from 0.2 s to 0.5 s an intruder sends ECU_Actuation every 0.5 ms with a
-    valid CRC, a fixed counter and 2 A. Issue 11 measured the plant applying the intruder's 2 A in 1312 of
-    1999 steps. Now: a spoofed frame is applied in a cycle or two at most per VALID period (0-4 cycles in
-    300 measured), the message is INVALID for most of the attack, the plant reports E2E_INVALID, the ECU
-    sees foreign frames on its own id and raises its E2E fault, and after the attack the real commands are
-    used again."""
+    valid CRC, a fixed counter and 2 A, but without the SecOC key. Issue 11 measured the plant applying the
+    intruder's 2 A in 1312 of 1999 steps. Now: no spoofed frame is applied (each fails its MAC; E2E alone,
+    on a DBC without SecOC, let one through per VALID period), the message is INVALID for most of the
+    attack, the plant reports E2E_INVALID, the ECU sees foreign frames on its own id and raises its E2E
+    fault, and after the attack the real commands are used again."""
     channel = "virtual:rt-spoof"
     pb, eb, ib = open_bus(channel), open_bus(channel), open_bus(channel)
     plant, ecu = RecordingPlant(), RecordingEcu()
-    intruder = Codec("ECU")
+    intruder = Codec("ECU", key=bytes.fromhex(new_key_hex()))
 
     def inject(stop: threading.Event) -> None:
         while not stop.is_set() and plant.k < 200:
             time.sleep(1e-3)
         layout = intruder._by_name[ACTUATION]
         while not stop.is_set() and plant.k < 500:
-            layout.counter = 7
+            layout.tx_count = 7  # the E2E counter of an authenticated message is its count mod 15
             ib.send(intruder.encode(ACTUATION, {"SolenoidCurrent": SPOOF_A, "EngineTorqueRequest": 0.0}))
             time.sleep(5e-4)
 
@@ -144,12 +145,8 @@ def test_a_fixed_counter_spoof_is_not_obeyed_and_both_nodes_report_it(quick_thre
     assert pr.exit_code == 0
     kinds = [k for _, k, _ in pn.supervisor.events]
     assert "E2E_INVALID" in kinds and kinds[-1] == "E2E_VALID"  # flagged, and valid again after the attack
-    valid_periods = 1 + pn.supervisor.counts[ACTUATION].invalid  # the threads' jitter can give the real ECU
-    # three frames in a row now and then: VALID again until the next spoof fails. In each VALID period at most
-    # one spoof passes (the frame after a failure is not trusted alone), and the next frame of the id, a
-    # failure, takes the message back to its last confirmed frame: the spoof is applied for at most 2 cycles
-    spoofed = sum(1 for i in plant.currents if i == SPOOF_A)
-    assert spoofed <= 2 * valid_periods, (spoofed, valid_periods)
+    assert SPOOF_A not in plant.currents  # every spoof failed its MAC
+    assert pn.supervisor.counts[ACTUATION].rejected["mac"] > 100
     assert en.endpoint.counts.foreign[ACTUATION] > 100  # the ECU sees another sender on its own id
     assert any(ecu.e2e) and not any(ecu.e2e[:100])  # reported as FaultE2E; none before the attack
     assert plant.currents[-1] != SPOOF_A and plant.currents[-1] > 0.0  # the real ECU drives again
