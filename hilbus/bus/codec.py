@@ -45,7 +45,17 @@ from hilbus.bus.dbc import (
     load_dbc,
     message_spec,
 )
-from hilbus.bus.secoc import KEY_ENV, NO_CHALLENGE, Challenges, Mac, RxFreshness, SecOCKeyError, fingerprint, load_key
+from hilbus.bus.secoc import (
+    EARLY_AFTER_FAILURES,
+    KEY_ENV,
+    NO_CHALLENGE,
+    Challenges,
+    Mac,
+    RxFreshness,
+    SecOCKeyError,
+    fingerprint,
+    load_key,
+)
 from hilbus.contract.messages import CONTRACT_ID_MESSAGES
 
 REJECT_REASONS: tuple[str, ...] = (
@@ -170,6 +180,7 @@ class Codec:
         self.challenges: Challenges | None = None  #: SecOC receiver: the challenges this node issues
         self.challenge = NO_CHALLENGE  #: SecOC sender: the peer's latest challenge
         self.key_fingerprint: str | None = None  #: SecOC: a hash of the key's hash (the key is never shown)
+        self._secured_rx: list[_Layout] = []
         self._setup_secoc(key)
 
     def _setup_secoc(self, key: bytes | None) -> None:
@@ -195,6 +206,7 @@ class Codec:
             assert lay.spec.secoc is not None
             lay.mac = Mac(key, lay.spec.secoc.mac_bits)
         self.challenges = Challenges(secured[0].mac)  # type: ignore[arg-type]
+        self._secured_rx = [lay for lay in secured if lay.is_rx]
         for lay in secured:
             if lay.is_rx:
                 lay.freshness = RxFreshness(lay.mac, self.challenges, lay.spec.secoc.data_id)  # type: ignore[arg-type,union-attr]
@@ -239,6 +251,15 @@ class Codec:
             data=data,
             is_rx=False,
         )
+
+    def early_challenge(self) -> bool:
+        """Once per cycle (the endpoint asks): True if this node should send its challenge message now, out
+        of its period, because an authenticated message keeps failing its MAC (``hilbus.bus.secoc``)."""
+        challenges = self.challenges
+        if challenges is None or not self._secured_rx:
+            return False
+        failing = any(lay.freshness.failures >= EARLY_AFTER_FAILURES for lay in self._secured_rx)  # type: ignore[union-attr]
+        return challenges.early(failing)
 
     def own(self, msg: can.Message) -> bool:
         """True if this node transmits ``msg``'s id (udp_multicast echoes a node's own frames)."""

@@ -33,6 +33,8 @@ CHALLENGE_BITS = 16
 NO_CHALLENGE = 0  #: what a sender that has not heard a challenge yet uses (never issued)
 COUNTER_MODULO = 15  #: the E2E P11 alive counter carries count mod 15
 _ID, _FV = struct.Struct(">H"), struct.Struct(">HI")  #: data id; freshness value (challenge, count)
+EARLY_AFTER_FAILURES = 2  #: consecutive MAC failures of a message that ask for a challenge before its time
+EARLY_EVERY = 10  #: at most one early challenge per this many cycles (10 ms)
 REPLAY_MEMORY = 4096  #: accepted frames remembered per message to tell an exact replay from a forgery
 
 
@@ -104,6 +106,7 @@ class Challenges:
         self._drawn = 0
         self.current: int | None = None
         self.previous: int | None = None
+        self.cycles = 0  #: cycles since the last challenge was issued (counted by :meth:`early`)
 
     def randomize(self) -> None:
         """Draw from the OS's random source from now on (realtime)."""
@@ -124,20 +127,29 @@ class Challenges:
             value = self._draw()
         self._issued.add(value)
         self.previous, self.current = self.current, value
+        self.cycles = 0
         return value
+
+    def early(self, failing: bool) -> bool:
+        """Once per cycle: True if a new challenge should go out now, before its period: a sender's frames
+        keep failing (``failing``: a restarted ECU, which waits for a challenge nobody used) and the last
+        one is ``EARLY_EVERY`` cycles old. Rate-limited, so an intruder cannot burn challenges faster."""
+        self.cycles += 1
+        return failing and self.cycles >= EARLY_EVERY
 
 
 class RxFreshness:
     """A receiver's freshness state for one authenticated message: the last count accepted under each of
     the issuer's two live challenges, and the frames it accepted (to name a replay)."""
 
-    __slots__ = ("_recent", "_seen", "challenges", "data_id", "last", "mac")
+    __slots__ = ("_recent", "_seen", "challenges", "data_id", "failures", "last", "mac")
 
     def __init__(self, mac: Mac, challenges: Challenges, data_id: int) -> None:
         self.mac = mac
         self.challenges = challenges
         self.data_id = data_id
         self.last: dict[int, int] = {}  #: challenge -> last accepted count
+        self.failures = 0  #: MAC failures since the last accepted frame
         self._recent: deque[bytes] = deque()
         self._seen: set[bytes] = set()
 
@@ -163,8 +175,12 @@ class RxFreshness:
                 count = last + delta
             if self.mac.tag(self.data_id, body, challenge, count) == tag:
                 self._take(challenge, count, frame)
+                self.failures = 0
                 return delta, last is None
-        return "replay" if frame in self._seen else "mac"
+        if frame in self._seen:
+            return "replay"
+        self.failures += 1
+        return "mac"
 
     def _take(self, challenge: int, count: int, frame: bytes) -> None:
         if challenge == self.challenges.current:

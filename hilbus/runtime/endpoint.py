@@ -11,7 +11,8 @@ the same udp port, a node started twice): never used, counted per message in ``c
 receive supervision reports. A replay of the node's latest frames cannot be told from an echo this way.
 
 ``send_due`` sends the node's contract id message (``Codec.contract_tx``) whenever it is due, whatever
-the node's outputs, so the peer can check both DBCs agree from start-up on.
+the node's outputs, so the peer can check both DBCs agree from start-up on, and out of its period when the
+codec asks for an early SecOC challenge (``Codec.early_challenge``).
 
 Lockstep polls (``spin_s``). On python-can's ``udp_multicast`` a poll reads its socket directly (the bus's
 ``_multicast._socket``, python-can 4.x) and unpacks python-can's own wire format: one syscall instead of
@@ -128,6 +129,8 @@ class Endpoint:
         returns the frames with their names (lockstep keeps them to resend the same bytes)."""
         sent = []
         contract = self._contract
+        if contract is not None and self.codec.early_challenge() and contract[0] not in names:
+            names = [*names, contract[0]]  # SecOC: a new challenge now for a sender that lost it (its id is last)
         for name in names:
             signals = outputs.get(name) if outputs else None
             if signals is None and contract is not None and name == contract[0]:

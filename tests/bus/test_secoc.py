@@ -148,3 +148,26 @@ def test_secoc_enabled_on_a_message_the_code_does_not_authenticate_is_refused(tm
     path.write_text(text)
     with pytest.raises(DbcError, match="ECU_Status enables SecOC"):
         Codec("PLANT", path, key=KEY)
+
+
+def test_a_restarted_ecu_gets_an_early_challenge_and_a_forgery_amid_real_frames_does_not():
+    """The plant sends a challenge out of its period once a message failed its MAC twice in a row (a sender
+    that lost its challenge), at most every 10 cycles; an intruder amid the real frames never triggers it."""
+    from hilbus.bus.secoc import EARLY_EVERY
+
+    plant, ecu = _pair()
+    intruder = Codec("ECU", key=bytes.fromhex(new_key_hex()))
+    for _ in range(3 * EARLY_EVERY):
+        plant.decode(ecu.encode(ACTUATION, REAL))
+        plant.decode(intruder.encode(ACTUATION, SPOOF))
+        assert not plant.early_challenge()
+    assert isinstance(plant.decode(ecu.encode(ACTUATION, REAL)), Decoded)  # the real ECU, then it dies
+    restarted = Codec("ECU", key=KEY)
+    asked = []
+    for cycle in range(3 * EARLY_EVERY):
+        plant.decode(restarted.encode(ACTUATION, REAL))
+        if plant.early_challenge():
+            asked.append(cycle)
+            _challenge(plant, restarted)
+    assert asked == [1]  # the second failure; then the restarted ECU is taken
+    assert isinstance(plant.decode(restarted.encode(ACTUATION, REAL)), Decoded)
