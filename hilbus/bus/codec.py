@@ -321,27 +321,23 @@ class Codec:
         return Decoded(spec.name, values, counter, msg.timestamp, lost, raw)
 
     def _adopt(self, challenge: int) -> None:
-        """SecOC sender: the peer's new challenge; the authenticated messages' counts start again under it."""
+        """SecOC sender: the peer's new challenge; the authenticated messages' counts start again under it, at
+        their next E2E counter value (0..14), so the alive counter runs on without a jump."""
         if challenge != self.challenge:
             self.challenge = challenge
             for layout in self._by_name.values():
-                layout.tx_count = 0
+                layout.tx_count %= P11_COUNTER_MODULO
 
     def _authenticate(self, layout: _Layout, data: bytes | bytearray) -> Rejected | int:
         """The receive rule's counter part for an authenticated message: the MAC under the next fresh FV
-        (``hilbus.bus.secoc``), then the E2E counter step as ``_advance`` judges it; the frames lost."""
+        (``hilbus.bus.secoc``; a failure touches no counter state), then the E2E counter step as for any
+        message (``_advance``); the frames lost."""
         spec = layout.spec
         counter = data[1] & 0x0F
         got = layout.freshness.check(data, counter)  # type: ignore[union-attr]
         if isinstance(got, str):
             return Rejected(got, spec.frame_id, spec.name)
-        delta, fresh = got
-        layout.last_rx_counter = counter
-        if fresh:
-            return counter  # the first frame under a new challenge: its count is the frames lost before it
-        if delta > spec.max_delta_counter:
-            return Rejected("counter_jump", spec.frame_id, spec.name)
-        return delta - 1
+        return self._advance(layout, counter)
 
     @staticmethod
     def _values(layout: _Layout, data: bytearray) -> dict[str, float]:

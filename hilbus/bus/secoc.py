@@ -2,8 +2,9 @@
 freshness value (FV) of each authenticated message (docs/secoc.md).
 
 FV = (challenge, count): a 16-bit challenge the receiver issues in its contract id frame (``PLANT_ContractId``,
-100 ms; a new one each time, never one it issued before in the run) and the sender's frame count since it
-adopted that challenge, whose value mod 15 is the E2E alive counter (the transmitted part of the FV). The MAC
+100 ms; a new one each time, never one it issued before in the run) and the sender's frame count under
+that challenge, which starts at the next E2E alive counter value (0..14) and whose value mod 15 is that
+counter (the transmitted part of the FV; it runs on across challenges without a jump). The MAC
 is the first ``SecOCMacBits`` of CMAC-AES-128 over data id (16 bit), the payload after the CRC byte and
 before the MAC, challenge (16 bit) and count (32 bit). The receiver accepts the next 1..14 counts under the
 challenge the sender uses, or a count < 15 under its newest challenge if no frame used it yet (a sender that

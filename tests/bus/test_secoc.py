@@ -103,6 +103,8 @@ def test_a_restarted_ecu_is_taken_at_the_next_challenge_and_its_old_frames_are_n
     restarted = Codec("ECU", key=KEY)  # counts from 0, no challenge heard yet
     assert plant.decode(restarted.encode(ACTUATION, REAL)).reason == "mac"  # type: ignore[union-attr]
     _challenge(plant, restarted)
+    first = plant.decode(restarted.encode(ACTUATION, REAL))  # authentic; its counter jumped from the old ECU's
+    assert isinstance(first, Rejected) and first.reason == "counter_jump"  # one WRONGSEQUENCE, as under E2E alone
     for _ in range(5):
         assert isinstance(plant.decode(restarted.encode(ACTUATION, REAL)), Decoded)
     assert all(isinstance(r := plant.decode(m), Rejected) and r.reason in ("mac", "replay") for m in old)
