@@ -113,6 +113,7 @@ class _Layout:
         "hidden",
         "is_rx",
         "last_rx_counter",
+        "auth_id",
         "mac",
         "message",
         "spec",
@@ -137,6 +138,7 @@ class _Layout:
         self.mac: Mac | None = None  #: SecOC: the message's MAC (TX and RX)
         self.freshness: RxFreshness | None = None  #: SecOC RX: the receiver's freshness state
         self.tx_count = 0  #: SecOC TX: frames sent under the current challenge
+        self.auth_id = 0  #: SecOC: the message's SecOCDataID
         sig = message.get_signal_by_name(spec.challenge_signal) if spec.challenge_signal else None
         self.challenge_start = sig.start if sig is not None else -1
 
@@ -180,14 +182,16 @@ class Codec:
         self.challenges: Challenges | None = None  #: SecOC receiver: the challenges this node issues
         self.challenge = NO_CHALLENGE  #: SecOC sender: the peer's latest challenge
         self.key_fingerprint: str | None = None  #: SecOC: a hash of the key's hash (the key is never shown)
-        self._secured_rx: list[_Layout] = []
+        self._freshness: list[RxFreshness] = []  #: SecOC: the receiver state of each authenticated RX message
         self._setup_secoc(key)
 
     def _setup_secoc(self, key: bytes | None) -> None:
         """SecOC for the authenticated messages this node sends or receives: the key (``key``, else
         ``AMT_SECOC_KEY``; none is a DbcError) and one MAC per message, freshness state per RX one."""
         secured = [
-            lay for lay in self._by_name.values() if lay.spec.secoc and (lay.is_rx or lay.spec.sender == self.node)
+            (lay, config)
+            for lay in self._by_name.values()
+            if (config := lay.spec.secoc) is not None and (lay.is_rx or lay.spec.sender == self.node)
         ]
         if not secured:
             return
@@ -196,20 +200,21 @@ class Codec:
         except SecOCKeyError as exc:
             raise DbcError(str(exc)) from None
         if key is None:
-            names = ", ".join(lay.spec.name for lay in secured)
+            names = ", ".join(lay.spec.name for lay, _ in secured)
             raise DbcError(
                 f"DBC {self.dbc_path} enables SecOC on {names}: give the key with --secoc-key FILE (32 hex "
                 f"digits) or {KEY_ENV}; it is never read from the code or the DBC"
             )
         self.key_fingerprint = fingerprint(key)
-        for lay in secured:
-            assert lay.spec.secoc is not None
-            lay.mac = Mac(key, lay.spec.secoc.mac_bits)
-        self.challenges = Challenges(secured[0].mac)  # type: ignore[arg-type]
-        self._secured_rx = [lay for lay in secured if lay.is_rx]
-        for lay in secured:
+        challenges = None
+        for lay, config in secured:
+            lay.mac = mac = Mac(key, config.mac_bits)
+            lay.auth_id = config.data_id
+            challenges = challenges or Challenges(mac)
             if lay.is_rx:
-                lay.freshness = RxFreshness(lay.mac, self.challenges, lay.spec.secoc.data_id)  # type: ignore[arg-type,union-attr]
+                lay.freshness = RxFreshness(mac, challenges, config.data_id)
+                self._freshness.append(lay.freshness)
+        self.challenges = challenges
 
     # --- send -------------------------------------------------------------------------------------
     def encode(self, name: str, signals: Mapping[str, float], timestamp: float | None = None) -> can.Message:
@@ -240,7 +245,7 @@ class Codec:
         data = bytearray(layout.message.encode(values, scaling=True, padding=False, strict=False))
         if mac is not None:
             n = mac.nbytes
-            data[-n:] = mac.tag(layout.spec.secoc.data_id, data[1:-n], self.challenge, layout.tx_count)  # type: ignore[union-attr]
+            data[-n:] = mac.tag(layout.auth_id, data[1:-n], self.challenge, layout.tx_count)
             layout.tx_count += 1
         e2e_p11_protect(data, layout.spec.data_id, increment_counter=False)
         return can.Message(
@@ -256,10 +261,9 @@ class Codec:
         """Once per cycle (the endpoint asks): True if this node should send its challenge message now, out
         of its period, because an authenticated message keeps failing its MAC (``hilbus.bus.secoc``)."""
         challenges = self.challenges
-        if challenges is None or not self._secured_rx:
+        if challenges is None or not self._freshness:
             return False
-        failing = any(lay.freshness.failures >= EARLY_AFTER_FAILURES for lay in self._secured_rx)  # type: ignore[union-attr]
-        return challenges.early(failing)
+        return challenges.early(any(f.failures >= EARLY_AFTER_FAILURES for f in self._freshness))
 
     def own(self, msg: can.Message) -> bool:
         """True if this node transmits ``msg``'s id (udp_multicast echoes a node's own frames)."""
@@ -305,7 +309,8 @@ class Codec:
         lost = 0
         raw = None
         if sequence:
-            seq = self._advance(layout, counter) if layout.freshness is None else self._authenticate(layout, data)
+            freshness = layout.freshness
+            seq = self._advance(layout, counter) if freshness is None else self._authenticate(layout, freshness, data)
             if isinstance(seq, Rejected):
                 return seq
             lost = seq
@@ -328,13 +333,13 @@ class Codec:
             for layout in self._by_name.values():
                 layout.tx_count %= P11_COUNTER_MODULO
 
-    def _authenticate(self, layout: _Layout, data: bytes | bytearray) -> Rejected | int:
+    def _authenticate(self, layout: _Layout, freshness: RxFreshness, data: bytes | bytearray) -> Rejected | int:
         """The receive rule's counter part for an authenticated message: the MAC under the next fresh FV
         (``hilbus.bus.secoc``; a failure touches no counter state), then the E2E counter step as for any
         message (``_advance``); the frames lost."""
         spec = layout.spec
         counter = data[1] & 0x0F
-        got = layout.freshness.check(data, counter)  # type: ignore[union-attr]
+        got = freshness.check(data, counter)
         if isinstance(got, str):
             return Rejected(got, spec.frame_id, spec.name)
         return self._advance(layout, counter)
@@ -369,7 +374,7 @@ class Codec:
         Lets a transport layer decode frames as they arrive and check their order once a step is complete."""
         layout = self._by_name[decoded.name]
         if layout.freshness is not None and decoded.raw is not None:
-            lost = self._authenticate(layout, decoded.raw)
+            lost = self._authenticate(layout, layout.freshness, decoded.raw)
         else:
             lost = self._advance(layout, decoded.counter)
         if isinstance(lost, Rejected):
