@@ -113,3 +113,25 @@ def test_the_key_never_reaches_a_file_or_the_console(udp_bus, tmp_path):
         assert key not in text.lower() and key.upper() not in text
     raw = bytes.fromhex(key)
     assert all(raw not in p.read_bytes() for p in out.iterdir())
+
+
+def test_hil_run_gives_both_nodes_one_key_through_their_environment(tmp_path, monkeypatch):
+    """--secoc-key's file first, else $AMT_SECOC_KEY, else a new key per run; never on a command line."""
+    import argparse
+
+    from amt_hil.hil_run import _node_commands, _secoc_env
+
+    key = new_key_hex()
+    (tmp_path / "key").write_text(key)
+    assert _secoc_env(argparse.Namespace(secoc_key=str(tmp_path / "key"))) == {KEY_ENV: key}
+    monkeypatch.setenv(KEY_ENV, key.upper())
+    assert _secoc_env(argparse.Namespace(secoc_key=None)) == {KEY_ENV: key.upper()}
+    monkeypatch.delenv(KEY_ENV)
+    first, second = (_secoc_env(argparse.Namespace(secoc_key=None))[KEY_ENV] for _ in range(2))
+    assert len(bytes.fromhex(first)) == 16 and first != second  # a new one per run
+    args = argparse.Namespace(
+        mode="lockstep", rt_priority=None, mlock=False, transport=None, scenario="default", cpus="none",
+        calibration=None, timeout=30.0, clutch="new", duration=None, overrides=[], sensors=None,
+        secoc_key=str(tmp_path / "key"),
+    )  # fmt: skip
+    assert all(key not in " ".join(cmd) for cmd in _node_commands(args, tmp_path, "udp:1"))
