@@ -131,7 +131,7 @@ def ecu_step(
     e = _estimate(d, s, m, ages, elapsed, k)
     u = PhaseInputs(t, e.tc_hat, e.kiss.estimate, e.started, lost, verdict is Verdict.RECOVERED, e.locked, e.no_torque)
     ph = next_phase(s.ph, m, u, cal)
-    c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, e.tc_hat, e.kiss)
+    c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, e.tc_hat, e.kiss, e.lag.tau)
     law = _references(d, s.law, c, e)
     engine, cur, i_pos, sat_time = _outputs(d, s, c, law, e.lag.tau, ages, lost)
 

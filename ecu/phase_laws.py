@@ -86,6 +86,7 @@ class CycleInputs(NamedTuple):
     entered: bool  #: the phase was entered this cycle
     tc_hat: float  #: N*m, T_c hat (eq. 24)
     kiss: KissState  #: learned kiss point x_c bar and the estimator bias
+    engine_lag: float = 0.0  #: s, the engine's torque-response lag as identified (ecu/engine_lag.py); 0: nominal
 
 
 def follow_observation(s: LawState, new_shift: float) -> LawState:
@@ -118,7 +119,7 @@ def _enter_slipping_closing(d: Derived, c: CycleInputs, s: LawState) -> LawState
     tc0 = max(c.tc_hat - kiss.bias, 0.0)
     # the disc speed jumps when the damper takes up torque: start from the wheel-side speed instead
     omega_c0 = omega_sync(d.cal.model, m.omega_w, m.gear) if m.gear >= 1 else m.omega_c
-    plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0, r.omega_e_ref)
+    plan = plan_at_entry(d.cal, m, c.ph.target_gear, r.d_omega_e_ref, tc0, omega_c0, r.omega_e_ref, c.engine_lag)
     shift = s.slip.shift
     slip = SlipLoops(
         plan, omega_c0, C3State(0.0, 0.0), c.tc_hat - kiss.bias, r.x_ref - d.inverse.position(tc0, shift), shift

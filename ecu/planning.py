@@ -24,10 +24,15 @@ def plan_at_entry(
     tc_start: float,
     omega_c0: float,
     omega_e0: float | None = None,
+    engine_lag: float = 0.0,
 ) -> EngagementPlan:
     """The plan made on entering slipping-closing into ``gear``: a launch (gear 1 below launch_speed, rad/s)
     or a shift. d_omega_e: engine-speed reference slope (rad/s^2), tc_start: torque already transmitted
-    (N*m), omega_c0: clutch speed to start from (rad/s)."""
+    (N*m), omega_c0: clutch speed to start from (rad/s), engine_lag: the identified torque lag (s).
+
+    An upshift's torque ramp and design time were chosen for an engine of the nominal lag; a slower engine
+    (as the ECU identifies it) gets the ramp stretched in proportion, and the design time by as much, so
+    the engine can follow the torque the clutch takes."""
     r = cal.references
     J = per_gear(cal.model.J_clutch_side, gear)
     load = road_load_at_clutch(cal.model, m.omega_w, gear)
@@ -55,9 +60,11 @@ def plan_at_entry(
             blend_margin=r.launch_blend_margin,
             **common,
         )
+    ramp = per_gear(r.torque_ramp_time, gear)
+    slow = max(engine_lag / cal.engine_lag.nominal_s, 1.0)
     return plan_engagement(
-        duration=per_gear(r.engagement_time, gear),
-        ramp_time=per_gear(r.torque_ramp_time, gear),
+        duration=per_gear(r.engagement_time, gear) + (slow - 1.0) * ramp,
+        ramp_time=slow * ramp,
         ramp_rate=r.torque_ramp_rate,
         ramp_margin=r.ramp_margin,
         driver_torque=te_drv,
