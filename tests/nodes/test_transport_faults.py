@@ -3,7 +3,8 @@ receive policy does with lost frames, judged against the same run without the fa
 transport delay), never against the host's timing.
 
 - 10 ms of lost PLANT_Speeds in mid-slip: below the fault-tolerant time, so no FAULT; the ECU holds its
-  outputs for those cycles and the shift completes with its KPIs within 15 % of the nominal run.
+  outputs for those cycles and the shift completes with its KPIs within 15 % of the nominal run (the lurch
+  and the jerk within 15 % of their limits where the nominal run is far inside them).
 - 200 ms of every plant frame lost in mid-slip: FAULT once the fault-tolerant time has passed, the clutch
   opened (safe state), no stall, and once the frames are back the ECU re-engages and the drive finishes
   its remaining shifts, pedal pressed throughout.
@@ -21,7 +22,9 @@ from hilbus.bus.interface import open_bus
 from hilbus.contract.signals import Fault, Phase
 from hilbus.runtime.transport_model import FaultRule, TransportSpec
 from plant_emulator import Plant, load_scenario
+from plant_emulator.kpi import PAPER_TABLE_I
 from plant_emulator.node import shift_kpis
+from tests.ecu.test_closed_loop import JERK_COMFORT
 from tests.nodes.pairs import run_lockstep_pair
 
 pytestmark = pytest.mark.slow
@@ -58,8 +61,15 @@ def _run(scenario: str, spec: TransportSpec, tag: str):
     return shift_kpis(pn.app), ecu, plant, pn
 
 
-def _rel(a: float, b: float) -> float:
-    return abs(a - b) / max(abs(b), 1e-9)
+def _scale(shift: str, field: str, nominal: float) -> float:
+    """What 15 % is taken of: the nominal value, but for the two lock-up extremes, which the calibration drives
+    towards zero, their limits (a burst that moves a 10 rad/s^2 lurch by 3 rad/s^2 is +30 % of a figure an
+    order of magnitude inside its bound): the lurch's half of the paper's (Table I), the jerk's comfort bound."""
+    if field == "slip_accel_lockup":
+        return max(abs(nominal), 0.5 * PAPER_TABLE_I[shift][2])
+    if field == "jerk_peak":
+        return max(abs(nominal), JERK_COMFORT)
+    return abs(nominal)
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +93,8 @@ def test_a_10_ms_speed_burst_in_mid_slip_holds_and_the_shift_completes(nominal_1
     for s, r in zip(kpis, ref, strict=True):
         for field in KPI_FIELDS:
             a, b = getattr(s, field), getattr(r, field)
-            assert _rel(a, b) <= 0.15, f"{s.name} {field}: {a:.4g} with the burst vs {b:.4g} nominal"
+            scale = _scale(s.name, field, b)
+            assert abs(a - b) <= 0.15 * scale, f"{s.name} {field}: {a:.4g} with the burst vs {b:.4g} nominal"
 
 
 MEASUREMENTS = ("PLANT_Speeds", "PLANT_ClutchLoop", "PLANT_Gearbox", "PLANT_Driver")
