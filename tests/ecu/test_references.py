@@ -100,6 +100,37 @@ def test_an_upshift_plan_asks_no_more_engine_fall_than_its_drag_allows(driver_to
         assert steepest >= fall - 0.4375 * A_END - 1e-6
 
 
+def _follow(plan, te_min, dt=1e-4):
+    """Largest |slip - slip_ref| (rad/s) of two inertias driven independently of the planner's formula: the
+    clutch side J domega_c = T_c,ff - load (9)-(10); the engine J_e domega_e = T_e - T_c,ff (8) with the torque
+    that would follow the reference exactly, T_e = T_c,ff + J_e (domega_c + dslip_ref), but never below te_min
+    (the engine on its drag: it cannot fall faster)."""
+    w_c, w_e, t, worst = 0.0, plan.slip0, 0.0, 0.0
+    while t < plan.duration - 1e-12:
+        tc = clutch_torque_ff(plan, t)
+        a_c = (tc - plan.load) / plan.J
+        te = max(tc + J_E * (a_c + slip_ref(plan, t)[1]), te_min)
+        w_c += dt * a_c
+        w_e += dt * (te - tc) / J_E
+        t += dt
+        worst = max(worst, abs(w_e - w_c - slip_ref(plan, t)[0]))
+    return worst
+
+
+@pytest.mark.parametrize("driver_torque", [30.0, 60.0])
+def test_an_engine_on_its_drag_can_follow_the_stretched_plan_and_not_the_unstretched_one(driver_torque):
+    # integrated, not the planner's own fall-rate formula: with te_min the plan is stretched and the slip follows
+    # it within the Euler integration's error (the slope changes by < 2000 rad/s^2 per s: O(dt) = 0.05 rad/s);
+    # the same plan without te_min (not stretched) leaves its reference by rad/s while the engine sits on its drag
+    te_min = -20.0
+    args = (300.0, 0.0, 200.0, 0.0, 0.30, 0.12, J, J_E, LOAD, A_END, FLOOR)
+    stretched = plan_engagement(*args, driver_torque=driver_torque, te_min=te_min)
+    naive = plan_engagement(*args, driver_torque=driver_torque)
+    assert stretched.duration > naive.duration  # the case needs stretching
+    assert _follow(stretched, te_min) < 0.5
+    assert _follow(naive, te_min) > 5.0
+
+
 def test_upshift_torque_share_scales_the_slipping_torque():
     full = plan_engagement(300.0, 0.0, 290.0, 0.0, 0.35, 0.12, J, J_E, LOAD, A_END, FLOOR, driver_torque=120.0)
     part = plan_engagement(
