@@ -146,7 +146,12 @@ class _Layout:
 class Codec:
     """Encoder/decoder for one node ("ECU" or "PLANT"): TX counters, RX counter checks, E2E CRC."""
 
-    def __init__(self, node: str, dbc: Path | str = DEFAULT_DBC, key: bytes | None = None) -> None:
+    def __init__(
+        self, node: str, dbc: Path | str = DEFAULT_DBC, key: bytes | None = None, *, listener: bool = False
+    ) -> None:
+        """``listener``: a passive reader of a capture (the report, a monitor), never a sender: without a key
+        its SecOC messages decode with their MACs unverified (``secoc_unverified`` names them) instead of
+        refusing to start; SecOC authenticates, it does not encrypt."""
         path = Path(dbc)
         db = load_dbc(path)
         nodes = [n.name for n in db.nodes]
@@ -183,11 +188,13 @@ class Codec:
         self.challenge = NO_CHALLENGE  #: SecOC sender: the peer's latest challenge
         self.key_fingerprint: str | None = None  #: SecOC: a hash of the key's hash (the key is never shown)
         self._freshness: list[RxFreshness] = []  #: SecOC: the receiver state of each authenticated RX message
-        self._setup_secoc(key)
+        self.secoc_unverified: tuple[str, ...] = ()  #: listener without a key: the messages whose MAC is not checked
+        self._setup_secoc(key, listener)
 
-    def _setup_secoc(self, key: bytes | None) -> None:
+    def _setup_secoc(self, key: bytes | None, listener: bool = False) -> None:
         """SecOC for the authenticated messages this node sends or receives: the key (``key``, else
-        ``AMT_SECOC_KEY``; none is a DbcError) and one MAC per message, freshness state per RX one."""
+        ``AMT_SECOC_KEY``; none is a DbcError, or for a listener unverified MACs) and one MAC per message,
+        freshness state per RX one."""
         secured = [
             (lay, config)
             for lay in self._by_name.values()
@@ -199,6 +206,9 @@ class Codec:
             key = key if key is not None else load_key(None)
         except SecOCKeyError as exc:
             raise DbcError(str(exc)) from None
+        if key is None and listener:
+            self.secoc_unverified = tuple(lay.spec.name for lay, _ in secured if lay.is_rx)
+            return
         if key is None:
             names = ", ".join(lay.spec.name for lay, _ in secured)
             raise DbcError(

@@ -81,3 +81,18 @@ def test_the_capture_report_has_the_launch_figure(drive):
     *_, result = drive
     assert [name for name, _ in result.figures] == ["N-1"]
     assert result.figures[0][1].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_without_the_runs_key_the_capture_decodes_with_its_macs_unverified(drive, monkeypatch, tmp_path):
+    # a capture from a run whose key is gone (amt-hil makes a new one per run): the same KPIs, and the report
+    # says which messages' MACs it could not check; with the key (the fixture's run), nothing is unverified
+    from hilbus.bus.secoc import KEY_ENV
+
+    live, bus, report, _ = drive
+    assert "not verified" not in (report / "report.md").read_text()
+    monkeypatch.delenv(KEY_ENV)
+    make_capture_report(report.parent / "bus.log", tmp_path / "nokey", DEFAULT_DBC)
+    text = (tmp_path / "nokey" / "report.md").read_text()
+    assert "the MACs of ECU_Actuation, ECU_GearboxCmd were not verified" in text
+    again = {r["name"]: r for r in json.loads((tmp_path / "nokey" / "kpi.json").read_text())["shifts"]}
+    assert again == bus

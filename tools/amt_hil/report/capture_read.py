@@ -45,6 +45,7 @@ class Capture:
     quality: QualityCounter
     epoch_s: float  #: subtracted from each frame's timestamp to give t_s
     time_base: str  #: how epoch_s was chosen, for the report
+    secoc_unverified: tuple[str, ...] = ()  #: SecOC messages decoded without their MAC checked (no key)
 
 
 def read_frames(path: Path) -> Iterator[can.Message]:
@@ -101,9 +102,10 @@ def _arrays(rows: list, names: tuple[str, ...]) -> dict[str, np.ndarray]:
 
 
 def _codecs(dbc: Path) -> dict[str, Codec]:
-    """The codec of each node by the node whose frames it receives (the peer's)."""
+    """The codec of each node by the node whose frames it receives (the peer's), as listeners: SecOC MACs are
+    verified where the key is given (``AMT_SECOC_KEY``), else the frames decode unverified."""
     try:
-        ecu, plant = Codec("ECU", dbc), Codec("PLANT", dbc)
+        ecu, plant = Codec("ECU", dbc, listener=True), Codec("PLANT", dbc, listener=True)
     except DbcError as exc:
         raise CaptureError(str(exc)) from None
     return {"PLANT": ecu, "ECU": plant}
@@ -143,4 +145,5 @@ def read_capture(path: str | Path, dbc: Path) -> Capture:
     if not rebuild.rows:
         raise CaptureError(f"{path}: no valid {SPEEDS} frame: not a capture of this bench's bus (DBC {dbc})")
     samples, status = _arrays(rebuild.rows, SAMPLE_COLUMNS), _arrays(rebuild.status, STATUS_COLUMNS)
-    return Capture(path, samples, status, quality, rebuild.epoch, rule)
+    unverified = tuple(n for c in by_sender.values() for n in c.secoc_unverified)
+    return Capture(path, samples, status, quality, rebuild.epoch, rule, unverified)

@@ -95,7 +95,13 @@ def _markdown(run: RunData, cap: Capture, figures: list[tuple[str, Path]], kiss:
         f"- **capture**: `{cap.path}`",
         f"- **time base**: {cap.time_base}",
     ]
-    lines += [f"- **DBC**: `{run.info['dbc']['path']}`", ""]
+    lines += [f"- **DBC**: `{run.info['dbc']['path']}`"]
+    if cap.secoc_unverified:
+        lines.append(
+            f"- **SecOC**: the MACs of {', '.join(cap.secoc_unverified)} were not verified (no key: set "
+            "AMT_SECOC_KEY to the run's key to check them); their values are decoded, E2E checked"
+        )
+    lines.append("")
     lines += ["## KPIs per shift (from the bus signals; see below which are estimates)", ""]
     lines += [*kpi_table(run.kpis, stall=False), ""]
     lines += ["How each KPI is obtained from the bus:", "", *(f"- `{k}`: {v}" for k, v in KPI_SOURCES.items()), ""]
