@@ -29,10 +29,11 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import can
 from cantools.database import Message
+from cantools.database.conversion import IdentityConversion, LinearConversion, NamedSignalConversion
 from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
 from hilbus.bus.dbc import (
@@ -84,6 +85,79 @@ class Rejected:
     name: str | None = None  #: message name when the id is in the DBC
 
 
+#: how a signal's raw value is scaled, as cantools does it: round(v) / raw, round((v - offset) / scale) /
+#: raw * scale + offset, or the conversion's own methods (LinearIntegerConversion's exact divmod)
+_IDENTITY, _LINEAR, _METHOD = 0, 1, 2
+#: one application signal of a plain little-endian message: name, start bit, bit length, signed, kind, scale,
+#: offset and the cantools conversion (for _METHOD)
+_Field = tuple[str, int, int, bool, int, float, float, Any]
+
+
+def _field(sig: Any) -> _Field | None:
+    """The shift-and-mask form of a cantools signal, or None when only cantools can code it (big-endian,
+    float, multiplexed)."""
+    conv = sig.conversion
+    if isinstance(conv, NamedSignalConversion):  # choices are not decoded here: its plain scaling
+        conv = conv._conversion
+    if sig.byte_order != "little_endian" or conv.is_float or sig.multiplexer_ids or sig.is_multiplexer:
+        return None
+    kind = _IDENTITY if type(conv) is IdentityConversion else _LINEAR if type(conv) is LinearConversion else _METHOD
+    return (sig.name, sig.start, sig.length, bool(sig.is_signed), kind, conv.scale, conv.offset, conv)
+
+
+def _fields(spec: MessageSpec, message: Message) -> tuple[_Field, ...] | None:
+    """The application signals of ``message`` in its signal order, for the fast path; None if a signal,
+    its E2E CRC (byte 0) or its counter (low nibble of byte 1, 4 bits, raw = value) does not fit it."""
+    fields = []
+    for sig in message.signals:
+        f = _field(sig)
+        if f is None:
+            return None
+        if sig.name in (spec.crc_signal, spec.counter_signal):
+            if f[4] != _IDENTITY or f[3] or (f[1], f[2]) != ((0, 8) if sig.name == spec.crc_signal else (8, 4)):
+                return None
+            continue
+        fields.append(f)
+    return None if message.is_container or message.is_multiplexed() else tuple(fields)
+
+
+def _pack(fields: tuple[_Field, ...], values: Mapping[str, float]) -> int | None:
+    """The payload (as an integer, bit i of byte j at 8 j + i) of ``values``; None if a raw value does not fit
+    its bits (cantools then decides, as before)."""
+    payload = 0
+    for name, start, length, signed, kind, scale, offset, conv in fields:
+        v = values[name]
+        raw = (
+            round(v)
+            if kind == _IDENTITY
+            else round((v - offset) / scale)
+            if kind == _LINEAR
+            else conv.numeric_scaled_to_raw(v)
+        )
+        if signed and raw < 0:
+            raw += 1 << length
+            if raw < 1 << (length - 1):
+                return None
+        elif raw < 0 or raw >> (length - 1 if signed else length):
+            return None
+        payload |= raw << start
+    return payload
+
+
+def _unpack(fields: tuple[_Field, ...], payload: int) -> dict[str, float]:
+    """The application signals of a payload (as from ``int.from_bytes(data, "little")``), scaled as cantools
+    scales them (choices undecoded)."""
+    values: dict[str, float] = {}
+    for name, start, length, signed, kind, scale, offset, conv in fields:
+        raw = (payload >> start) & ((1 << length) - 1)
+        if signed and raw >> (length - 1):
+            raw -= 1 << length
+        values[name] = (
+            raw if kind == _IDENTITY else raw * scale + offset if kind == _LINEAR else conv.raw_to_scaled(raw, False)
+        )
+    return values
+
+
 class _Layout:
     """Per-message pre-resolved state (mutable: the TX counter / RX last counter live here)."""
 
@@ -92,6 +166,7 @@ class _Layout:
         "counter",
         "counter_name",
         "crc_name",
+        "fields",
         "is_rx",
         "last_rx_counter",
         "message",
@@ -109,6 +184,8 @@ class _Layout:
         self.crc_name = spec.crc_signal
         self.counter_name = spec.counter_signal
         self.is_rx = is_rx
+        #: the message's signals for shift-and-mask coding (bit-identical to cantools), or None: cantools
+        self.fields = _fields(spec, message)
 
 
 class Codec:
@@ -171,7 +248,11 @@ class Codec:
         counter = layout.counter
         values[layout.counter_name] = counter
         layout.counter = (counter + 1) % P11_COUNTER_MODULO
-        data = bytearray(layout.message.encode(values, scaling=True, padding=False, strict=False))
+        payload = None if layout.fields is None else _pack(layout.fields, values)
+        if payload is None:
+            data = bytearray(layout.message.encode(values, scaling=True, padding=False, strict=False))
+        else:
+            data = bytearray((payload | counter << 8).to_bytes(layout.spec.length, "little"))
         e2e_p11_protect(data, layout.spec.data_id, increment_counter=False)
         return can.Message(
             timestamp=time.time() if timestamp is None else timestamp,
@@ -239,6 +320,8 @@ class Codec:
     @staticmethod
     def _values(layout: _Layout, data: bytearray) -> dict[str, float]:
         """The application signals of a plain message (no container, no multiplexing), choices undecoded."""
+        if layout.fields is not None:
+            return _unpack(layout.fields, int.from_bytes(data, "little"))
         values = cast("dict[str, float]", layout.message.decode(cast(bytes, data), decode_choices=False, scaling=True))
         del values[layout.counter_name]
         del values[layout.crc_name]

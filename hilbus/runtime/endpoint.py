@@ -22,6 +22,7 @@ lockstep step; where those attributes are missing the poll falls back to ``bus.r
 
 from __future__ import annotations
 
+import os
 import socket
 import time
 from collections import Counter, deque
@@ -35,6 +36,7 @@ from can.interfaces.udp_multicast import UdpMulticastBus
 
 from hilbus.bus.codec import Codec
 from hilbus.runtime.app import Outputs
+from hilbus.runtime.udp_wire import DatagramPacker, SentMemory
 
 
 class FrameLog(Protocol):
@@ -56,6 +58,11 @@ class TxCounts:
 
 
 ECHO_MEMORY = 8  #: sent frames remembered per own id to recognise their echoes
+#: between two empty polls the spinning node offers its core to whatever else is runnable there (the peer
+#: node, another job): on this 2-core VM under a load average of 5-6 from other jobs, a 5 s lockstep drive
+#: took 54 s wall spinning without it, 18 s with it, 21 s blocking at once (no spin); idle it costs one
+#: cheap syscall per poll
+_yield: Callable[[], None] = getattr(os, "sched_yield", lambda: None)
 
 
 class Endpoint:
@@ -84,10 +91,15 @@ class Endpoint:
         multicast = getattr(bus, "_multicast", None) if isinstance(bus, UdpMulticastBus) else None
         self._udp_socket = getattr(multicast, "_socket", None)
         self._udp_max = getattr(multicast, "max_buffer", 4096)
+        self._udp_destination = getattr(multicast, "_send_destination", None)
+        if self._udp_destination is None:
+            self._udp_socket = None
+        self._packer = DatagramPacker()
         self._own_ids = codec.own_ids
         self._own_names = codec.own_names
-        #: the bytes of the last frames sent per own id: an echo repeats one of them
-        self._recent: dict[int, deque[bytes]] = {i: deque(maxlen=ECHO_MEMORY) for i in codec.own_ids}
+        #: the last frames sent per own id: an echo repeats one of them (its datagram, or at least its bytes)
+        self._sent = SentMemory(codec.own_ids, ECHO_MEMORY)
+        self._recent: dict[int, deque[bytes]] = self._sent.data
         self._contract: tuple[str, dict[str, float]] | None = None
         if codec.contract_tx is not None and codec.contract_tx[0] in codec.tx:
             self._contract = (codec.contract_tx[0], {codec.contract_tx[1]: codec.contract_id})
@@ -98,16 +110,31 @@ class Endpoint:
     def send_message(self, msg: can.Message, name: str, resend: bool = False) -> None:
         """Send an encoded frame; a resend (lockstep retransmission) keeps its bytes and alive counter."""
         msg.timestamp = self._now()
-        self.bus.send(msg)
-        recent = self._recent.get(msg.arbitration_id)
-        if recent is not None and not msg.is_extended_id:
-            recent.append(bytes(msg.data))
+        datagram = self._send_datagram(msg) if self._udp_socket is not None else b""
+        if not datagram:
+            self.bus.send(msg)
+        if msg.arbitration_id in self._recent and not msg.is_extended_id:
+            self._sent.add(msg.arbitration_id, bytes(msg.data), datagram)
         if self.log is not None:
             if self.defer_log:
                 self._to_log.append(msg)
             else:
                 self.log.log(msg)
         (self.counts.resent if resend else self.counts.sent)[name] += 1
+
+    def _send_datagram(self, msg: can.Message) -> bytes:
+        """Send ``msg`` on the udp_multicast socket as python-can would (its wire format, the same errors),
+        without its per-frame dict and checks; returns the datagram."""
+        if msg.is_fd:
+            return b""  # python-can decides (it refuses FD frames on a classic bus)
+        datagram = self._packer.pack(msg)
+        try:
+            sent = self._udp_socket.sendto(datagram, self._udp_destination)  # type: ignore[union-attr]
+        except OSError as error:
+            raise can.CanOperationError("failed to send via socket") from error
+        if sent < len(datagram):
+            raise can.CanTimeoutError()
+        return datagram
 
     def flush_log(self) -> None:
         """Write the queued frames to the log (lockstep: called while waiting for the peer)."""
@@ -163,6 +190,8 @@ class Endpoint:
                         return msg
                 elif time.monotonic() >= spin_end:
                     break
+                else:
+                    _yield()
         while True:
             try:
                 msg = self.bus.recv(timeout=max(0.0, deadline - time.monotonic()))
@@ -190,6 +219,9 @@ class Endpoint:
         try:
             data = sock.recv(self._udp_max, socket.MSG_DONTWAIT)
         except (BlockingIOError, InterruptedError):
+            return None
+        if data in self._sent.datagrams:  # an own echo, known by its bytes before it is unpacked
+            self.counts.echoes += 1
             return None
         try:
             fields = msgpack.unpackb(data, raw=False)
