@@ -46,15 +46,22 @@ def _cell(value: Any) -> Any:
 FLUSH_EVERY = 100  #: truth.csv is flushed every this many rows (0.1 s simulated), so a hard kill loses little
 
 
-def _plain(s: str) -> str:
-    """A string cell that needs no CSV quoting (else KeyError: the row goes through csv.writer)."""
-    if "," in s or '"' in s or "\n" in s or "\r" in s:
-        raise KeyError(s)
-    return s
+def _quoted(s: str) -> bool:
+    """True if csv.writer would quote this string cell."""
+    return "," in s or '"' in s or "\n" in s or "\r" in s
 
 
-#: cell text by exact type, the same as ``_cell`` gives through csv.writer (floats by repr: exact)
-_FAST: dict[type, Any] = {float: float.__repr__, int: int.__repr__, bool: lambda b: "1" if b else "0", str: _plain}
+#: printf code by exact cell type, the text ``_cell`` gives through csv.writer (floats and ints by repr: exact)
+_CODES: dict[type, str] = {float: "%r", int: "%r", bool: "%d", str: "%s"}
+#: a row's format and where its string cells are, per tuple of cell types; None: csv.writer writes such rows
+_RowFormat = tuple[str, tuple[int, ...]] | None
+
+
+def _row_format(types: tuple[type, ...]) -> _RowFormat:
+    """One printf format for a whole row of these cell types (one C call per row), or None."""
+    if not all(t in _CODES for t in types):
+        return None
+    return ",".join(_CODES[t] for t in types) + "\n", tuple(i for i, t in enumerate(types) if t is str)
 
 
 def _parse(cell: str) -> Any:
@@ -96,6 +103,7 @@ class TruthRecorder:
         self._kept: list[dict[str, Any]] | None = [] if keep else None
         self.flush_every = max(1, flush_every)
         self.n_rows = 0
+        self._formats: dict[tuple[type, ...], _RowFormat] = {}
 
     def record(self, step: int, t_s: float, truth: Mapping[str, Any], bus_time_s: float | None = None) -> None:
         """Add one row: write it, keep it only if asked to."""
@@ -106,13 +114,27 @@ class TruthRecorder:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
                 self._writer.writerow([*self._head_names, *truth])
-            try:  # the common case without csv quoting: ~2x faster than csv.writer over _cell
-                self._file.write(",".join([_FAST[type(v)](v) for v in (*head, *truth.values())]) + "\n")
-            except KeyError:
-                self._writer.writerow([_cell(v) for v in (*head, *truth.values())])
+            cells = (*head, *truth.values())
+            line = self._line(cells)
+            if line is None:
+                self._writer.writerow([_cell(v) for v in cells])
+            else:
+                self._file.write(line)
             if (self.n_rows + 1) % self.flush_every == 0:
                 self._file.flush()
         self.n_rows += 1
+
+    def _line(self, cells: tuple[Any, ...]) -> str | None:
+        """The row as csv.writer over ``_cell`` would write it, by one printf format (the common case: no
+        cell needs quoting, every type known); None otherwise."""
+        types = tuple(map(type, cells))
+        try:
+            found = self._formats[types]
+        except KeyError:
+            found = self._formats[types] = _row_format(types)
+        if found is None or any(_quoted(cells[i]) for i in found[1]):
+            return None
+        return found[0] % cells
 
     @property
     def _head_names(self) -> tuple[str, ...]:

@@ -256,6 +256,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=3, help="timed runs of each tree (default 3)")
     ap.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scenario's 45)")
+    ap.add_argument(
+        "--warmup",
+        type=float,
+        default=1.0,
+        metavar="S",
+        help="simulated seconds of an uncounted "
+        "first run per tree (a new checkout compiles the plant's JIT kernel on its first run; 0: none)",
+    )
     ap.add_argument("--vs", default=None, metavar="TREE", help="another checkout to time in turn with this one")
     ap.add_argument("--breakdown", type=float, default=0.0, metavar="S", help="simulated seconds under timers")
     ap.add_argument("--node", choices=("ecu", "plant"), help=argparse.SUPPRESS)
@@ -267,6 +275,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python {sys.version.split()[0]}, load average {os.getloadavg()[0]:.2f}; trees: {trees}")
     runs: dict[str, list[dict[str, float]]] = {k: [] for k in trees}
     with tempfile.TemporaryDirectory(prefix="bench_lockstep-") as tmp:
+        for label, tree in trees.items() if args.warmup > 0 else ():
+            timed_run(tree, args.warmup, Path(tmp) / f"{label}-warmup")
         for i in range(args.runs):
             for label, tree in trees.items():
                 r = timed_run(tree, args.duration, Path(tmp) / f"{label}-{i}")

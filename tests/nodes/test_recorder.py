@@ -72,3 +72,27 @@ def test_csv_is_flushed_at_a_bounded_interval(tmp_path):
         on_disk = list(csv.reader(f))
     rec.close()
     assert FLUSH_EVERY <= len(on_disk) - 1 <= FLUSH_EVERY + FLUSH_EVERY // 2  # a hard kill now loses < 100
+
+
+def test_rows_are_the_bytes_csv_writer_gives(tmp_path):
+    """The one-format-per-row writer against csv.writer itself: plain rows, a string that needs quoting, a
+    cell type it does not know (a numpy float), negative zero, inf and tiny floats."""
+    import io
+
+    import numpy as np
+
+    rows = [_truth(k) for k in range(3)]
+    rows[1]["mode"] = 'neutral, "sync"'
+    rows[2]["omega_e"] = np.float64(1.5)
+    rows[0].update(x0=-0.0, x1=float("inf"), x2=5e-324, x3=-1.0e22)
+    rec = TruthRecorder(tmp_path / "t.csv", realtime=False)
+    for k, row in enumerate(rows):
+        rec.record(k, k * 1e-3, row)
+    rec.close()
+    want = io.StringIO()
+    w = csv.writer(want, lineterminator="\n")
+    w.writerow(["step", "t_s", *rows[0]])
+    for k, row in enumerate(rows):
+        cells = [k, k * 1e-3, *row.values()]
+        w.writerow([int(v) if isinstance(v, bool) else repr(v) if isinstance(v, float) else v for v in cells])
+    assert (tmp_path / "t.csv").read_text() == want.getvalue()
