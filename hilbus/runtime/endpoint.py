@@ -13,10 +13,13 @@ receive supervision reports. A replay of the node's latest frames cannot be told
 ``send_due`` sends the node's contract id message (``Codec.contract_tx``) whenever it is due, whatever
 the node's outputs, so the peer can check both DBCs agree from start-up on.
 
-Lockstep polls (``spin_s``). On python-can's ``udp_multicast`` a poll reads its socket directly (the bus's
-``_multicast._socket``, python-can 4.x) and unpacks python-can's own wire format: one syscall instead of
-select + recvmsg, and own echoes dropped before a ``Message`` is built. That is about a fifth of a
-lockstep step; where those attributes are missing the poll falls back to ``bus.recv(0)``
+Lockstep polls (``spin_s``), offering its core to other runnable tasks between two empty polls. On
+python-can's ``udp_multicast`` a poll reads its socket directly (the bus's ``_multicast._socket``,
+python-can 4.x) and unpacks python-can's own wire format: one syscall instead of select + recvmsg. Sending
+there writes python-can's datagram (``hilbus.runtime.udp_wire``: the same bytes as its ``pack_message``)
+straight to the socket, and remembers it, so that an own echo is known by its bytes before it is unpacked
+(one that is not, e.g. after python-can packed the frame itself, is still told by its data bytes as
+above). Where those attributes are missing, python-can's ``send`` and ``recv(0)`` are used
 (``tests/bus/test_bus_open.py`` checks the fast path is taken).
 """
 

@@ -224,3 +224,23 @@ def test_lockstep_polling_reads_the_udp_socket_directly_and_gives_the_same_frame
     finally:
         plant_bus.shutdown()
         ecu_bus.shutdown()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="multicast loopback to the sender is Linux behaviour")
+def test_own_echoes_are_known_by_their_datagram_and_an_intruder_on_an_own_id_is_not(udp_port):
+    """The frames a node sends go out as python-can's datagrams (another python-can node reads them), their
+    echoes are dropped by their bytes, and a frame on the node's own id that it did not send is foreign."""
+    spec = f"udp:{udp_port}"
+    plant_bus, intruder_bus, listener = open_bus(spec), open_bus(spec), open_bus(spec)
+    plant = Endpoint(plant_bus, Codec("PLANT"))
+    try:
+        plant.spin_s = 0.05
+        sent = [plant.send(name, values) for name, values in measurements_to_signals(M).items()]
+        heard = [listener.recv(1.0) for _ in sent]  # python-can's own recv reads what the fast path wrote
+        assert [(m.arbitration_id, bytes(m.data)) for m in heard] == [(m.arbitration_id, bytes(m.data)) for m in sent]
+        intruder_bus.send(Codec("PLANT").encode("PLANT_Speeds", {"EngineSpeed": 7000.0}))
+        assert plant.recv(0.2) is None
+        assert plant.counts.echoes == len(sent) and plant.counts.foreign == {"PLANT_Speeds": 1}
+    finally:
+        for bus in (plant_bus, intruder_bus, listener):
+            bus.shutdown()
