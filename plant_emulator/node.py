@@ -46,26 +46,39 @@ def _cell(value: Any) -> Any:
 FLUSH_EVERY = 100  #: truth.csv is flushed every this many rows (0.1 s simulated), so a hard kill loses little
 
 
-def _quoted(s: str) -> bool:
-    """True if csv.writer would quote this string cell."""
-    return "," in s or '"' in s or "\n" in s or "\r" in s
+def _plain(s: str) -> str:
+    """A string cell that needs no CSV quoting (else KeyError: the row goes through csv.writer)."""
+    if "," in s or '"' in s or "\n" in s or "\r" in s:
+        raise KeyError(s)
+    return s
 
 
-#: printf code by exact cell type, the text ``_cell`` gives through csv.writer (floats and ints by repr: exact)
-_CODES: dict[type, str] = {float: "%r", int: "%r", bool: "%d", str: "%s"}
-#: a row's format and where its string cells are, per tuple of cell types; None: csv.writer writes such rows
-_RowFormat = tuple[str, tuple[int, ...]] | None
+#: cell text by exact type, the same as ``_cell`` gives through csv.writer (floats by repr: exact)
+_FAST: dict[type, Any] = {float: float.__repr__, int: int.__repr__, bool: lambda b: "1" if b else "0", str: _plain}
 
 
-def _row_format(types: tuple[type, ...]) -> _RowFormat:
-    """One printf format for a whole row of these cell types (one C call per row), or None."""
-    if not all(t in _CODES for t in types):
-        return None
-    return ",".join(_CODES[t] for t in types) + "\n", tuple(i for i, t in enumerate(types) if t is str)
+#: truth.csv floats: 12 significant digits (``%.12g``), 7 orders of magnitude finer than the finest DBC
+#: resolution relative to its range (0.125 rpm in 8000 rpm: 1.6e-5) and coarser than the float noise of
+#: a time summed over ms steps (2.113999999999878 is written 2.114); every backend writes the same digits,
+#: so truth files still compare byte for byte between backends. Integral floats lose their ".0" (150).
+TRUTH_DIGITS = 12
+_TRUTH_FLOAT = f"%.{TRUTH_DIGITS}g".__mod__
+_TRUTH_FAST: dict[type, Any] = {**_FAST, float: _TRUTH_FLOAT}
+BUS_TIME_FORMAT = "%.6f"  #: truth.csv bus_time_s (realtime wall time): to the µs, as candump -L stamps
+
+
+def _truth_cell(value: Any) -> Any:
+    """A truth.csv cell: floats to :data:`TRUTH_DIGITS` significant digits, the rest as ``_cell``."""
+    return _TRUTH_FLOAT(value) if isinstance(value, float) else _cell(value)
+
+
+def truth_round_trip(value: Any) -> Any:
+    """What truth.csv gives back for ``value`` (floats to TRUTH_DIGITS significant digits)."""
+    return _parse(str(_truth_cell(value)))
 
 
 def _parse(cell: str) -> Any:
-    """A truth.csv cell back to its value: int, float (written by repr: exact) or string."""
+    """A truth.csv cell back to its value: int, float (to the digits written) or string."""
     for kind in (int, float):
         try:
             return kind(cell)
@@ -103,38 +116,27 @@ class TruthRecorder:
         self._kept: list[dict[str, Any]] | None = [] if keep else None
         self.flush_every = max(1, flush_every)
         self.n_rows = 0
-        self._formats: dict[tuple[type, ...], _RowFormat] = {}
 
     def record(self, step: int, t_s: float, truth: Mapping[str, Any], bus_time_s: float | None = None) -> None:
-        """Add one row: write it, keep it only if asked to."""
-        head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
+        """Add one row: write it, keep it only if asked to. ``t_s`` should be step·dt (the file gets it to
+        TRUTH_DIGITS significant digits, so step·1e-3 is written as its decimal)."""
         if self._kept is not None:
+            head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
             self._kept.append({**dict(zip(self._head_names, head, strict=True)), **truth})
         if self._file is not None:
             if self._writer is None:
                 self._writer = csv.writer(self._file, lineterminator="\n")
                 self._writer.writerow([*self._head_names, *truth])
-            cells = (*head, *truth.values())
-            line = self._line(cells)
-            if line is None:
-                self._writer.writerow([_cell(v) for v in cells])
-            else:
-                self._file.write(line)
+            cells = [str(step), _TRUTH_FLOAT(t_s)]
+            if self.realtime:
+                cells.append("" if bus_time_s is None else BUS_TIME_FORMAT % bus_time_s)
+            try:  # the common case without csv quoting: ~2x faster than csv.writer over _truth_cell
+                self._file.write(",".join(cells + [_TRUTH_FAST[type(v)](v) for v in truth.values()]) + "\n")
+            except KeyError:
+                self._writer.writerow(cells + [_truth_cell(v) for v in truth.values()])
             if (self.n_rows + 1) % self.flush_every == 0:
                 self._file.flush()
         self.n_rows += 1
-
-    def _line(self, cells: tuple[Any, ...]) -> str | None:
-        """The row as csv.writer over ``_cell`` would write it, by one printf format (the common case: no
-        cell needs quoting, every type known); None otherwise."""
-        types = tuple(map(type, cells))
-        try:
-            found = self._formats[types]
-        except KeyError:
-            found = self._formats[types] = _row_format(types)
-        if found is None or any(_quoted(cells[i]) for i in found[1]):
-            return None
-        return found[0] % cells
 
     @property
     def _head_names(self) -> tuple[str, ...]:
@@ -142,7 +144,7 @@ class TruthRecorder:
 
     @property
     def rows(self) -> list[dict[str, Any]]:
-        """All rows: the kept ones, or read back from the CSV file (values parsed back exactly)."""
+        """All rows: the kept ones, or read back from the CSV file (floats to the digits written)."""
         if self._kept is not None:
             return self._kept
         if self.path is None:
@@ -324,6 +326,8 @@ def e2e_summary(rx: RxSupervisor) -> dict[str, Any]:
                 "counter_repeat": c.rejected["counter_repeat"],
                 "counter_jump": c.rejected["counter_jump"],
                 "crc": c.rejected["crc"],
+                "mac": c.rejected["mac"],  # SecOC: failed the MAC (no key: a forgery)
+                "replay": c.rejected["replay"],  # SecOC: an authenticated frame accepted before
             }
             for name, c in rx.counts.items()
             if name not in LOCKSTEP_MESSAGES  # markers are checked by the lockstep protocol, not E2E-supervised

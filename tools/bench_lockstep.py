@@ -21,6 +21,7 @@ import atexit
 import json
 import os
 import re
+import secrets
 import socket
 import statistics
 import subprocess
@@ -225,6 +226,7 @@ def breakdown(tree: Path, duration: float, work: Path) -> tuple[dict[str, dict[s
     plant_cmd += ["--timeout", "30", "--log", str(work / "bus.log"), "--report", str(work)]
     plant_cmd += ["--duration", f"{duration:g}"]
     env = tree_env(tree)
+    env.setdefault("AMT_SECOC_KEY", secrets.token_hex(16))  # both nodes the same key (SecOC), as hil_run does
     ecu = subprocess.Popen([*ecu_cmd, "--mode", "lockstep"], env=env, stdout=subprocess.DEVNULL)
     plant = subprocess.run([*plant_cmd, "--mode", "lockstep"], env=env, capture_output=True, text=True, check=False)
     ecu.terminate()

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from hilbus.bus.supervision import RxSupervisor
+from hilbus.exit_codes import EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.app import NodeApp, RunResult, after_send
 from hilbus.runtime.clock import CycleClock
 from hilbus.runtime.endpoint import Endpoint
@@ -46,6 +47,8 @@ def run_realtime(
     """Run ``app`` on its own cycle until it is done, stopped, ``duration_s`` passed or the peer is silent."""
     stop = stop or threading.Event()
     endpoint.sim_clock = None
+    if endpoint.codec.challenges is not None:  # SecOC: unpredictable challenges (lockstep's repeat run to run)
+        endpoint.codec.challenges.randomize()
     sup: RxSupervisor = receiver.supervisor
     schedule = Schedule.from_specs(endpoint.codec.tx, options.period_s)
     peer_messages = tuple(endpoint.codec.rx)
@@ -65,7 +68,7 @@ def run_realtime(
         sup.update(now)
         if sup.contract_mismatch is not None:  # the peer's DBC is another: refuse, and tell it ours
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
             break
         if options.duration_s is not None and now >= options.duration_s:
             reason = f"{app.name}: {options.duration_s:g} s done"
@@ -75,7 +78,7 @@ def run_realtime(
             if started:
                 reason = watch.went_silent(f"at cycle {clock.k - k0}")
             else:
-                code, reason = 2, watch.never_came()
+                code, reason = EXIT_PEER, watch.never_came()
             break
         if not started:
             if not sup.all_received(app.start_messages):

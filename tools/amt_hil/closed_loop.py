@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import secrets
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,9 +28,11 @@ from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from ecu.calibration import Calibration
 from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
+from hilbus.bus.secoc import KEY_BYTES
 from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.contract.messages import BASE_PERIOD_S
+from hilbus.exit_codes import EXIT_FAILED, EXIT_USAGE
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import (
     KpiRecorder,
@@ -135,7 +138,8 @@ def run_closed_loop(
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
     plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides, sensors=sensors)
     rec = EcuRecorder(trace, out)
-    link = DbcLink(Codec("PLANT")) if dbc_effects else None
+    # the in-process loop sends no frame (the link only quantises and holds): a throwaway SecOC key
+    link = DbcLink(Codec("PLANT", key=secrets.token_bytes(KEY_BYTES))) if dbc_effects else None
     bench = Bench(plant, ecu, link=link, observers=[rec])
     if rec.truth_csv is not None:
         rec.truth_csv.record(0, 0.0, plant.truth())  # row 0: the initial state, as the plant node writes it
@@ -252,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             print(f"closed_loop: cannot create run folder {out}: {exc.strerror or exc}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
     try:
         res = run_closed_loop(
             args.scenario,
@@ -269,14 +273,14 @@ def main(argv: list[str] | None = None) -> int:
         )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_USAGE
     _print_result(res, args)
     if args.csv:
         try:
             write_csv(args.csv, res.trace)
         except OSError as exc:
             print(f"closed_loop: cannot write {args.csv}: {exc.strerror}", file=sys.stderr)
-            return 2
+            return EXIT_USAGE
         print(f"trace written to {args.csv}")
     scenario_s = load_scenario(args.scenario).duration_s
     if out is not None:
@@ -290,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
             f"closed_loop: {len(bad)} of {len(res.kpis)} shifts did not complete: {unfinished_line(bad)}",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_FAILED
     return 0
 
 

@@ -23,6 +23,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import IO
 
@@ -32,15 +33,15 @@ from ecu import CalibrationError, load_calibration
 from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from hilbus.bus.codec import DEFAULT_DBC
 from hilbus.bus.interface import free_udp_port
+from hilbus.bus.secoc import KEY_ENV, load_key, new_key_hex
 from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
+from hilbus.exit_codes import EXIT_FAILED, EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.host import Cyclictest
 from plant_emulator.param_file import default_params_path, load_params
 from plant_emulator.param_overrides import add_set_option, apply_overrides, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
 from plant_emulator.sensors import add_sensors_option, load_sensor_set
-
-EXIT_USAGE = 2
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -63,6 +64,12 @@ def _parser() -> argparse.ArgumentParser:
     add_set_option(p, "; passed to the plant")
     add_sensors_option(p, "; passed to the plant")
     p.add_argument("--out", default=None, metavar="DIR", help="run folder (default: runs/<UTC timestamp>)")
+    p.add_argument(
+        "--secoc-key",
+        default=None,
+        metavar="FILE",
+        help="SecOC key file (32 hex digits) for both nodes (default: $AMT_SECOC_KEY, else a new key per run)",
+    )
     p.add_argument("--port", type=int, default=None, help="udp port (default: a free one)")
     p.add_argument(
         "--no-report", action="store_true", help="skip the figures and report.md (amt-report DIR remakes them)"
@@ -121,15 +128,24 @@ def _pump(stream: IO[str], sinks: list[IO[str]], prefix: str = "") -> None:
     stream.close()
 
 
-def _start(cmd: list[str], console: IO[str], echo: bool, prefix: str) -> tuple[subprocess.Popen, threading.Thread]:
-    """Start ``cmd`` with its output copied to ``console`` (and to our stdout with ``echo``)."""
+def _secoc_env(args: argparse.Namespace) -> dict[str, str]:
+    """The SecOC key both nodes get, through their environment (never on a command line, which runinfo
+    records): --secoc-key's file, else $AMT_SECOC_KEY, else a random key for this run only."""
+    key = load_key(args.secoc_key) if args.secoc_key else None
+    return {KEY_ENV: key.hex() if key is not None else os.environ.get(KEY_ENV) or new_key_hex()}
+
+
+def _start(
+    cmd: list[str], console: IO[str], echo: bool, prefix: str, env: Mapping[str, str]
+) -> tuple[subprocess.Popen, threading.Thread]:
+    """Start ``cmd`` with ``env`` added to ours, its output copied to ``console`` (and to our stdout with ``echo``)."""
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
         bufsize=1,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        env={**os.environ, "PYTHONUNBUFFERED": "1", **env},
     )
     sinks = [console, sys.stdout] if echo else [console]
     t = threading.Thread(target=_pump, args=(proc.stdout, sinks, prefix), daemon=True)
@@ -163,6 +179,8 @@ def _check_inputs(args: argparse.Namespace) -> str:
             load_sensor_set(args.sensors)
         if args.calibration:
             load_calibration(args.calibration)
+        if args.secoc_key:
+            load_key(args.secoc_key)
     except (CalibrationError, ValueError, OSError) as exc:
         return " ".join(str(exc).split())
     return ""
@@ -253,16 +271,16 @@ def _write_info(args: argparse.Namespace, run_dir: Path, bus: str, ecu_cmd: list
 
 
 def _supervise(
-    ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path, progress: Progress | None = None
+    ecu_cmd: list[str], plant_cmd: list[str], run_dir: Path, progress: Progress | None, env: Mapping[str, str]
 ) -> tuple[int, int, bool]:
     """Run both nodes until the plant ends (or the ECU dies, or Ctrl-C): (plant exit, ECU exit, interrupted);
     ``progress`` is ticked meanwhile."""
     interrupted = False
     with open(run_dir / "ecu-console.txt", "w") as ecu_file, open(run_dir / "plant-console.txt", "w") as plant_file:
-        ecu, ecu_pump = _start(ecu_cmd, ecu_file, echo=False, prefix="")
+        ecu, ecu_pump = _start(ecu_cmd, ecu_file, echo=False, prefix="", env=env)
         plant = plant_pump = None
         try:
-            plant, plant_pump = _start(plant_cmd, plant_file, echo=True, prefix="")
+            plant, plant_pump = _start(plant_cmd, plant_file, echo=True, prefix="", env=env)
             while plant.poll() is None:
                 if ecu.poll() is not None:  # the ECU died (e.g. a bad calibration): do not wait for the timeout
                     _stop(plant)
@@ -280,6 +298,15 @@ def _supervise(
                 if pump is not None:
                     pump.join(timeout=5)
     return plant_rc, ecu_rc, interrupted
+
+
+def node_failure(plant_rc: int, ecu_rc: int) -> int:
+    """The job's exit code when a node failed: the plant's code, else the ECU's (2 bad input, 3 peer missing);
+    a node killed by a signal or crashed is a runtime failure (1)."""
+    for rc in (plant_rc, ecu_rc):
+        if rc in (EXIT_USAGE, EXIT_PEER):
+            return rc
+    return EXIT_FAILED
 
 
 def _run_dir(out: str | None) -> Path:
@@ -313,7 +340,7 @@ def main(argv: list[str] | None = None) -> int:
         cyclictest = Cyclictest(args.duration or _scenario_duration(args.scenario))
     duration = args.duration or _scenario_duration(args.scenario)
     progress = None if args.quiet else Progress(run_dir / "truth.csv", duration)
-    plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir, progress)
+    plant_rc, ecu_rc, interrupted = _supervise(ecu_cmd, plant_cmd, run_dir, progress, _secoc_env(args))
     if not args.no_report and (run_dir / "kpi.csv").is_file():
         report = report_after_run(run_dir, "hil_run")
         if report is not None:
@@ -328,13 +355,13 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if plant_rc == 1 and ecu_rc in (0, -signal.SIGINT):
         print(f"hil_run: the drive ended, but not every shift completed (kpi.txt says why); see {run_dir}")
-        return 1
+        return EXIT_FAILED
     if plant_rc != 0 or ecu_rc not in (0, -signal.SIGINT):
         print(
             f"hil_run: failed (plant exit {plant_rc}, ecu exit {ecu_rc}: {' '.join(ecu_lines[-1:])}); see {run_dir}",
             file=sys.stderr,
         )
-        return plant_rc or EXIT_USAGE
+        return node_failure(plant_rc, ecu_rc)
     print(f"hil_run: done; bus log {run_dir / 'bus.log'}, true states {run_dir / 'truth.csv'}")
     return 0
 
