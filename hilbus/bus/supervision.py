@@ -106,6 +106,7 @@ class RxSupervisor:
         self.events: list[tuple[float, str, str]] = []
         #: one line when the peer announced another contract id than this node's DBC (the run must end)
         self.contract_mismatch: str | None = None
+        self._contract_seen: int | None = None  #: the id of the last peer contract id frame checked
 
     def _judge(self, name: str, good: bool, now: float) -> bool:
         """Feed one frame's E2E result to ``name``'s state machine; True if its values may be used."""
@@ -123,12 +124,18 @@ class RxSupervisor:
         return use
 
     def check_contract(self, result: Decoded, now: float) -> None:
-        """The peer's contract id frame: a mismatch is recorded once (the runtime ends the run on it)."""
+        """The peer's contract id frame: a mismatch is recorded once (the runtime ends the run on it) when the
+        same other id is checked twice in a row: one random frame whose CRC-8 passes by chance (1 in 256) must
+        not end a realtime run. (Lockstep checks a frame on arrival and again with its step's group, and
+        resends a step's frames unchanged: there a real mismatch is refused at its first frame too.)"""
         if self.codec.contract_rx is None or result.name != self.codec.contract_rx[0]:
             return
         got = round(result.signals[self.codec.contract_rx[1]])
         own = self.codec.contract_id
-        if got != own and self.contract_mismatch is None:
+        seen, self._contract_seen = self._contract_seen, got
+        if got == own or seen != got:
+            return
+        if self.contract_mismatch is None:
             self.contract_mismatch = (
                 f"contract mismatch: the peer's DBC has contract id {got:#010x} ({result.name}), this node's "
                 f"{self.codec.dbc_path} has {own:#010x}; give both nodes the same --dbc"

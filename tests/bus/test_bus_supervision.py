@@ -146,3 +146,19 @@ def test_seen_line_names_what_arrived_instead():
     sup.on_frame(ecu.decode(can.Message(arbitration_id=0x111, data=b"\x00" * 5, is_extended_id=False)), 0.0)
     line = sup.seen_line()
     assert "PLANT_Speeds rejected crc×1" in line and "0x111×1" in line
+
+
+def test_one_stray_contract_id_frame_does_not_end_a_run_two_of_a_stream_do():
+    """A random frame passes the CRC-8 1 time in 256: one on the peer's contract id carrying another id must
+    not be a contract mismatch (the fuzz of issue 11 ended a run so); the peer's stream repeating it is."""
+    plant, ecu = Codec("PLANT"), Codec("ECU")
+    sup = RxSupervisor(ecu, start=0.0)
+    other = {"PlantContractId": ecu.contract_id ^ 0x5A5A}
+    own = {"PlantContractId": ecu.contract_id}
+    sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", other)), 0.1)
+    sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", own)), 0.2)
+    assert sup.contract_mismatch is None
+    sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", other)), 0.3)
+    assert sup.contract_mismatch is None
+    sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", other)), 0.4)
+    assert sup.contract_mismatch is not None and f"{other['PlantContractId']:#010x}" in sup.contract_mismatch

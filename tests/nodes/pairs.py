@@ -116,11 +116,12 @@ def run_realtime_pair(
     ecu_duration_s: float | None = None,
     timeout_s: float = 10.0,
     ecu_dbc: Path = DEFAULT_DBC,
+    spec: TransportSpec | None = None,
 ) -> tuple[RunResult, RunResult, Node, Node]:
     """Realtime run: the plant for ``n_steps`` cycles, the ECU until the plant is done (or for
-    ``ecu_duration_s`` of wall time, to let it die early)."""
-    pn = plant_node(plant_bus, plant, n_steps, realtime=True)
-    en = ecu_node(ecu_bus, ecu, dbc=ecu_dbc)
+    ``ecu_duration_s`` of wall time, to let it die early); ``spec``: both nodes' transport model."""
+    pn = plant_node(plant_bus, plant, n_steps, realtime=True, spec=spec)
+    en = ecu_node(ecu_bus, ecu, dbc=ecu_dbc, spec=spec)
     stop = threading.Event()
     box: dict[str, RunResult] = {}
     eo = RealtimeOptions(duration_s=ecu_duration_s, timeout_s=timeout_s)
