@@ -14,6 +14,9 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, TypeVar
 
+from hilbus.contract.mapping import MM_PER_M, RPM_PER_RAD_S
+from hilbus.contract.messages import ACTUATION, CLUTCH_LOOP, SPEEDS
+from hilbus.contract.needs import SIGNAL_NEEDS
 from hilbus.contract.signals import N_GEARS
 
 DEFAULT_PATH = Path(__file__).parent / "data" / "calibration.toml"
@@ -78,7 +81,7 @@ class KissPoint:
     threshold: float  #: N*m, T_c hat - bias above which torque counts as seen (eq. 24)
     debounce: int  #: cycles above the threshold for one observation
     bias_tau: float  #: s, filter of the T_c hat bias measured with the clutch open
-    gain: float  #: -
+    gain: float  #: -, in (0, 1]: share of the observed kiss-point error taken per engagement
     max_step: float  #: m
     x_min: float  #: m
     x_max: float  #: m
@@ -86,8 +89,8 @@ class KissPoint:
 
 @dataclass(frozen=True, slots=True)
 class PositionLoop:
-    kp: float  #: A/m
-    ki: float  #: A/(m*s)
+    kp: float  #: A/m; 0 <= kp < (i_max - i_min) / 1 um of position (1.6e6; gain_limits)
+    ki: float  #: A/(m*s); 0 <= ki < kp's limit / dt (1.6e9)
     i_null: float  #: A
     i_min: float  #: A
     i_max: float  #: A
@@ -111,14 +114,14 @@ class EngineLag:
 
 @dataclass(frozen=True, slots=True)
 class EngineSpeedLoop:
-    kp: tuple[float, ...]  #: N*m*s/rad per gear (C2)
-    ki: tuple[float, ...]  #: N*m/rad per gear
+    kp: tuple[float, ...]  #: N*m*s/rad per gear (C2); 0 <= kp < 450 N*m request range / 0.5 rpm (8.6e3)
+    ki: tuple[float, ...]  #: N*m/rad per gear; 0 <= ki < kp's limit / dt (8.6e6)
 
 
 @dataclass(frozen=True, slots=True)
 class ClutchSpeedLoop:
-    kp: tuple[float, ...]  #: N*m*s/rad per gear (K_P3, eq. 23)
-    ki: tuple[float, ...]  #: N*m/rad per gear (K_I3)
+    kp: tuple[float, ...]  #: N*m*s/rad per gear (K_P3, eq. 23); 0 <= kp < 2 correction_max / 0.5 rpm (2.3e3)
+    ki: tuple[float, ...]  #: N*m/rad per gear (K_I3); 0 <= ki < kp's limit / dt (2.3e6)
     t_f: float  #: s, filter 1/(1 + t_f s) of C3 (eq. 23)
     correction_max: float  #: N*m
     speed_filter_tau: float  #: s, low-pass on the measured clutch speed
@@ -127,15 +130,15 @@ class ClutchSpeedLoop:
 
 @dataclass(frozen=True, slots=True)
 class TorqueLoop:
-    kp: float  #: m/(N*m) (C4, on T_c hat of eq. 24)
-    ki: float  #: m/(N*m*s)
+    kp: float  #: m/(N*m) (C4, on T_c hat of eq. 24); 0 <= kp < 2 limit / 0.1 N*m (0.08)
+    ki: float  #: m/(N*m*s); 0 <= ki < kp's limit / dt (80)
     limit: float  #: m, saturation of the C4 correction (eq. 24)
 
 
 @dataclass(frozen=True, slots=True)
 class SynchroLoop:
-    kp: float  #: N*m*s/rad
-    ki: float  #: N*m/rad
+    kp: float  #: N*m*s/rad; 0 <= kp < torque_max / 0.5 rpm (764)
+    ki: float  #: N*m/rad; 0 <= ki < kp's limit / dt (7.6e5)
     ramp_rate: float  #: rad/s^2
     torque_max: float  #: N*m
 
@@ -364,11 +367,60 @@ def _check_times_and_limits(cal: Calibration) -> None:
         raise CalibrationError("calibration [rx].open_current must open the valve: i_null < open_current <= i_max")
 
 
+def _input_step(message: str, signal: str, si_per_unit: float) -> float:
+    """The coarsest resolution the contract lets a DBC give an ECU input, in SI (hilbus.contract.needs)."""
+    return SIGNAL_NEEDS[message][signal].resolution * si_per_unit
+
+
+def gain_limits(cal: Calibration) -> dict[tuple[str, str], float]:
+    """The largest sane kp and ki of each loop: the gain at which an error of one input resolution step (the
+    coarsest the contract allows) would sweep the loop's whole output range, at once (kp) or within one base
+    cycle (ki). No ECU team ships that: the loop would be a bang-bang switch on sensor quantisation (5e12 gave
+    35 lock-up/break-away cycles, issue 11). Output ranges: the position loop's i_min..i_max [A], the engine
+    torque request's contract range [N*m], the C3 and C4 corrections' +-saturation, the synchroniser's
+    0..torque_max [N*m]. The shipped gains sit 229x (C3's kp) to 6.4e5x below these limits."""
+    speed = _input_step(SPEEDS, "EngineSpeed", 1.0 / RPM_PER_RAD_S)  # rad/s (the clutch speed has the same need)
+    position = _input_step(CLUTCH_LOOP, "BearingPosition", 1.0 / MM_PER_M)  # m
+    torque = _input_step(CLUTCH_LOOP, "EngineTorqueActual", 1.0)  # N*m, the T_c hat input of C4 (eq. 24)
+    request = SIGNAL_NEEDS[ACTUATION]["EngineTorqueRequest"]
+    spans = {
+        "position_loop": (cal.position_loop.i_max - cal.position_loop.i_min, position),
+        "engine_speed_loop": (request.hi - request.lo, speed),
+        "clutch_speed_loop": (2.0 * cal.clutch_speed_loop.correction_max, speed),
+        "torque_loop": (2.0 * cal.torque_loop.limit, torque),
+        "synchro_loop": (cal.synchro_loop.torque_max, speed),
+    }
+    limits = {}
+    for section, (span, step) in spans.items():
+        limits[(section, "kp")] = span / step
+        limits[(section, "ki")] = span / (step * cal.cycle.dt)
+    return limits
+
+
+def _check_gains(cal: Calibration) -> None:
+    """Each loop gain within [0, gain_limits) (the sign is checked on load: a negative gain is positive
+    feedback); the kiss-point learning gain in (0, 1] (above 1 the estimate overshoots each observation)."""
+    for (section, name), limit in gain_limits(cal).items():
+        v = getattr(getattr(cal, section), name)
+        worst = max(v) if isinstance(v, tuple) else v
+        if worst >= limit:
+            raise CalibrationError(
+                f"calibration [{section}].{name} = {v!r} is absurd: allowed 0 <= {name} < {limit:.3g} (the gain at "
+                f"which one input resolution step sweeps the whole output range)"
+            )
+    if not 0.0 < cal.kiss_point.gain <= 1.0:
+        raise CalibrationError(
+            f"calibration [kiss_point].gain = {cal.kiss_point.gain!r} must be in (0, 1] "
+            "(a share of the observed error per engagement; above 1 the estimate overshoots)"
+        )
+
+
 def _check(cal: Calibration) -> None:
     """Consistency the loader's types cannot express; the first violation raises (in this order)."""
     _check_clutch(cal.clutch)
     _check_tables(cal.engine, cal.references)
     _check_times_and_limits(cal)
+    _check_gains(cal)
 
 
 def calibration_from_dict(raw: dict[str, Any]) -> Calibration:
