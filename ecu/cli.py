@@ -103,7 +103,10 @@ def run(args: argparse.Namespace) -> int:
             f"ecu: {app.computed} control cycles, last phase {st.phase.name}, receive fault episodes "
             f"{st.fault_episodes}, cycles with inputs held {ecu.signals().get('held_cycles', 0)}"
         )
-    return common.finish(PROG, node.result)
+    code = common.finish(PROG, node.result)
+    if log is not None and log.error is not None:  # a refused write stopped the run: say so, exit non-zero
+        return fail(PROG, log.error)
+    return code
 
 
 def _packaged_calibration() -> str:
@@ -119,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except UserError as exc:
         return fail(PROG, str(exc))
+    except BrokenPipeError:
+        return common.stdout_gone(PROG)
 
 
 if __name__ == "__main__":  # pragma: no cover

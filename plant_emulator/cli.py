@@ -6,7 +6,7 @@ import argparse
 import sys
 from collections import Counter
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from hilbus.cli import common
 from hilbus.cli.common import UserError, fail
@@ -102,11 +102,8 @@ def run(args: argparse.Namespace) -> int:
     from plant_emulator.node import (
         PlantApp,
         TruthRecorder,
-        e2e_summary,
         ecu_seen,
         shift_kpis,
-        write_report,
-        write_summary,
     )
 
     codec = common.load_codec("PLANT", args.dbc)
@@ -161,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
             wheel_radius_m=rollback_radius(plant.params, plant.scenario),
             catch_up=args.catch_up,
         )
-        node = run_node(app, args, codec, bus, log, master=True, peer="ECU", spec=spec)
+        node = run_node(app, args, codec, bus, log, master=True, peer="ECU", spec=spec, writers=(recorder,))
     finally:
         if recorder is not None:
             recorder.close()
@@ -182,14 +179,32 @@ def run(args: argparse.Namespace) -> int:
             f"ECU as it reported itself at the end: phase {seen['phase']}, receive fault episodes "
             f"{seen['fault_episodes']}, fault bits {seen['faults']:#x}"
         )
-    table = write_report(app, report_dir)
+    errors = [w.error for w in (log, recorder) if w is not None and w.error is not None]
+    _report(app, node, report_dir, seen, errors)
+    code = common.finish(PROG, node.result)
+    if errors:  # a refused write (disk full, folder gone) stopped the run or lost its report: exit non-zero
+        return fail(PROG, errors[0])
+    whole = app.steps * BASE_PERIOD_S >= plant.scenario.duration_s - 0.5 * BASE_PERIOD_S  # ran the whole drive
+    bad = unfinished(shift_kpis(app)) if whole else []
+    if code == 0 and bad:
+        print(f"{PROG}: {len(bad)} shift(s) did not complete: {unfinished_line(bad)}", file=sys.stderr)
+        return EXIT_UNFINISHED
+    return code
+
+
+def _report(app: Any, node: Any, report_dir: Path | None, seen: dict[str, Any], errors: list[str]) -> None:
+    """Print the KPI table and write the report files and run.json (refused writes added to ``errors``)."""
+    from plant_emulator.node import e2e_summary
+
+    table = _write_report(app, report_dir, errors)
     if table:
         print(table)
     if report_dir is not None:
         r = node.result
-        write_summary(
+        _write_summary(
             app,
             report_dir,
+            errors,
             {
                 "exit_code": r.exit_code,
                 "reason": r.reason,
@@ -209,13 +224,28 @@ def run(args: argparse.Namespace) -> int:
                 },
             },
         )
-    code = common.finish(PROG, node.result)
-    whole = app.steps * BASE_PERIOD_S >= plant.scenario.duration_s - 0.5 * BASE_PERIOD_S  # ran the whole drive
-    bad = unfinished(shift_kpis(app)) if whole else []
-    if code == 0 and bad:
-        print(f"{PROG}: {len(bad)} shift(s) did not complete: {unfinished_line(bad)}", file=sys.stderr)
-        return EXIT_UNFINISHED
-    return code
+
+
+def _write_report(app: Any, folder: Path | None, errors: list[str]) -> str:
+    """The KPI table, written with the events into ``folder``; a refused write is added to ``errors`` and the
+    table still returned (printed), not written."""
+    from plant_emulator.node import write_report
+
+    try:
+        return write_report(app, folder)
+    except OSError as exc:
+        errors.append(f"cannot write the report in {folder}: {exc.strerror or exc} (folder removed or disk full)")
+        return write_report(app, None)
+
+
+def _write_summary(app: Any, folder: Path, errors: list[str], run: dict[str, Any]) -> None:
+    """run.json; a refused write is added to ``errors``."""
+    from plant_emulator.node import write_summary
+
+    try:
+        write_summary(app, folder, run)
+    except OSError as exc:
+        errors.append(f"cannot write {folder / 'run.json'}: {exc.strerror or exc} (folder removed or disk full)")
 
 
 def demo(argv: list[str]) -> int:
@@ -242,6 +272,8 @@ def main(argv: list[str] | None = None) -> int:
         return run(args)
     except UserError as exc:
         return fail(PROG, str(exc))
+    except BrokenPipeError:
+        return common.stdout_gone(PROG)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,6 +9,7 @@ true states to truth.csv; ``write_report`` writes the KPI table and the events a
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
@@ -19,6 +20,7 @@ from enum import Enum
 from pathlib import Path
 from typing import IO, Any
 
+from hilbus.bus.log import WriteGuard
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract import mapping
 from hilbus.contract.messages import BASE_PERIOD_S, LOCKSTEP_MESSAGES
@@ -67,7 +69,7 @@ def _parse(cell: str) -> Any:
     return cell
 
 
-class TruthRecorder:
+class TruthRecorder(WriteGuard):
     """The plant's true states per step, streamed to CSV: step, t_s, [bus_time_s], truth fields.
 
     ``t_s`` is the simulated time. In lockstep it is also the bus time base: every frame in the log
@@ -103,16 +105,32 @@ class TruthRecorder:
         if self._kept is not None:
             self._kept.append({**dict(zip(self._head_names, head, strict=True)), **truth})
         if self._file is not None:
-            if self._writer is None:
-                self._writer = csv.writer(self._file, lineterminator="\n")
-                self._writer.writerow([*self._head_names, *truth])
-            try:  # the common case without csv quoting: ~2x faster than csv.writer over _cell
-                self._file.write(",".join([_FAST[type(v)](v) for v in (*head, *truth.values())]) + "\n")
-            except KeyError:
-                self._writer.writerow([_cell(v) for v in (*head, *truth.values())])
-            if (self.n_rows + 1) % self.flush_every == 0:
-                self._file.flush()
+            try:
+                self._write(head, truth)
+            except OSError as exc:  # disk full, ...: what reached the file stays, the run is asked to stop
+                self.failed(f"true-state file {self.path}", exc)
+                self._drop_file()
         self.n_rows += 1
+
+    def _write(self, head: tuple[Any, ...], truth: Mapping[str, Any]) -> None:
+        file = self._file
+        assert file is not None
+        if self._writer is None:
+            self._writer = csv.writer(file, lineterminator="\n")
+            self._writer.writerow([*self._head_names, *truth])
+        try:  # the common case without csv quoting: ~2x faster than csv.writer over _cell
+            file.write(",".join([_FAST[type(v)](v) for v in (*head, *truth.values())]) + "\n")
+        except KeyError:
+            self._writer.writerow([_cell(v) for v in (*head, *truth.values())])
+        if (self.n_rows + 1) % self.flush_every == 0:
+            file.flush()
+
+    def _drop_file(self) -> None:
+        """Close the file after a refused write (its unwritten buffer is lost; the descriptor is released)."""
+        file, self._file = self._file, None
+        if file is not None:
+            with contextlib.suppress(OSError):
+                file.close()
 
     @property
     def _head_names(self) -> tuple[str, ...]:
@@ -133,10 +151,13 @@ class TruthRecorder:
             return [dict(zip(header, map(_parse, cells), strict=False)) for cells in reader]
 
     def close(self) -> None:
-        """Flush and close the CSV file."""
+        """Flush and close the CSV file (a refused final flush is recorded in ``error``)."""
         if self._file is not None:
-            self._file.close()
-            self._file = None
+            try:
+                self._file.flush()
+            except OSError as exc:
+                self.failed(f"true-state file {self.path}", exc)
+            self._drop_file()
 
 
 def warm_up(plant: Any) -> None:

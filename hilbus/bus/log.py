@@ -10,6 +10,8 @@ after any of them.
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from pathlib import Path
 
 import can
@@ -39,7 +41,24 @@ def _mf4_writer(path: Path, start_s: float | None, dbc: Path | None) -> can.List
     return writer
 
 
-class BusLog:
+class WriteGuard:
+    """What a file a run streams into does when a write is refused (disk full, a log on /dev/full): it keeps
+    one line saying so in ``error``, stops writing, and sets ``stop_on_error`` (the runtime's stop event, set
+    by ``hilbus.cli.noderun.run_node``), so the run ends at a step boundary with its summary and the command
+    exits non-zero with that line, never a traceback."""
+
+    error: str | None = None
+    stop_on_error: threading.Event | None = None
+
+    def failed(self, what: str, exc: OSError) -> None:
+        """Record the first refused write of ``what`` and ask the run to stop."""
+        if self.error is None:
+            self.error = f"cannot write {what}: {exc.strerror or exc}; the run was stopped there (free the disk)"
+        if self.stop_on_error is not None:
+            self.stop_on_error.set()
+
+
+class BusLog(WriteGuard):
     """Write frames to ``path``; the format follows the extension (.log candump -L, .asc, .blf).
 
     ``channel`` names the bus in a .log file (candump needs an interface name, e.g. ``vcan0``); in .asc
@@ -74,27 +93,47 @@ class BusLog:
     def log(self, msg: can.Message, rx: bool | None = None) -> None:
         """Append one frame with its own timestamp; ``rx`` True/False marks it received/sent (default: the
         frame's ``is_rx``; python-can's virtual bus delivers the sender's flag); the channel is the log's."""
+        if self.closed:  # after a refused write: the run is stopping, the frames are counted nowhere
+            return
         channel, is_rx = msg.channel, msg.is_rx
         msg.channel = None
         if rx is not None:
             msg.is_rx = rx
         try:
             self._writer.on_message_received(msg)
+        except OSError as exc:
+            self._refused(exc)
+            return
         finally:
             msg.channel, msg.is_rx = channel, is_rx
         self.frames += 1
+
+    def _refused(self, exc: OSError) -> None:
+        """A write failed: remember it, ask the run to stop, and close the file (what reached it stays)."""
+        self.failed(f"bus log {self.path}", exc)
+        self.close()
 
     def flush(self) -> None:
         """Push buffered text to the OS (BLF keeps its current container until close)."""
         file = getattr(self._writer, "file", None)
         if file is not None and not file.closed:
-            file.flush()
+            try:
+                file.flush()
+            except OSError as exc:
+                self._refused(exc)
 
     def close(self) -> None:
-        """Flush and close; safe to call twice."""
+        """Flush and close; safe to call twice. A refused final flush is recorded in ``error``."""
         if not self.closed:
             self.closed = True
-            self._writer.stop()
+            try:
+                self._writer.stop()
+            except OSError as exc:
+                self.failed(f"bus log {self.path}", exc)
+                file = getattr(self._writer, "file", None)
+                if file is not None:  # the buffer could not go out: drop it, release the descriptor
+                    with contextlib.suppress(OSError):
+                        file.close()
 
     def __enter__(self) -> BusLog:
         return self

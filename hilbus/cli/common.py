@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import signal
 import sys
 import threading
@@ -210,6 +211,16 @@ def fail(prog: str, message: str) -> int:
     """Print a one-line error to stderr; return the usage exit code."""
     print(f"{prog}: {message}" if not message.startswith(prog) else message, file=sys.stderr)
     return EXIT_USAGE
+
+
+def stdout_gone(prog: str) -> int:
+    """stdout was closed under the run (``| head``: BrokenPipeError): point it at /dev/null so nothing else
+    fails on it (the interpreter's final flush included), say so on stderr, and return the usage exit code.
+    The files the run had open are closed by then (the commands close them in ``finally``)."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+    return fail(prog, "stdout was closed (broken pipe): the run was stopped there; its files are closed")
 
 
 def finish(prog: str, result: RunResult) -> int:

@@ -8,12 +8,13 @@ lockstep (the plant is the master).
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import can
 
 from hilbus.bus.codec import Codec
+from hilbus.bus.log import WriteGuard
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.cli.common import UserError, stop_on_signals
 from hilbus.cli.summary import lateness_line, traffic_table
@@ -92,8 +93,10 @@ def run_node(
     spec: TransportSpec | None = None,
     duration_s: float | None = None,
     out: Callable[[str], None] = print,
+    writers: Sequence[object] = (),
 ) -> NodeRun:
-    """Run ``app`` on ``bus`` in ``args.mode`` until done, stopped (SIGINT/SIGTERM) or the peer is silent."""
+    """Run ``app`` on ``bus`` in ``args.mode`` until done, stopped (SIGINT/SIGTERM, or a refused write of the log
+    or of one of ``writers``: a ``WriteGuard``'s error) or the peer is silent."""
     opts = host_options(args)
     try:
         model = TransportModel.from_codec(spec, codec) if spec is not None else None
@@ -107,6 +110,9 @@ def run_node(
     except host.HostSetupError as exc:
         raise UserError(str(exc)) from None
     with stop_on_signals() as stop:
+        for writer in (log, *writers):  # a refused write (disk full) stops the run as a signal would
+            if isinstance(writer, WriteGuard):
+                writer.stop_on_error = stop
         if args.mode == "lockstep":
             lo = LockstepOptions(timeout_s=args.timeout, bus_spec=args.bus, spin_s=SPIN_S)
             runner = run_master if master else run_follower
