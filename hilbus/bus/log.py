@@ -53,7 +53,7 @@ class WriteGuard:
     def failed(self, what: str, exc: OSError) -> None:
         """Record the first refused write of ``what`` and ask the run to stop."""
         if self.error is None:
-            self.error = f"cannot write {what}: {exc.strerror or exc}; the run was stopped there (free the disk)"
+            self.error = f"cannot write {what}: {exc.strerror or exc}; it ends at the last write that went out"
         if self.stop_on_error is not None:
             self.stop_on_error.set()
 

@@ -131,3 +131,19 @@ def test_stdout_closed_under_a_run(tmp_path):
     assert code != 0 and "Traceback" not in err and "Exception ignored" not in err, err
     assert err.strip().splitlines()[-1].startswith("plant-emulator: stdout was closed"), err
     assert read_candump(log) and log.read_text().endswith("\n")
+
+
+def test_closed_loop_with_a_full_disk_under_truth_csv(tmp_path, capsys):
+    """The in-process runner streams truth.csv too: the drive runs out, the table is printed, one line, exit 2."""
+    from amt_hil.closed_loop import main as closed_loop
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "truth.csv").symlink_to(FULL)
+    code = closed_loop(["--scenario", "launch_1_2", "--duration", "0.5", "--out", str(out), "--no-report"])
+    captured = capsys.readouterr()
+    assert code == 2 and "Traceback" not in captured.err, captured.err
+    assert "E_d paper" in captured.out  # the KPI table
+    last = captured.err.strip().splitlines()[-1]
+    assert str(out / "truth.csv") in last and "No space left on device" in last, last
+    assert _complete_csv(out / "ecu.csv") == 500  # the other stream is complete: one row per cycle

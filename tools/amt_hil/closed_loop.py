@@ -57,6 +57,7 @@ class ClosedLoopResult:
     true_kiss: float  #: m, the plant's kiss point
     faults: int  #: OR of all ECU fault bits seen
     trace: list[dict[str, Any]] = field(default_factory=list)
+    write_errors: list[str] = field(default_factory=list)  #: refused writes of truth.csv / ecu.csv (disk full)
 
 
 class EcuRecorder:
@@ -157,6 +158,7 @@ def run_closed_loop(
         true_kiss,
         rec.faults,
         rec.rows,
+        [f.error for f in (rec.truth_csv, rec.ecu_csv) if f is not None and f.error is not None],
     )
 
 
@@ -280,7 +282,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"trace written to {args.csv}")
     scenario_s = load_scenario(args.scenario).duration_s
     if out is not None:
-        write_run_folder(out, res, args, args.duration if args.duration is not None else scenario_s)
+        try:
+            write_run_folder(out, res, args, args.duration if args.duration is not None else scenario_s)
+        except OSError as exc:
+            res.write_errors.append(f"cannot write the run folder {out}: {exc.strerror or exc}")
+        if res.write_errors:  # the table is printed; the run folder is incomplete: no report on it
+            print(f"closed_loop: {res.write_errors[0]}", file=sys.stderr)
+            return 2
         report = None if args.no_report else report_after_run(out, "closed_loop")
         print(f"run folder {out}" + (f", report {report}" if report else ""))
     whole = args.duration is None or args.duration >= scenario_s
