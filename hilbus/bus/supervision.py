@@ -18,7 +18,8 @@ spoof that got through once is never held). After a run of such frames the messa
 several good frames in a row came (a frame refused meanwhile counts as ``e2e_invalid``). On a receive
 timeout the machine starts again from NODATA, unless it is INVALID. Its state changes, frames on this
 node's own ids that it did not send (``foreign``, counted by the endpoint) and a peer announcing another
-contract id are recorded in :attr:`RxSupervisor.events`.
+contract id are recorded in :attr:`RxSupervisor.events`, and so is same-bus cross-talk: the peer's contract id
+message going INVALID, two senders' alive counters interleaving on it (``cross_talk``; the run ends).
 
 What the application does with an old value (hold its outputs, enter a safe state after a fault-tolerant
 time) is the node's policy, not this module's. Times are seconds on the caller's clock (monotonic in
@@ -107,6 +108,8 @@ class RxSupervisor:
         #: one line when the peer announced another contract id than this node's DBC (the run must end)
         self.contract_mismatch: str | None = None
         self._contract_seen: int | None = None  #: the id of the last peer contract id frame checked
+        #: one line when two senders of the peer's contract id message were seen (the run must end)
+        self.cross_talk: str | None = None
 
     def _judge(self, name: str, good: bool, now: float) -> bool:
         """Feed one frame's E2E result to ``name``'s state machine; True if its values may be used."""
@@ -117,11 +120,30 @@ class RxSupervisor:
         if after is not before and (after is E2EState.INVALID or before is E2EState.INVALID):
             if after is E2EState.INVALID:
                 self.counts[name].invalid += 1
+                self._check_cross_talk(name, now)
             kind = "E2E_INVALID" if after is E2EState.INVALID else "E2E_VALID"
             bad = {r: n for r, n in self.counts[name].rejected.items() if n and r in SEQUENCE_FAILURES}
             detail = f"{name}: {before.value} -> {after.value} (rejected so far: {bad or 'none'})"
             self.events.append((now, kind, detail))
         return use
+
+    def _check_cross_talk(self, name: str, now: float) -> None:
+        """The peer's contract id message went INVALID: two streams of it interleave (two alive counters on one
+        id fail at least every other frame; one peer's lost frame or restart is a single failure, below the
+        state machine's limit). That is a second bench on this bus (two realtime pairs on one udp port) or
+        the peer started twice: its frames must not be used as data, so the run ends (:attr:`refusal`)."""
+        if self.codec.contract_rx is None or name != self.codec.contract_rx[0] or self.cross_talk is not None:
+            return
+        self.cross_talk = (
+            f"cross-talk: two senders of {name} on this bus (their alive counters interleave): another bench on "
+            f"the same bus or udp port, or the peer started twice; give each run its own --bus udp:PORT"
+        )
+        self.events.append((now, "CROSS_TALK", self.cross_talk))
+
+    @property
+    def refusal(self) -> str | None:
+        """Why the run must end now (a contract mismatch or cross-talk), in one line, or None."""
+        return self.contract_mismatch or self.cross_talk
 
     def check_contract(self, result: Decoded, now: float) -> None:
         """The peer's contract id frame: a mismatch is recorded once (the runtime ends the run on it) when the

@@ -190,7 +190,7 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
             stats["resends"] += 1
             sent_at = now
         got = None if msg is None else framer.sort(msg, t_k)
-        if framer.receiver.supervisor.contract_mismatch is not None:
+        if framer.receiver.supervisor.refusal is not None:
             return None
         if got is None:
             continue
@@ -241,9 +241,9 @@ def run_master(
             last_progress = time.monotonic()
             link.framer.deliver(k, k * dt, answer)
             sup.update(k * dt)
-        if sup.contract_mismatch is not None:
+        if sup.refusal is not None:
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = 2, f"{app.name}: {sup.refusal}"
             break
         if answer is None:
             if not stop.is_set():
@@ -328,9 +328,9 @@ def run_follower(
             code, reason = (2, watch.never_came()) if last is None else (0, watch.went_silent(f"after step {last}"))
             break
         got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
-        if sup.contract_mismatch is not None:  # the master's DBC is another: refuse, and tell it ours
+        if sup.refusal is not None:  # another DBC or cross-talk: refuse, tell it ours
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = 2, f"{app.name}: {sup.refusal}"
             break
         if got is None:
             continue

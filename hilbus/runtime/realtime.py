@@ -63,9 +63,9 @@ def run_realtime(
         now = clock.now_s()
         receiver.take(clock.k, now, endpoint.drain())
         sup.update(now)
-        if sup.contract_mismatch is not None:  # the peer's DBC is another: refuse, and tell it ours
+        if sup.refusal is not None:  # another DBC or cross-talk: refuse, tell it ours
             endpoint.send_contract_id()
-            code, reason = 2, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = 2, f"{app.name}: {sup.refusal}"
             break
         if options.duration_s is not None and now >= options.duration_s:
             reason = f"{app.name}: {options.duration_s:g} s done"
