@@ -329,6 +329,7 @@ def e2e_summary(rx: RxSupervisor) -> dict[str, Any]:
         },
         "foreign": dict(rx.foreign),
         "contract_mismatch": rx.contract_mismatch,
+        "cross_talk": rx.cross_talk,
     }
 
 

@@ -19,7 +19,8 @@ several good frames in a row came (a frame refused meanwhile counts as ``e2e_inv
 timeout the machine starts again from NODATA, unless it is INVALID. Its state changes, frames on this
 node's own ids that it did not send (``foreign``, counted by the endpoint) and a peer announcing another
 contract id are recorded in :attr:`RxSupervisor.events`, and so is same-bus cross-talk: the peer's contract id
-message going INVALID, two senders' alive counters interleaving on it (``cross_talk``; the run ends).
+message going INVALID, two senders' alive counters interleaving on it, or valid frames of the node's own
+contract id message from another sender, a second node of its kind (``cross_talk``; the run ends).
 
 What the application does with an old value (hold its outputs, enter a safe state after a fault-tolerant
 time) is the node's policy, not this module's. Times are seconds on the caller's clock (monotonic in
@@ -48,6 +49,7 @@ class RxState(Enum):
 
 
 _LATE = (RxState.FIRST_TIMEOUT, RxState.TIMEOUT)
+FOREIGN_CONTRACT_FRAMES = 1  #: frames of a node's own contract id (its DBC's) from another sender: cross-talk
 FOREIGN_QUIET_S = 1.0  #: a foreign frame after this long without one starts a new E2E_FOREIGN event [s]
 EPS_S = 1e-9  #: ages are whole cycles in lockstep (float differences of k * dt): reaching a deadline is not passing it
 
@@ -99,8 +101,10 @@ class RxSupervisor:
         #: values and time): a counter failure takes the message back to the confirmed one
         self._pending: dict[str, tuple[dict[str, float], float]] = {}
         self._confirmed: dict[str, tuple[dict[str, float], float]] = {}
-        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them)
+        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them), and of
+        #: those the valid frames of its own contract id message (another node of this kind: cross-talk)
         self.foreign: Counter[str] = Counter()
+        self.foreign_contract: Counter[str] = Counter()
         self._foreign_seen: Counter[str] = Counter()
         self._foreign_last: dict[str, float] = {}
         #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, in time order
@@ -134,9 +138,12 @@ class RxSupervisor:
         the peer started twice: its frames must not be used as data, so the run ends (:attr:`refusal`)."""
         if self.codec.contract_rx is None or name != self.codec.contract_rx[0] or self.cross_talk is not None:
             return
+        self._cross_talk(f"two senders of {name} (their alive counters interleave)", now)
+
+    def _cross_talk(self, what: str, now: float) -> None:
         self.cross_talk = (
-            f"cross-talk: two senders of {name} on this bus (their alive counters interleave): another bench on "
-            f"the same bus or udp port, or the peer started twice; give each run its own --bus udp:PORT"
+            f"cross-talk: {what} on this bus: another bench on the same bus or udp port, or a node started "
+            "twice; give each run its own --bus udp:PORT"
         )
         self.events.append((now, "CROSS_TALK", self.cross_talk))
 
@@ -239,6 +246,9 @@ class RxSupervisor:
                     self.codec.resync(name)
                     if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
                         self.e2e[name].reset()
+        for name, n in self.foreign_contract.items():
+            if n >= FOREIGN_CONTRACT_FRAMES and self.cross_talk is None:
+                self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
         for name, n in self.foreign.items():
             if n != self._foreign_seen[name]:
                 if now - self._foreign_last.get(name, -math.inf) > FOREIGN_QUIET_S:

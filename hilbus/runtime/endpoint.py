@@ -32,6 +32,7 @@ from typing import Protocol
 import can
 import msgpack
 from can.interfaces.udp_multicast import UdpMulticastBus
+from e2e.p11 import e2e_p11_check
 
 from hilbus.bus.codec import Codec
 from hilbus.runtime.app import Outputs
@@ -53,6 +54,9 @@ class TxCounts:
     echoes: int = 0
     undecodable: int = 0
     foreign: Counter[str] = field(default_factory=Counter)  #: frames on own ids this node did not send
+    #: of those, frames of the node's own contract id message with its own contract id and a valid E2E CRC: a
+    #: second node of this kind with this DBC on the bus (cross-talk; the receive supervision ends the run)
+    foreign_contract: Counter[str] = field(default_factory=Counter)
 
 
 ECHO_MEMORY = 8  #: sent frames remembered per own id to recognise their echoes
@@ -89,6 +93,9 @@ class Endpoint:
         #: the bytes of the last frames sent per own id: an echo repeats one of them
         self._recent: dict[int, deque[bytes]] = {i: deque(maxlen=ECHO_MEMORY) for i in codec.own_ids}
         self._contract: tuple[str, dict[str, float]] | None = None
+        self._contract_name = codec.contract_tx[0] if codec.contract_tx is not None else None
+        self._contract_spec = codec.tx.get(self._contract_name) if self._contract_name is not None else None
+        self._contract_pending: list[bytes] = []  #: foreign frames on the own contract id before the first own one
         if codec.contract_tx is not None and codec.contract_tx[0] in codec.tx:
             self._contract = (codec.contract_tx[0], {codec.contract_tx[1]: codec.contract_id})
 
@@ -102,6 +109,10 @@ class Endpoint:
         recent = self._recent.get(msg.arbitration_id)
         if recent is not None and not msg.is_extended_id:
             recent.append(bytes(msg.data))
+            if self._contract_pending and name == self._contract_name:  # foreign ones that came before it
+                pending, self._contract_pending = self._contract_pending, []
+                for data in pending:
+                    self._check_contract_frame(msg.arbitration_id, data)
         if self.log is not None:
             if self.defer_log:
                 self._to_log.append(msg)
@@ -146,8 +157,31 @@ class Endpoint:
         if bytes(data or b"") in self._recent[frame_id]:
             self.counts.echoes += 1
             return True
-        self.counts.foreign[self._own_names[frame_id]] += 1
+        name = self._own_names[frame_id]
+        self.counts.foreign[name] += 1
+        if name == self._contract_name:
+            self._check_contract_frame(frame_id, bytes(data or b""))
         return False
+
+    def _check_contract_frame(self, frame_id: int, data: bytes) -> None:
+        """A foreign frame on the own contract id: counted in ``foreign_contract`` if another node of this kind
+        with this DBC sent it, i.e. it is this node's own contract id frame but for the CRC and the alive
+        counter (bytes 2.. and the high nibble of byte 1) and its E2E P11 CRC is valid (junk cannot match the
+        32-bit id by chance). Before this node's first contract id frame is out it is kept until then."""
+        recent = self._recent.get(frame_id)
+        if not recent:
+            if len(self._contract_pending) < ECHO_MEMORY:
+                self._contract_pending.append(data)
+            return
+        own, spec = recent[-1], self._contract_spec
+        if (
+            spec is not None
+            and len(data) == len(own)
+            and data[2:] == own[2:]
+            and data[1] & 0xF0 == own[1] & 0xF0
+            and e2e_p11_check(bytearray(data), spec.data_id)
+        ):
+            self.counts.foreign_contract[self._own_names[frame_id]] += 1
 
     def recv(self, timeout: float) -> can.Message | None:
         """The next frame from another sender within ``timeout`` s, or None."""

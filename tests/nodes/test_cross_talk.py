@@ -15,6 +15,7 @@ from hilbus.bus.codec import Codec
 from hilbus.bus.interface import open_bus
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.runtime.app import RunResult
+from hilbus.runtime.endpoint import Endpoint
 from hilbus.runtime.realtime import RealtimeOptions, run_realtime
 from tests.nodes.fakes import FakeEcu, FakePlant
 from tests.nodes.pairs import Node, ecu_node, plant_node
@@ -65,11 +66,12 @@ def _quiet(line: str) -> None:
     pass
 
 
-def test_two_realtime_pairs_on_one_bus_end_with_one_line(quick_thread_switches):
-    """Pairs A and B on one virtual channel (like two runs on one udp port: every frame reaches every node
-    but its sender). Every node stops with exit 2 naming the cross-talk, within a second (the contract id
-    comes every 100 ms), long before its 3 s run or peer timeout."""
-    channel = "virtual:cross-talk"
+@pytest.mark.parametrize("bus", ["virtual", "udp"])
+def test_two_realtime_pairs_on_one_bus_end_with_one_line(quick_thread_switches, bus, udp_bus):
+    """Pairs A and B on one udp port (issue 11's case), or one virtual channel: every frame reaches every node.
+    Every node stops with exit 2 naming the cross-talk, within a second or two (the contract id comes every
+    100 ms), long before its 3 s run or peer timeout."""
+    channel = udp_bus if bus == "udp" else "virtual:cross-talk"
     buses = [open_bus(channel) for _ in range(4)]
     nodes: list[Node] = [
         plant_node(buses[0], FakePlant(), 3000, realtime=True),
@@ -99,5 +101,29 @@ def test_two_realtime_pairs_on_one_bus_end_with_one_line(quick_thread_switches):
     assert len(results) == 4
     for i, r in results.items():
         assert r.exit_code == 2 and "cross-talk" in r.reason and "\n" not in r.reason, (i, r.reason)
-    assert elapsed < 2.0, elapsed
+    assert elapsed < 2.5, elapsed
     assert any(kind == "CROSS_TALK" for n in nodes for _, kind, _ in n.supervisor.events)
+
+
+def test_a_second_node_of_a_kind_is_told_from_junk_on_its_contract_id():
+    """The endpoint counts a foreign frame on its own contract id as another node of its kind only if it carries
+    this DBC's contract id with a valid CRC, also when it came before the node's own first contract frame."""
+    from tests.nodes.test_e2e_intrusion import LoopbackBus
+
+    bus = LoopbackBus()
+    plant = Endpoint(bus, Codec("PLANT"))
+    twin, other = Codec("PLANT"), Codec("PLANT")
+    name, signal = twin.contract_tx
+    bus.queue.append(twin.encode(name, {signal: twin.contract_id}))  # before the plant's own first one
+    plant.drain()
+    assert plant.counts.foreign_contract == {}
+    plant.send_due(None, [name])
+    plant.drain()  # the own echo
+    assert plant.counts.foreign_contract == {name: 1}
+    bus.queue.append(other.encode(name, {signal: twin.contract_id ^ 1}))  # a valid frame, another id
+    junk = twin.encode(name, {signal: twin.contract_id})
+    junk.data[3] ^= 0x10  # the right id, a bit flipped: CRC fails
+    bus.queue.append(junk)
+    plant.drain()
+    assert plant.counts.foreign_contract == {name: 1} and plant.counts.foreign[name] == 3
+    bus.shutdown()
