@@ -147,3 +147,34 @@ def test_closed_loop_with_a_full_disk_under_truth_csv(tmp_path, capsys):
     last = captured.err.strip().splitlines()[-1]
     assert str(out / "truth.csv") in last and "No space left on device" in last, last
     assert _complete_csv(out / "ecu.csv") == 500  # the other stream is complete: one row per cycle
+
+
+def test_the_ecu_with_a_full_disk_under_its_bus_log(tmp_path):
+    """``ecu run --log`` on /dev/full beside a stand-in plant (the lockstep master, in a thread)."""
+    from ecu.cli import main as ecu_main
+    from hilbus.runtime.lockstep import run_master
+    from tests.nodes.fakes import FakePlant
+    from tests.nodes.pairs import plant_node
+
+    log = tmp_path / "ecu.log"
+    log.symlink_to(FULL)
+    channel = "virtual:wr-ecu"
+    bus = open_bus(channel)
+    node = plant_node(bus, FakePlant(), 2000)
+    stop = threading.Event()
+    options = LockstepOptions(timeout_s=5.0)
+    th = threading.Thread(target=run_master, args=(node.app, node.endpoint, node.receiver, options, stop, _quiet))
+    th.start()
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = ecu_main(["run", "--bus", channel, "--mode", "lockstep", "--timeout", "5", "--log", str(log)])
+    finally:
+        stop.set()
+        th.join(timeout=30)
+        bus.shutdown()
+    assert code != 0 and "Traceback" not in out.getvalue() + err.getvalue(), err.getvalue()
+    assert "bus traffic of node ECU" in out.getvalue()
+    last = err.getvalue().strip().splitlines()[-1]
+    assert str(log) in last and "No space left on device" in last, last
+    assert node.app.steps < 2000  # the ECU stopped at its refused write, not at the end of the plant's run
