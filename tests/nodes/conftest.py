@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 
@@ -11,3 +13,12 @@ def udp_bus() -> str:
     from hilbus.bus.interface import free_udp_port
 
     return f"udp:{free_udp_port()}"
+
+
+@pytest.fixture
+def quick_thread_switches():
+    """Several realtime loops share one interpreter in these tests: switch threads every 0.2 ms."""
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(2e-4)
+    yield
+    sys.setswitchinterval(old)

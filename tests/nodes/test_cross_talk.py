@@ -5,7 +5,6 @@ naming the cross-talk. One peer losing frames or restarting is no cross-talk."""
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 
@@ -52,14 +51,6 @@ def test_one_peer_losing_frames_or_restarting_is_no_cross_talk():
     for k, frame in enumerate(stream):
         sup.on_frame(ecu.decode(frame), k * CONTRACT_PERIOD_S)
     assert sup.cross_talk is None and sup.refusal is None
-
-
-@pytest.fixture
-def quick_thread_switches():
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(2e-4)  # four realtime loops share one interpreter here
-    yield
-    sys.setswitchinterval(old)
 
 
 def _quiet(line: str) -> None:

@@ -5,7 +5,6 @@ both nodes."""
 
 from __future__ import annotations
 
-import sys
 import threading
 import time
 from collections import deque
@@ -59,14 +58,6 @@ def _moved_actuation(tmp_path: Path) -> Path:
     path = tmp_path / "moved.dbc"
     path.write_text(text)
     return path
-
-
-@pytest.fixture
-def quick_thread_switches():
-    old = sys.getswitchinterval()
-    sys.setswitchinterval(2e-4)  # two realtime loops share one interpreter here
-    yield
-    sys.setswitchinterval(old)
 
 
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
