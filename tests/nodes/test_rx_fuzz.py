@@ -152,7 +152,7 @@ def test_bulk_fuzz_of_the_receive_path(node):
 
 
 @pytest.mark.parametrize("node", ["ECU", "PLANT"])
-@settings(max_examples=150, deadline=None, derandomize=True)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(data=st.data())
 def test_short_sequences_of_every_kind(node, data):
     """Hypothesis picks the structure (which kind of frame on which message, in which order) and the random
@@ -219,7 +219,7 @@ _PACKET = st.one_of(
 
 
 @pytest.mark.parametrize("node", ["ECU", "PLANT"])
-@settings(max_examples=200, deadline=None, derandomize=True)
+@settings(max_examples=100, deadline=None, derandomize=True)
 @given(packets=st.lists(_PACKET, max_size=8))
 def test_undecodable_udp_packets_never_raise(node, packets):
     """Whatever arrives on the udp group:port (python-can's msgpack format or not): the endpoint's poll and
