@@ -306,7 +306,7 @@ def event_rows(events: Sequence[Any]) -> list[tuple[float, str, str]]:
 def all_events(node: PlantApp) -> list[tuple[float, str, str]]:
     """The plant's physical events and the node's own events, by time: (t [s], kind, detail)."""
     out = event_rows(node.plant.events) + [(e.t, e.kind, e.detail) for e in node.watchdog.events]
-    if node.rx is not None:  # E2E_INVALID / E2E_VALID / E2E_FOREIGN / CONTRACT_MISMATCH, on the receive clock
+    if node.rx is not None:  # E2E_INVALID/_VALID/_FOREIGN, CONTRACT_MISMATCH, CROSS_TALK, on the receive clock
         out += node.rx.events
     return sorted(out, key=lambda e: e[0])
 

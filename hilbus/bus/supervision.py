@@ -107,7 +107,7 @@ class RxSupervisor:
         self.foreign_contract: Counter[str] = Counter()
         self._foreign_seen: Counter[str] = Counter()
         self._foreign_last: dict[str, float] = {}
-        #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, in time order
+        #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, CROSS_TALK, in time order
         self.events: list[tuple[float, str, str]] = []
         #: one line when the peer announced another contract id than this node's DBC (the run must end)
         self.contract_mismatch: str | None = None
