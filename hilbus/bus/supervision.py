@@ -49,7 +49,7 @@ class RxState(Enum):
 
 
 _LATE = (RxState.FIRST_TIMEOUT, RxState.TIMEOUT)
-FOREIGN_CONTRACT_FRAMES = 1  #: frames of a node's own contract id (its DBC's) from another sender: cross-talk
+TWIN_FRAMES = 1  #: frames showing a second node of this node's kind and DBC (Endpoint.counts.twins): cross-talk
 FOREIGN_QUIET_S = 1.0  #: a foreign frame after this long without one starts a new E2E_FOREIGN event [s]
 EPS_S = 1e-9  #: ages are whole cycles in lockstep (float differences of k * dt): reaching a deadline is not passing it
 
@@ -101,10 +101,10 @@ class RxSupervisor:
         #: values and time): a counter failure takes the message back to the confirmed one
         self._pending: dict[str, tuple[dict[str, float], float]] = {}
         self._confirmed: dict[str, tuple[dict[str, float], float]] = {}
-        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them), and of
-        #: those the valid frames of its own contract id message (another node of this kind: cross-talk)
+        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them), and
+        #: the frames that show a second node of this kind (``Endpoint.counts.twins``: cross-talk)
         self.foreign: Counter[str] = Counter()
-        self.foreign_contract: Counter[str] = Counter()
+        self.twins: Counter[str] = Counter()
         self._foreign_seen: Counter[str] = Counter()
         self._foreign_last: dict[str, float] = {}
         #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, CROSS_TALK, in time order
@@ -246,8 +246,8 @@ class RxSupervisor:
                     self.codec.resync(name)
                     if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
                         self.e2e[name].reset()
-        for name, n in self.foreign_contract.items():
-            if n >= FOREIGN_CONTRACT_FRAMES and self.cross_talk is None:
+        for name, n in self.twins.items():
+            if n >= TWIN_FRAMES and self.cross_talk is None:
                 self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
         for name, n in self.foreign.items():
             if n != self._foreign_seen[name]:

@@ -54,9 +54,10 @@ class TxCounts:
     echoes: int = 0
     undecodable: int = 0
     foreign: Counter[str] = field(default_factory=Counter)  #: frames on own ids this node did not send
-    #: of those, frames of the node's own contract id message with its own contract id and a valid E2E CRC: a
-    #: second node of this kind with this DBC on the bus (cross-talk; the receive supervision ends the run)
-    foreign_contract: Counter[str] = field(default_factory=Counter)
+    #: frames that show a second node of this kind with this DBC on the bus (cross-talk; the receive supervision
+    #: ends the run): foreign frames of the own contract id message with this node's contract id and a valid
+    #: E2E CRC. (A twin started at the same instant sends the very same bytes: those pass for echoes.)
+    twins: Counter[str] = field(default_factory=Counter)
 
 
 ECHO_MEMORY = 8  #: sent frames remembered per own id to recognise their echoes
@@ -95,6 +96,7 @@ class Endpoint:
         self._contract: tuple[str, dict[str, float]] | None = None
         self._contract_name = codec.contract_tx[0] if codec.contract_tx is not None else None
         self._contract_spec = codec.tx.get(self._contract_name) if self._contract_name is not None else None
+        self._contract_id_frame = self._contract_spec.frame_id if self._contract_spec is not None else None
         self._contract_pending: list[bytes] = []  #: foreign frames on the own contract id before the first own one
         if codec.contract_tx is not None and codec.contract_tx[0] in codec.tx:
             self._contract = (codec.contract_tx[0], {codec.contract_tx[1]: codec.contract_id})
@@ -153,8 +155,12 @@ class Endpoint:
             self.send(*self._contract)
 
     def _echo(self, frame_id: int, data: bytes | bytearray | None) -> bool:
-        """A frame on an own id: True if it is an echo of a recent own frame, else count it as foreign."""
-        if bytes(data or b"") in self._recent[frame_id]:
+        """A frame on an own id: True if it is an echo of a recent own frame, else count it as foreign. On the
+        contract id only the latest frame counts (its payload is constant, so its bytes come round every 15
+        frames; the echo of one is always read before the next is sent, 100 ms later): a second node of this
+        kind started later sends bytes this node sent before, and is to be seen."""
+        raw, recent = bytes(data or b""), self._recent[frame_id]
+        if raw == recent[-1] if frame_id == self._contract_id_frame and recent else raw in recent:
             self.counts.echoes += 1
             return True
         name = self._own_names[frame_id]
@@ -164,7 +170,7 @@ class Endpoint:
         return False
 
     def _check_contract_frame(self, frame_id: int, data: bytes) -> None:
-        """A foreign frame on the own contract id: counted in ``foreign_contract`` if another node of this kind
+        """A foreign frame on the own contract id: counted in ``twins`` if another node of this kind
         with this DBC sent it, i.e. it is this node's own contract id frame but for the CRC and the alive
         counter (bytes 2.. and the high nibble of byte 1) and its E2E P11 CRC is valid (junk cannot match the
         32-bit id by chance). Before this node's first contract id frame is out it is kept until then."""
@@ -181,7 +187,7 @@ class Endpoint:
             and data[1] & 0xF0 == own[1] & 0xF0
             and e2e_p11_check(bytearray(data), spec.data_id)
         ):
-            self.counts.foreign_contract[self._own_names[frame_id]] += 1
+            self.counts.twins[self._own_names[frame_id]] += 1
 
     def recv(self, timeout: float) -> can.Message | None:
         """The next frame from another sender within ``timeout`` s, or None."""

@@ -227,7 +227,7 @@ def run_master(
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.start = 0.0
     sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
-    sup.foreign_contract = endpoint.counts.foreign_contract
+    sup.twins = endpoint.counts.twins
     start = last_progress = time.monotonic()
     outputs = app.cycle(0, 0.0, sup, 0)
     code, reason = 0, f"{app.name}: stopped"
@@ -318,7 +318,7 @@ def run_follower(
     endpoint.sim_clock = lambda: LOCKSTEP_EPOCH_S + (0 if last is None else last + 1) * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
-    sup.foreign_contract = endpoint.counts.foreign_contract
+    sup.twins = endpoint.counts.twins
     start = last_marker = time.monotonic()
     code, reason = 0, f"{app.name}: stopped"
     while not stop.is_set():

@@ -54,7 +54,7 @@ def run_realtime(
     clock.start()
     sup.start = 0.0
     sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
-    sup.foreign_contract = endpoint.counts.foreign_contract
+    sup.twins = endpoint.counts.twins
     started = False
     k0 = k_done = 0
     prev = -1

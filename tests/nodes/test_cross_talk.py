@@ -20,6 +20,10 @@ from tests.nodes.fakes import FakeEcu, FakePlant
 from tests.nodes.pairs import Node, ecu_node, plant_node
 
 CONTRACT_PERIOD_S = 0.1  #: PLANT_ContractId / ECU_ContractId GenMsgCycleTime
+#: pair B's start after pair A's. Two nodes started within one cycle of each other send bit-identical
+#: contract id frames (same id, same counter), which pass for each other's echoes: then only the
+#: interleaving rule can tell, and it may not, once the other pair has left (docs/bus-contract.md)
+STAGGER_S = 0.15
 
 
 def _contract_frames(sender: Codec, n: int):
@@ -79,7 +83,9 @@ def test_two_realtime_pairs_on_one_bus_end_with_one_line(quick_thread_switches, 
 
     threads = [threading.Thread(target=run, args=(i,)) for i in range(4)]
     t0 = time.monotonic()
-    for th in threads:
+    for i, th in enumerate(threads):
+        if i == 2:  # pair B starts 150 ms after pair A, as a second run does (see the module docstring)
+            time.sleep(STAGGER_S)
         th.start()
     try:
         for th in threads:
@@ -107,14 +113,14 @@ def test_a_second_node_of_a_kind_is_told_from_junk_on_its_contract_id():
     name, signal = twin.contract_tx
     bus.queue.append(twin.encode(name, {signal: twin.contract_id}))  # before the plant's own first one
     plant.drain()
-    assert plant.counts.foreign_contract == {}
+    assert plant.counts.twins == {}
     plant.send_due(None, [name])
     plant.drain()  # the own echo
-    assert plant.counts.foreign_contract == {name: 1}
+    assert plant.counts.twins == {name: 1}
     bus.queue.append(other.encode(name, {signal: twin.contract_id ^ 1}))  # a valid frame, another id
     junk = twin.encode(name, {signal: twin.contract_id})
     junk.data[3] ^= 0x10  # the right id, a bit flipped: CRC fails
     bus.queue.append(junk)
     plant.drain()
-    assert plant.counts.foreign_contract == {name: 1} and plant.counts.foreign[name] == 3
+    assert plant.counts.twins == {name: 1} and plant.counts.foreign[name] == 3
     bus.shutdown()
