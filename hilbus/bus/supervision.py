@@ -18,7 +18,9 @@ spoof that got through once is never held). After a run of such frames the messa
 several good frames in a row came (a frame refused meanwhile counts as ``e2e_invalid``). On a receive
 timeout the machine starts again from NODATA, unless it is INVALID. Its state changes, frames on this
 node's own ids that it did not send (``foreign``, counted by the endpoint) and a peer announcing another
-contract id are recorded in :attr:`RxSupervisor.events`.
+contract id are recorded in :attr:`RxSupervisor.events`, and so is same-bus cross-talk: the peer's contract id
+message going INVALID, two senders' alive counters interleaving on it, or valid frames of the node's own
+contract id message from another sender, a second node of its kind (``cross_talk``; the run ends).
 
 What the application does with an old value (hold its outputs, enter a safe state after a fault-tolerant
 time) is the node's policy, not this module's. Times are seconds on the caller's clock (monotonic in
@@ -47,6 +49,7 @@ class RxState(Enum):
 
 
 _LATE = (RxState.FIRST_TIMEOUT, RxState.TIMEOUT)
+TWIN_FRAMES = 1  #: frames showing a second node of this node's kind and DBC (Endpoint.counts.twins): cross-talk
 FOREIGN_QUIET_S = 1.0  #: a foreign frame after this long without one starts a new E2E_FOREIGN event [s]
 EPS_S = 1e-9  #: ages are whole cycles in lockstep (float differences of k * dt): reaching a deadline is not passing it
 
@@ -98,14 +101,19 @@ class RxSupervisor:
         #: values and time): a counter failure takes the message back to the confirmed one
         self._pending: dict[str, tuple[dict[str, float], float]] = {}
         self._confirmed: dict[str, tuple[dict[str, float], float]] = {}
-        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them)
+        #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them), and
+        #: the frames that show a second node of this kind (``Endpoint.counts.twins``: cross-talk)
         self.foreign: Counter[str] = Counter()
+        self.twins: Counter[str] = Counter()
         self._foreign_seen: Counter[str] = Counter()
         self._foreign_last: dict[str, float] = {}
-        #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, in time order
+        #: (time, kind, detail): E2E_INVALID, E2E_VALID, E2E_FOREIGN, CONTRACT_MISMATCH, CROSS_TALK, in time order
         self.events: list[tuple[float, str, str]] = []
         #: one line when the peer announced another contract id than this node's DBC (the run must end)
         self.contract_mismatch: str | None = None
+        self._contract_seen: int | None = None  #: the id of the last peer contract id frame checked
+        #: one line when two senders of the peer's contract id message were seen (the run must end)
+        self.cross_talk: str | None = None
 
     def _judge(self, name: str, good: bool, now: float) -> bool:
         """Feed one frame's E2E result to ``name``'s state machine; True if its values may be used."""
@@ -116,19 +124,47 @@ class RxSupervisor:
         if after is not before and (after is E2EState.INVALID or before is E2EState.INVALID):
             if after is E2EState.INVALID:
                 self.counts[name].invalid += 1
+                self._check_cross_talk(name, now)
             kind = "E2E_INVALID" if after is E2EState.INVALID else "E2E_VALID"
             bad = {r: n for r, n in self.counts[name].rejected.items() if n and r in SEQUENCE_FAILURES}
             detail = f"{name}: {before.value} -> {after.value} (rejected so far: {bad or 'none'})"
             self.events.append((now, kind, detail))
         return use
 
+    def _check_cross_talk(self, name: str, now: float) -> None:
+        """The peer's contract id message went INVALID: two streams of it interleave (two alive counters on one
+        id fail at least every other frame; one peer's lost frame or restart is a single failure, below the
+        state machine's limit). That is a second bench on this bus (two realtime pairs on one udp port) or
+        the peer started twice: its frames must not be used as data, so the run ends (:attr:`refusal`)."""
+        if self.codec.contract_rx is None or name != self.codec.contract_rx[0] or self.cross_talk is not None:
+            return
+        self._cross_talk(f"two senders of {name} (their alive counters interleave)", now)
+
+    def _cross_talk(self, what: str, now: float) -> None:
+        self.cross_talk = (
+            f"cross-talk: {what} on this bus: another bench on the same bus or udp port, or a node started "
+            "twice; give each run its own --bus udp:PORT"
+        )
+        self.events.append((now, "CROSS_TALK", self.cross_talk))
+
+    @property
+    def refusal(self) -> str | None:
+        """Why the run must end now (a contract mismatch or cross-talk), in one line, or None."""
+        return self.contract_mismatch or self.cross_talk
+
     def check_contract(self, result: Decoded, now: float) -> None:
-        """The peer's contract id frame: a mismatch is recorded once (the runtime ends the run on it)."""
+        """The peer's contract id frame: a mismatch is recorded once (the runtime ends the run on it) when the
+        same other id is checked twice in a row: one random frame whose CRC-8 passes by chance (1 in 256) must
+        not end a realtime run. (Lockstep checks a frame on arrival and again with its step's group, and
+        resends a step's frames unchanged: there a real mismatch is refused at its first frame too.)"""
         if self.codec.contract_rx is None or result.name != self.codec.contract_rx[0]:
             return
         got = round(result.signals[self.codec.contract_rx[1]])
         own = self.codec.contract_id
-        if got != own and self.contract_mismatch is None:
+        seen, self._contract_seen = self._contract_seen, got
+        if got == own or seen != got:
+            return
+        if self.contract_mismatch is None:
             self.contract_mismatch = (
                 f"contract mismatch: the peer's DBC has contract id {got:#010x} ({result.name}), this node's "
                 f"{self.codec.dbc_path} has {own:#010x}; give both nodes the same --dbc"
@@ -210,6 +246,9 @@ class RxSupervisor:
                     self.codec.resync(name)
                     if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
                         self.e2e[name].reset()
+        for name, n in self.twins.items():
+            if n >= TWIN_FRAMES and self.cross_talk is None:
+                self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
         for name, n in self.foreign.items():
             if n != self._foreign_seen[name]:
                 if now - self._foreign_last.get(name, -math.inf) > FOREIGN_QUIET_S:

@@ -191,7 +191,7 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
             stats["resends"] += 1
             sent_at = now
         got = None if msg is None else framer.sort(msg, t_k)
-        if framer.receiver.supervisor.contract_mismatch is not None:
+        if framer.receiver.supervisor.refusal is not None:
             return None
         if got is None:
             continue
@@ -228,6 +228,7 @@ def run_master(
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.start = 0.0
     sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
+    sup.twins = endpoint.counts.twins
     start = last_progress = time.monotonic()
     outputs = app.cycle(0, 0.0, sup, 0)
     code, reason = 0, f"{app.name}: stopped"
@@ -242,9 +243,9 @@ def run_master(
             last_progress = time.monotonic()
             link.framer.deliver(k, k * dt, answer)
             sup.update(k * dt)
-        if sup.contract_mismatch is not None:
+        if sup.refusal is not None:
             endpoint.send_contract_id()
-            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.refusal}"
             break
         if answer is None:
             if not stop.is_set():
@@ -318,6 +319,7 @@ def run_follower(
     endpoint.sim_clock = lambda: LOCKSTEP_EPOCH_S + (0 if last is None else last + 1) * dt
     endpoint.defer_log, endpoint.spin_s = True, options.spin_s
     sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
+    sup.twins = endpoint.counts.twins
     start = last_marker = time.monotonic()
     code, reason = 0, f"{app.name}: stopped"
     while not stop.is_set():
@@ -332,9 +334,9 @@ def run_follower(
                 code, reason = EXIT_OK, watch.went_silent(f"after step {last}")
             break
         got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
-        if sup.contract_mismatch is not None:  # the master's DBC is another: refuse, and tell it ours
+        if sup.refusal is not None:  # another DBC or cross-talk: refuse, tell it ours
             endpoint.send_contract_id()
-            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.refusal}"
             break
         if got is None:
             continue

@@ -57,6 +57,7 @@ def run_realtime(
     clock.start()
     sup.start = 0.0
     sup.foreign = endpoint.counts.foreign  # frames on own ids it did not send: reported with the E2E faults
+    sup.twins = endpoint.counts.twins
     started = False
     k0 = k_done = 0
     prev = -1
@@ -66,9 +67,9 @@ def run_realtime(
         now = clock.now_s()
         receiver.take(clock.k, now, endpoint.drain())
         sup.update(now)
-        if sup.contract_mismatch is not None:  # the peer's DBC is another: refuse, and tell it ours
+        if sup.refusal is not None:  # another DBC or cross-talk: refuse, tell it ours
             endpoint.send_contract_id()
-            code, reason = EXIT_USAGE, f"{app.name}: {sup.contract_mismatch}"
+            code, reason = EXIT_USAGE, f"{app.name}: {sup.refusal}"
             break
         if options.duration_s is not None and now >= options.duration_s:
             reason = f"{app.name}: {options.duration_s:g} s done"
