@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, cast
 
 import can
-from cantools.database import Message
+from cantools.database import DecodeError, Message
 from cantools.database.conversion import IdentityConversion, LinearConversion, NamedSignalConversion
 from e2e.p11 import e2e_p11_check, e2e_p11_protect
 
@@ -305,6 +305,19 @@ class Codec:
                 lay.freshness = RxFreshness(mac, challenges, config.data_id)
                 self._freshness.append(lay.freshness)
         self.challenges = challenges
+
+    def contract_id_in(self, data: bytes) -> int | None:
+        """The contract id that a payload of this node's own contract-id message carries (None if it has none
+        or the payload does not decode): how a second node of this kind on the bus is recognised."""
+        if self.contract_tx is None:
+            return None
+        name, signal = self.contract_tx
+        try:
+            values = self._by_name[name].message.decode(data, decode_choices=False, scaling=False)
+        except (ValueError, KeyError, IndexError, DecodeError):
+            return None
+        value = values.get(signal) if isinstance(values, dict) else None
+        return int(value) if isinstance(value, int | float) else None
 
     # --- send -------------------------------------------------------------------------------------
     def encode(self, name: str, signals: Mapping[str, float], timestamp: float | None = None) -> can.Message:

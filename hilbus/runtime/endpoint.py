@@ -204,20 +204,19 @@ class Endpoint:
 
     def _check_contract_frame(self, frame_id: int, data: bytes) -> None:
         """A foreign frame on the own contract id: counted in ``twins`` if another node of this kind
-        with this DBC sent it, i.e. it is this node's own contract id frame but for the CRC and the alive
-        counter (bytes 2.. and the high nibble of byte 1) and its E2E P11 CRC is valid (junk cannot match the
-        32-bit id by chance). Before this node's first contract id frame is out it is kept until then."""
+        with this DBC sent it, i.e. it carries this node's 32-bit contract id (the other signals, the SecOC
+        challenge among them, differ from node to node) and its E2E P11 CRC is valid (junk cannot match the
+        id by chance). Before this node's first contract id frame is out it is kept until then."""
         recent = self._recent.get(frame_id)
         if not recent:
             if len(self._contract_pending) < ECHO_MEMORY:
                 self._contract_pending.append(data)
             return
-        own, spec = recent[-1], self._contract_spec
+        spec = self._contract_spec
         if (
             spec is not None
-            and len(data) == len(own)
-            and data[2:] == own[2:]
-            and data[1] & 0xF0 == own[1] & 0xF0
+            and len(data) == spec.length
+            and self.codec.contract_id_in(data) == self.codec.contract_id
             and e2e_p11_check(bytearray(data), spec.data_id)
         ):
             self.counts.twins[self._own_names[frame_id]] += 1

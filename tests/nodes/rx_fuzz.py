@@ -44,8 +44,17 @@ def crc(payload: bytes, did: int) -> int:
 
 @cache
 def app_signals(msg: cantools.database.Message) -> tuple[cantools.database.Signal, ...]:
-    """The message's signals without the E2E counter and CRC."""
-    return tuple(s for s in msg.signals if not s.name.endswith(("_CRC", "_Counter")))
+    """The message's signals without the E2E counter and CRC and the SecOC MAC and challenge (SigType)."""
+    return tuple(s for s in msg.signals if not s.name.endswith(("_CRC", "_Counter")) and not _secoc(s))
+
+
+def _secoc(s: cantools.database.Signal) -> bool:
+    role = s.dbc.attributes.get("SigType") if s.dbc is not None else None
+    if role is None:
+        return False
+    choices = role.definition.choices  # an ENUM attribute: the value is the index of its name
+    name = choices[role.value] if choices and isinstance(role.value, int) else role.value
+    return str(name).startswith("SecOC")
 
 
 @cache
@@ -143,7 +152,7 @@ def _stream(msg: cantools.database.Message, rng: np.random.Generator, n: int = 1
     crc_name = next(s.name for s in msg.signals if s.name.endswith("_CRC"))
     out = []
     for i in range(n):
-        values: dict[str, float] = {counter: i % MODULO, crc_name: 0}
+        values: dict[str, float] = {counter: i % MODULO, crc_name: 0, **{s.name: 0 for s in msg.signals if _secoc(s)}}
         for s in app_signals(msg):
             v = int(rng.integers(0, 1 << s.length)) * s.scale + s.offset
             values[s.name] = min(max(v, s.minimum), s.maximum)
