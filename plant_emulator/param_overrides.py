@@ -15,9 +15,10 @@ the names of :mod:`plant_emulator.params`. A scenario's ``[plant]`` table holds 
   :data:`POSITIVE`), ``>= 0`` for every other field (lengths ``_m``, times ``_s``, stiffnesses, dampings,
   torques, forces, pressures, speeds, currents, and the unitless coefficients f0, Cd, phi, C_v), free sign
   only for :data:`SIGNED` (drag torque, the wear-shift sign, the grade, which must stay within +-pi/2);
-  ``efficiency`` and ``air_fraction`` in
-  [0, 1]; the abscissa of a table (its first column) strictly increasing. Relations between fields (idle
-  above stall speed, the kiss point inside the stroke) are not checked: each key is checked on its own.
+  ``efficiency`` and ``air_fraction`` in [0, 1]; the fields of :data:`PLAUSIBLE_MAX` (the line pressure)
+  below a physical upper bound; the abscissa of a table (its first column) strictly increasing. Relations
+  between fields (idle above stall speed, the kiss point inside the stroke) are not checked: each key is
+  checked on its own.
 """
 
 from __future__ import annotations
@@ -57,6 +58,9 @@ POSITIVE = frozenset(
     }
 )
 UNIT_INTERVAL = frozenset({"efficiency", "air_fraction"})
+#: Upper bounds beyond which a value describes no part of this car (the sign checks alone let them through).
+#: The actuator's supply: 350 bar is the rating of industrial hydraulics; clutch actuators run at 20-60 bar.
+PLAUSIBLE_MAX = {"line_pressure_pa": 3.5e7}
 
 
 def add_set_option(parser: argparse.ArgumentParser | argparse._ArgumentGroup, note: str = "") -> None:
@@ -141,6 +145,9 @@ def _check_range(name: str, value: Any, err: Any, abscissa: bool) -> None:
             raise err(f"{value!r} must be > 0; give a positive value")
     elif not all(v >= 0.0 for v in vals):
         raise err(f"{value!r} must be >= 0; give a non-negative value")
+    top = PLAUSIBLE_MAX.get(name)
+    if top is not None and any(v > top for v in vals):
+        raise err(f"{value!r} is above {top:g}, which no part of this car reaches; give a value up to {top:g}")
     if abscissa and any(b <= a for a, b in zip(vals, vals[1:], strict=False)):
         raise err(f"{value!r} is not strictly increasing; give increasing table points")
 

@@ -81,6 +81,7 @@ def test_doubled_mass_halves_the_coast_down_deceleration():
         ("engine.torque_lag_s", -0.01, ">= 0"),
         ("driveline.efficiency", 1.2, "[0, 1]"),
         ("vehicle.grade_rad", 2.0, "pi/2"),
+        ("actuator.line_pressure_pa", 3.2e9, "above 3.5e+07"),  # issue 11: 32 kbar was accepted
         ("driveline.gear_ratios", [3.6, 2.2], "2 values, the table has 5"),
         ("engine.drag_speed_rad_s", [0.0, 300.0, 100.0, 628.0, 733.0], "increasing"),
         ("vehicle", 1600, "not section.field"),
