@@ -40,10 +40,20 @@ def test_the_window_torque_is_the_mean_torque_minus_J_e_times_numpys_slope():
     assert window_clutch_torque(w, J_E, DT) == pytest.approx(np.mean(te[-N:]) - J_E * slope, rel=1e-9)
 
 
-def test_the_bound_is_torque_open_plus_the_slope_noise():
-    # 4 sigma of J_e * the least-squares slope of 30 samples of 0.3 rad/s white noise, 1 ms apart
-    sigma = J_E * NOISE * np.sqrt(12.0 / (N * (N * N - 1))) / DT
-    assert D.open_bound == pytest.approx(CAL.phases.torque_open + CAL.phases.lock_sigmas * sigma)
+def test_the_bound_is_torque_open_plus_sigmas_of_the_measured_window_noise():
+    # the window torque's scatter under white speed noise, measured over 4000 independent windows, is the
+    # sigma the bound is built from (within 5 standard errors of an SD estimate, sigma/sqrt(2N))
+    rng = np.random.default_rng(7)
+    noise = rng.normal(0.0, NOISE, size=(4000, N))
+    torques = []
+    for row in noise:
+        w = OpenWindow()
+        for x in row:
+            w = open_push(w, 300.0 + x, 0.0, N)
+        torques.append(window_clutch_torque(w, J_E, DT))
+    sigma = float(np.std(torques))
+    predicted = (D.open_bound - CAL.phases.torque_open) / CAL.phases.lock_sigmas
+    assert sigma == pytest.approx(predicted, rel=5.0 / np.sqrt(2 * len(torques)))
 
 
 def test_an_open_clutch_under_sensor_noise_is_seen_open_on_nearly_every_window():
