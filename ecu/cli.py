@@ -38,6 +38,12 @@ def _parser() -> argparse.ArgumentParser:
         metavar="S",
         help="realtime: stop after S seconds of wall time",
     )
+    common.add_record_arguments(
+        run,
+        "ecu",
+        "write ecu.csv (the ECU's internal signals every cycle, the columns and units of ecu/signal_columns.py; "
+        "amt-report reads it from the plant's --report folder) and runinfo-ecu.json into DIR",
+    )
     common.add_doctor_parser(sub)
     return p
 
@@ -63,36 +69,44 @@ def run(args: argparse.Namespace) -> int:
     # Imported here, for `run` only: the bus stack (python-can, cantools, the node runtime) more than doubles
     # the start-up time of `ecu --help`, `ecu doctor` and argument errors (measured 0.3 s -> 0.7 s).
     from ecu.node import EcuApp
+    from ecu.signal_columns import EcuSignalRecorder
     from hilbus.cli.noderun import host_options, log_time_base, run_node, summary_lines, transport_spec
 
     codec = common.load_codec("ECU", args.dbc, args.secoc_key)
     ecu = _create_ecu(args.calibration)
     host_options(args)
     spec = transport_spec(args.transport)
+    report_dir = common.report_folder(args)
     bus = common.open_bus(args, codec)
-    log = None
+    log = recorder = None
     try:
         log = common.open_log(args.log, args.mode, args.dbc)
-        if args.log is not None:
-            write_runinfo(
-                Path(args.log).parent,
-                RunInfo(
-                    node="ECU",
-                    mode=args.mode,
-                    bus=args.bus,
-                    dbc=FileRef.of(str(codec.dbc_path)),
-                    calibration=FileRef.of(args.calibration or "packaged", args.calibration or _packaged_calibration()),
-                    extra={
-                        "transport": spec.to_mapping() if spec is not None else None,
-                        "log_time_base": log_time_base(args.mode),
-                        "secoc_key_fingerprint": codec.key_fingerprint,
-                    },
-                ),
-                name="runinfo-ecu.json",
+        info = RunInfo(
+            node="ECU",
+            mode=args.mode,
+            bus=args.bus,
+            dbc=FileRef.of(str(codec.dbc_path)),
+            calibration=FileRef.of(args.calibration or "packaged", args.calibration or _packaged_calibration()),
+            extra={
+                "transport": spec.to_mapping() if spec is not None else None,
+                "log_time_base": log_time_base(args.mode),
+                "secoc_key_fingerprint": codec.key_fingerprint,
+            },
+        )
+        for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:
+            write_runinfo(folder, info, name="runinfo-ecu.json")
+        if report_dir is not None:
+            recorder = EcuSignalRecorder(
+                report_dir / "ecu.csv", args.mode == "realtime", mf4=report_dir / "ecu.mf4" if args.mf4 else None
             )
-        app = EcuApp(ecu, bus_spec=args.bus)
-        node = run_node(app, args, codec, bus, log, master=False, peer="plant", spec=spec, duration_s=args.duration)
+        app = EcuApp(ecu, bus_spec=args.bus, recorder=recorder)
+        node = run_node(
+            app, args, codec, bus, log, master=False, peer="plant", spec=spec, duration_s=args.duration,
+            writers=(recorder,) if recorder is not None else (),
+        )  # fmt: skip
     finally:
+        if recorder is not None:
+            recorder.close()
         if log is not None:
             log.close()
         bus.shutdown()
@@ -105,8 +119,9 @@ def run(args: argparse.Namespace) -> int:
             f"{st.fault_episodes}, cycles with inputs held {ecu.signals().get('held_cycles', 0)}"
         )
     code = common.finish(PROG, node.result)
-    if log is not None and log.error is not None:  # a refused write stopped the run: say so, exit non-zero
-        return fail(PROG, log.error)
+    errors = [w.error for w in (log, recorder) if w is not None and w.error is not None]
+    if errors:  # a refused write stopped the run: say so, exit non-zero
+        return fail(PROG, errors[0])
     return code
 
 

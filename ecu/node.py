@@ -13,19 +13,25 @@ used; ``hilbus.bus.e2e``), on any foreign frame on one of the ECU's own ids (ano
 and on CRC or length rejects of the plant's frames, debounced (``E2E_SET_REJECTS`` within
 ``E2E_WINDOW_CYCLES`` computed cycles). It clears when no message is INVALID and no reject or foreign
 frame came within the last ``E2E_WINDOW_CYCLES`` cycles.
+
+With a ``recorder`` (``ecu run --report DIR``: ecu.csv) the node records ``Ecu.signals()`` of every computed
+cycle k at t_s = k*dt (realtime: with the wall clock), once the cycle's frames are out (``after_send``).
 """
 
 from __future__ import annotations
 
+import time
 from collections import deque
 from collections.abc import Iterator, Mapping
 from typing import TYPE_CHECKING
 
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract import mapping
+from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.contract.protocols import Controller
 from hilbus.contract.signals import Commands, EcuStatus
 from hilbus.runtime.app import NodeApp, Outputs
+from hilbus.runtime.recorder import StepRecorder
 
 E2E_SET_REJECTS = 3  #: Fault.E2E_ERROR is set at this many rejected plant measurement frames ...
 E2E_WINDOW_CYCLES = 10  #: ... within this many computed cycles, and cleared after as many clean cycles
@@ -41,9 +47,11 @@ class EcuApp:
     start_messages = mapping.MEASUREMENT_MESSAGES
     done = False
 
-    def __init__(self, ecu: Controller, bus_spec: str = "") -> None:
+    def __init__(self, ecu: Controller, bus_spec: str = "", recorder: StepRecorder | None = None) -> None:
         self.ecu = ecu
         self.bus_spec = bus_spec
+        self.recorder = recorder
+        self._to_record: tuple[int, float | None] | None = None  #: (k, wall time) of a cycle not yet recorded
         self.computed = 0
         #: running total of counted rejects at each of the last E2E_WINDOW_CYCLES computed cycles
         self._e2e_totals: deque[tuple[int, int]] = deque([(0, 0)] * E2E_WINDOW_CYCLES, maxlen=E2E_WINDOW_CYCLES)
@@ -80,7 +88,16 @@ class EcuApp:
         commands, status = self.ecu.step(m, mapping.input_ages(rx, t_s), self.e2e_error(rx), max(1, elapsed))
         self.computed += 1
         self.last_status = status
+        if self.recorder is not None:
+            self._to_record = (k, time.time() if self.recorder.realtime else None)
         return _Outputs(commands, status)
+
+    def after_send(self) -> None:
+        """Record the cycle just computed (its frames are out: off the lockstep critical path)."""
+        if self._to_record is not None and self.recorder is not None:
+            k, wall = self._to_record
+            self.recorder.record(k, k * BASE_PERIOD_S, self.ecu.signals(), wall)
+            self._to_record = None
 
 
 class _Outputs(Mapping[str, Mapping[str, float]]):

@@ -63,11 +63,11 @@ def _parser():
         help="realtime: after an overrun of the plant's own, step the missed cycles with the same commands "
         "(simulated time stays with the wall clock; default: advance one cycle, simulated time falls behind)",
     )
-    run.add_argument(
-        "--report",
-        default=None,
-        metavar="DIR",
-        help="write truth.csv (true states on the bus time base), events.csv, kpi.csv/kpi.txt and runinfo into DIR",
+    common.add_record_arguments(
+        run,
+        "truth",
+        "write truth.csv (true states on the bus time base), events.csv, kpi.csv/kpi.json/kpi.txt, run.json and "
+        "runinfo into DIR",
     )
     sub.add_parser(  # its options are plant_emulator.demo's own: main() hands them over
         "demo",
@@ -113,16 +113,11 @@ def run(args: argparse.Namespace) -> int:
     n_steps = round(duration / BASE_PERIOD_S)
     host_options(args)
     spec = transport_spec(args.transport, plant.scenario.transport)
+    report_dir = common.report_folder(args)
     bus = common.open_bus(args, codec)
     log = recorder = None
-    report_dir = Path(args.report) if args.report else None
     try:
         log = common.open_log(args.log, args.mode, args.dbc)
-        if report_dir is not None:
-            try:
-                report_dir.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise UserError(f"cannot create report folder {report_dir}: {exc}") from None
         info = RunInfo(
             node="PLANT",
             mode=args.mode,
@@ -147,7 +142,10 @@ def run(args: argparse.Namespace) -> int:
         for folder in {p for p in (report_dir, Path(args.log).parent if args.log else None) if p is not None}:
             write_runinfo(folder, info, name="runinfo-plant.json")
         recorder = TruthRecorder(  # streams rows to truth.csv; keeps none in memory (realtime runs are unbounded)
-            report_dir / "truth.csv" if report_dir else None, realtime=args.mode == "realtime", keep_rows=False
+            report_dir / "truth.csv" if report_dir else None,
+            realtime=args.mode == "realtime",
+            keep_rows=False,
+            mf4=report_dir / "truth.mf4" if report_dir and args.mf4 else None,
         )
         app = PlantApp(
             plant,

@@ -9,7 +9,6 @@ true states to truth.csv; ``write_report`` writes the KPI table and the events a
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import json
 import math
@@ -18,170 +17,39 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict
 from enum import Enum
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
-from hilbus.bus.log import WriteGuard
 from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract import mapping
 from hilbus.contract.messages import BASE_PERIOD_S, LOCKSTEP_MESSAGES
 from hilbus.contract.protocols import PlantModel
 from hilbus.contract.signals import Commands
 from hilbus.runtime.app import Outputs
+from hilbus.runtime.recorder import FLUSH_EVERY as FLUSH_EVERY  # truth.csv's flush interval, for the tests
+from hilbus.runtime.recorder import StepRecorder, csv_cell, round_trip
 from plant_emulator.command_watchdog import CommandWatchdog
 from plant_emulator.kpi import ShiftKpi, ShiftKpiTracker, format_table, with_unreached
 from plant_emulator.shift_kpi import KPI_UNITS
+from plant_emulator.truth_columns import TRUTH_COLUMNS
 
 KPI_TITLE = "per-shift KPIs (plant's true states; paper Table I alongside)"
 
 
-def _cell(value: Any) -> Any:
-    """CSV cell: floats by repr (shortest exact round trip: equal files mean equal numbers)."""
-    if isinstance(value, bool):
-        return int(value)
-    if isinstance(value, Enum):
-        return value.value
-    if isinstance(value, float):
-        return repr(value)
-    return value
+_cell = csv_cell
+truth_round_trip = round_trip  #: what truth.csv gives back for a value (floats to 12 significant digits)
 
 
-FLUSH_EVERY = 100  #: truth.csv is flushed every this many rows (0.1 s simulated), so a hard kill loses little
-
-
-def _plain(s: str) -> str:
-    """A string cell that needs no CSV quoting (else KeyError: the row goes through csv.writer)."""
-    if "," in s or '"' in s or "\n" in s or "\r" in s:
-        raise KeyError(s)
-    return s
-
-
-#: cell text by exact type, the same as ``_cell`` gives through csv.writer (floats by repr: exact)
-_FAST: dict[type, Any] = {float: float.__repr__, int: int.__repr__, bool: lambda b: "1" if b else "0", str: _plain}
-
-
-#: truth.csv floats: 12 significant digits (``%.12g``), 7 orders of magnitude finer than the finest DBC
-#: resolution relative to its range (0.125 rpm in 8000 rpm: 1.6e-5) and coarser than the float noise of
-#: a time summed over ms steps (2.113999999999878 is written 2.114); every backend writes the same digits,
-#: so truth files still compare byte for byte between backends. Integral floats lose their ".0" (150).
-TRUTH_DIGITS = 12
-_TRUTH_FLOAT = f"%.{TRUTH_DIGITS}g".__mod__
-_TRUTH_FAST: dict[type, Any] = {**_FAST, float: _TRUTH_FLOAT}
-BUS_TIME_FORMAT = "%.6f"  #: truth.csv bus_time_s (realtime wall time): to the µs, as candump -L stamps
-
-
-def _truth_cell(value: Any) -> Any:
-    """A truth.csv cell: floats to :data:`TRUTH_DIGITS` significant digits, the rest as ``_cell``."""
-    return _TRUTH_FLOAT(value) if isinstance(value, float) else _cell(value)
-
-
-def truth_round_trip(value: Any) -> Any:
-    """What truth.csv gives back for ``value`` (floats to TRUTH_DIGITS significant digits)."""
-    return _parse(str(_truth_cell(value)))
-
-
-def _parse(cell: str) -> Any:
-    """A truth.csv cell back to its value: int, float (to the digits written) or string."""
-    for kind in (int, float):
-        try:
-            return kind(cell)
-        except ValueError:
-            pass
-    return cell
-
-
-class TruthRecorder(WriteGuard):
-    """The plant's true states per step, streamed to CSV: step, t_s, [bus_time_s], truth fields.
+class TruthRecorder(StepRecorder):
+    """The plant's true states per step (truth.csv): step, t_s, [bus_time_s], the fields of ``Plant.truth()``
+    (units and comments: ``plant_emulator.truth_columns``, for the MF4 copy).
 
     ``t_s`` is the simulated time. In lockstep it is also the bus time base: every frame in the log
-    is stamped with its step's time. In realtime ``bus_time_s`` is the wall clock at the step, the
-    time base of the log there.
-
-    Rows go to the file as they come (flushed every ``flush_every`` rows) and nothing is kept per step;
-    ``keep_rows`` (default: only when there is no file) keeps the rows in memory, for tests; with a file,
-    ``rows`` reads it back.
+    is stamped with the lockstep epoch plus its step's time. In realtime ``bus_time_s`` is the wall clock
+    at the step, the time base of the log there.
     """
 
-    def __init__(
-        self,
-        path: str | Path | None,
-        realtime: bool,
-        *,
-        keep_rows: bool | None = None,
-        flush_every: int = FLUSH_EVERY,
-    ) -> None:
-        self.realtime = realtime
-        self.path = Path(path) if path is not None else None
-        # the recorder owns the file for the whole run (rows stream in); close() closes it
-        self._file: IO[str] | None = open(path, "w", newline="") if path is not None else None  # noqa: SIM115
-        self._writer: Any = None
-        keep = path is None if keep_rows is None else keep_rows
-        self._kept: list[dict[str, Any]] | None = [] if keep else None
-        self.flush_every = max(1, flush_every)
-        self.n_rows = 0
-
-    def record(self, step: int, t_s: float, truth: Mapping[str, Any], bus_time_s: float | None = None) -> None:
-        """Add one row: write it, keep it only if asked to. ``t_s`` should be step·dt (the file gets it to
-        TRUTH_DIGITS significant digits, so step·1e-3 is written as its decimal)."""
-        if self._kept is not None:
-            head = (step, t_s, bus_time_s) if self.realtime else (step, t_s)
-            self._kept.append({**dict(zip(self._head_names, head, strict=True)), **truth})
-        if self._file is not None:
-            try:
-                self._write(step, t_s, bus_time_s, truth)
-            except OSError as exc:  # disk full, ...: what reached the file stays, the run is asked to stop
-                self.failed(f"true-state file {self.path}", exc)
-                self._drop_file()
-        self.n_rows += 1
-
-    def _write(self, step: int, t_s: float, bus_time_s: float | None, truth: Mapping[str, Any]) -> None:
-        file = self._file
-        assert file is not None
-        if self._writer is None:
-            self._writer = csv.writer(file, lineterminator="\n")
-            self._writer.writerow([*self._head_names, *truth])
-        cells = [str(step), _TRUTH_FLOAT(t_s)]
-        if self.realtime:
-            cells.append("" if bus_time_s is None else BUS_TIME_FORMAT % bus_time_s)
-        try:  # the common case without csv quoting: ~2x faster than csv.writer over _truth_cell
-            file.write(",".join(cells + [_TRUTH_FAST[type(v)](v) for v in truth.values()]) + "\n")
-        except KeyError:
-            self._writer.writerow(cells + [_truth_cell(v) for v in truth.values()])
-        if (self.n_rows + 1) % self.flush_every == 0:
-            file.flush()
-
-    def _drop_file(self) -> None:
-        """Close the file after a refused write (its unwritten buffer is lost; the descriptor is released)."""
-        file, self._file = self._file, None
-        if file is not None:
-            with contextlib.suppress(OSError):
-                file.close()
-
-    @property
-    def _head_names(self) -> tuple[str, ...]:
-        return ("step", "t_s", "bus_time_s") if self.realtime else ("step", "t_s")
-
-    @property
-    def rows(self) -> list[dict[str, Any]]:
-        """All rows: the kept ones, or read back from the CSV file (floats to the digits written)."""
-        if self._kept is not None:
-            return self._kept
-        if self.path is None:
-            raise RuntimeError("TruthRecorder(keep_rows=False) without a file keeps no rows")
-        if self._file is not None:
-            self._file.flush()
-        with open(self.path, newline="") as f:
-            reader = csv.reader(f)
-            header = next(reader, [])
-            return [dict(zip(header, map(_parse, cells), strict=False)) for cells in reader]
-
-    def close(self) -> None:
-        """Flush and close the CSV file (a refused final flush is recorded in ``error``)."""
-        if self._file is not None:
-            try:
-                self._file.flush()
-            except OSError as exc:
-                self.failed(f"true-state file {self.path}", exc)
-            self._drop_file()
+    what = "true-state file"
+    declared = TRUTH_COLUMNS
 
 
 def warm_up(plant: Any) -> None:
@@ -386,9 +254,23 @@ def ecu_seen(rx: RxSupervisor) -> dict[str, Any]:
     }
 
 
+#: event and KPI times [s] are written rounded to the µs (the decimal of round(t, 6)): the plant's events fall
+#: on its sub-step grid (0.1 ms, plant.toml [integration]) from a time summed over the 1 ms steps, whose float
+#: noise (4.500999999999838 for the 4.501 s step, ~1e-13 s) the rounding removes; 1 µs is 100 times finer
+#: than the sub-step, so every time the model resolves keeps its digits
+TIME_DECIMALS = 6
+
+
+def clean_time(t: float) -> float:
+    """``t`` [s] rounded to :data:`TIME_DECIMALS` decimals (its repr is then the short decimal)."""
+    return round(t, TIME_DECIMALS)
+
+
 def kpi_row(r: ShiftKpi) -> dict[str, Any]:
-    """One KPI row for the files: its fields, then the strict engagement time and the status."""
-    return {**asdict(r), "dt_gear_in": r.dt_gear_in, "status": r.status}
+    """One KPI row for the files: its fields, then the strict engagement time and the status; the times [s]
+    through :func:`clean_time`."""
+    row = {**asdict(r), "dt_gear_in": r.dt_gear_in, "status": r.status}
+    return {k: clean_time(v) if KPI_UNITS.get(k) == "s" and isinstance(v, float) else v for k, v in row.items()}
 
 
 def kpi_json_rows(kpis: Sequence[ShiftKpi]) -> list[dict[str, Any]]:
@@ -404,11 +286,11 @@ def write_summary(node: PlantApp, folder: Path, run: dict[str, Any]) -> None:
 
 
 def write_events(folder: Path, events: Sequence[tuple[float, str, str]]) -> None:
-    """events.csv: t_s (exact, by repr), kind, detail."""
+    """events.csv: t_s (to the µs, :func:`clean_time`), kind, detail."""
     with open(folder / "events.csv", "w", newline="") as f:
         w = csv.writer(f, lineterminator="\n")
         w.writerow(["t_s", "kind", "detail"])
-        w.writerows([(repr(t), kind, detail) for t, kind, detail in events])
+        w.writerows([(repr(clean_time(t)), kind, detail) for t, kind, detail in events])
 
 
 def write_kpi_files(folder: Path, kpis: Sequence[ShiftKpi], table: str) -> None:

@@ -174,6 +174,35 @@ def add_run_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_record_arguments(p: argparse.ArgumentParser, record: str, report_help: str) -> None:
+    """``--report DIR`` (the node's files, ``record``.csv among them) and ``--mf4`` (its MF4 copy)."""
+    p.add_argument("--report", default=None, metavar="DIR", help=report_help)
+    p.add_argument(
+        "--mf4",
+        action="store_true",
+        help=f"with --report: also {record}.mf4 beside {record}.csv (ASAM MDF 4, SI units and a comment per "
+        "channel, on the bus log's time base; written from the CSV when the run ends; needs the mf4 extra)",
+    )
+
+
+def report_folder(args: argparse.Namespace) -> Path | None:
+    """``--report DIR`` created (None without it); ``--mf4`` without it or without asammdf: UserError."""
+    if args.mf4:
+        from hilbus.runtime.record_mf4 import mf4_missing
+
+        why = "--mf4 writes beside the --report DIR's CSV: give --report DIR" if args.report is None else mf4_missing()
+        if why is not None:
+            raise UserError(why)
+    if args.report is None:
+        return None
+    folder = Path(args.report)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"cannot create report folder {folder}: {exc}") from None
+    return folder
+
+
 def positive(value: str) -> float:
     """argparse type: a positive, finite number of seconds (``inf`` and ``nan`` are refused too)."""
     try:

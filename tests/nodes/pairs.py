@@ -3,6 +3,8 @@ plant in the caller, each with its own bus handle (python-can ``virtual`` or udp
 
 from __future__ import annotations
 
+import contextlib
+import io
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -56,10 +58,13 @@ def plant_node(
     spec: TransportSpec | None = None,
     realtime: bool = False,
     dbc: Path = DEFAULT_DBC,
+    mf4: Path | None = None,
 ) -> Node:
+    """The plant node (truth rows to ``csv_path``, with ``mf4`` its MF4 copy when the recorder closes)."""
     params = getattr(plant, "params", None)
     loss = params.watchdog.command_loss_s if params is not None else COMMAND_LOSS_S
-    app = PlantApp(plant, TruthRecorder(csv_path, realtime=realtime), n_steps, command_loss_s=loss, realtime=realtime)
+    rec = TruthRecorder(csv_path, realtime=realtime, mf4=mf4)
+    app = PlantApp(plant, rec, n_steps, command_loss_s=loss, realtime=realtime)
     return _node(app, bus, Codec("PLANT", dbc), log, spec)
 
 
@@ -152,3 +157,21 @@ def in_background(loop: Callable[[threading.Event], None]) -> Iterator[None]:
     finally:
         stop.set()
         th.join()
+
+
+def cli_beside(channel: str, peer: Node, master: bool, cli: Callable[[list[str]], int], argv: list[str]):
+    """``cli(argv)`` in this thread (stdout and stderr captured) while the stand-in ``peer`` runs the other
+    lockstep role in a thread on ``channel``: (exit, stdout, stderr)."""
+    stop = threading.Event()
+    role = run_master if master else run_follower
+    options = LockstepOptions(timeout_s=20.0)
+    th = threading.Thread(target=role, args=(peer.app, peer.endpoint, peer.receiver, options, stop, _quiet))
+    th.start()
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = cli(argv)
+    finally:
+        stop.set()
+        th.join(timeout=30)
+    return code, out.getvalue(), err.getvalue()

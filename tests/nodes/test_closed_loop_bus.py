@@ -58,7 +58,7 @@ def test_bus_run_equals_in_process_with_the_contracts_effects(bus_run):
     ref = run_reference("default", quantize=True, hold=True)
     rows = pn.recorder.rows
     assert len(rows) == len(ref.truth)
-    # the rows come back from truth.csv, to its 12 significant digits (plant_emulator.node.TRUTH_DIGITS)
+    # the rows come back from truth.csv, to its 12 significant digits (hilbus.runtime.recorder.TRUTH_DIGITS)
     for k in (0, 1, 2, len(rows) // 2, len(rows) - 1):
         want = {key: truth_round_trip(v) for key, v in ref.truth[k].items()}
         assert {key: rows[k][key] for key in ref.truth[k]} == want, f"step {k}"

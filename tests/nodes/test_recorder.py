@@ -10,6 +10,8 @@ import tracemalloc
 from decimal import Decimal
 from pathlib import Path
 
+import pytest
+
 from plant_emulator.node import FLUSH_EVERY, TruthRecorder, truth_round_trip
 
 
@@ -95,3 +97,64 @@ def test_times_are_written_without_float_noise(tmp_path):
     assert [Decimal(r["t_s"]) for r in rows] == [Decimal(k) / 1000 for k in steps]
     assert {r["t"] for r in rows} == {"2.114"} and rows[0]["omega_e"] == "0.333333333333"
     assert [r["bus_time_s"] for r in rows] == [str(Decimal(_wall(k)).quantize(Decimal("0.000001"))) for k in steps]
+
+
+def _summed(k: int) -> float:
+    """The plant's clock after k steps of 1 ms: a float sum, as Plant.step keeps it (4.500999999999838)."""
+    t = 0.0
+    for _ in range(k):
+        t += 1e-3
+    return t
+
+
+def test_event_and_kpi_times_are_written_as_the_decimal_of_their_step(tmp_path):
+    """The issue's float noise: an event at the summed time of step 4501 (plus a 0.1 ms sub-step) is written
+    4.501 and 4.5013 in events.csv, and the KPI times in kpi.csv and kpi.json likewise."""
+    import json
+
+    from plant_emulator.kpi import ShiftKpi
+    from plant_emulator.node import write_events, write_kpi_files
+
+    request, sub = _summed(4501), _summed(4501) + 3e-4
+    assert repr(request) != "4.501"  # the noise is there to remove
+    write_events(tmp_path, [(request, "SHIFT_REQUEST", ""), (sub, "GEAR_IN", "")])
+    with open(tmp_path / "events.csv", newline="") as f:
+        assert [r["t_s"] for r in csv.DictReader(f)] == ["4.501", "4.5013"]
+    nan = float("nan")
+    row = ShiftKpi("1-2", 2, request, sub, _summed(4600), _summed(5399) + 6e-4, 1.0, nan, nan, 0, 0, 0, False, 0, True)
+    write_kpi_files(tmp_path, [row], "table")
+    with open(tmp_path / "kpi.csv", newline="") as f:
+        written = next(csv.DictReader(f))
+    shift = json.loads((tmp_path / "kpi.json").read_text())["shifts"][0]
+    for doc in (written, shift):
+        assert [str(doc[k]) for k in ("t_request", "t_gear_in", "t_torque", "t_lockup")] == [
+            "4.501",
+            "4.5013",
+            "4.6",
+            "5.3996",
+        ]
+        assert str(doc["dt_gear_in"]) == "0.8983"  # t_lockup - t_gear_in, a difference of two noisy sums
+
+
+def test_an_mf4_copy_of_a_realtime_record_is_on_the_wall_clock(tmp_path):
+    """Realtime: the MF4 header starts at the first row's wall time and the axis is bus_time_s from there (the
+    base of a realtime bus log's stamps); units and comments from the columns given."""
+    asammdf = pytest.importorskip("asammdf", reason="MF4 records need the mf4 extra (asammdf)")
+    import datetime as dt
+
+    from hilbus.runtime.recorder import Column, StepRecorder
+
+    mf4 = tmp_path / "r.mf4"
+    rec = StepRecorder(tmp_path / "r.csv", realtime=True, columns={"omega_e": Column("rad/s", "engine")}, mf4=mf4)
+    for k in range(250):
+        rec.record(k, k * 1e-3, {"omega_e": 100.0 + k, "mode": "slipping" if k < 200 else "neutral-sync"}, _wall(k))
+    rec.close()
+    mdf = asammdf.MDF(str(mf4))
+    start = Decimal(_wall(0)).quantize(Decimal("0.000001"))
+    assert mdf.header.start_time.astimezone(dt.UTC) == dt.datetime.fromtimestamp(float(start), dt.UTC)
+    axis = mdf.get("omega_e").timestamps
+    wall = [float(Decimal(_wall(k)).quantize(Decimal("0.000001")) - start) for k in range(250)]
+    assert list(axis) == pytest.approx(wall, abs=1e-9)  # the CSV's µs stamps, from the first one
+    assert (mdf.get("omega_e").unit, mdf.get("omega_e").comment) == ("rad/s", "engine")
+    assert list(mdf.get("mode").samples[[0, 199, 200]]) == [b"slipping", b"slipping", b"neutral-sync"]
+    assert mdf.get("step").samples.tolist() == list(range(250))

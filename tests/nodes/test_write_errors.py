@@ -7,22 +7,18 @@ ECU in a thread on the same channel; the closed stdout needs a process of its ow
 
 from __future__ import annotations
 
-import contextlib
-import io
 import shutil
 import subprocess
-import threading
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
 from hilbus.bus.interface import open_bus
-from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
 from plant_emulator.cli import main
 from tests.nodes.fakes import FakeEcu, FakePlant
 from tests.nodes.nodetools import popen, read_candump
-from tests.nodes.pairs import Node, ecu_node, plant_node
+from tests.nodes.pairs import cli_beside, ecu_node, plant_node
 
 FULL = Path("/dev/full")
 pytestmark = pytest.mark.skipif(not FULL.exists(), reason="needs /dev/full")
@@ -41,31 +37,13 @@ class HookEcu(FakeEcu):
         return super().step(m, ages, e2e_error, elapsed) if ages is not None else super().step(m)
 
 
-def _cli_beside(channel: str, peer: Node, master: bool, cli: Callable[[list[str]], int], argv: list[str]):
-    """``cli(argv)`` in this thread (stdout and stderr captured) while the stand-in ``peer`` runs the other
-    lockstep role in a thread on ``channel``: (exit, stdout, stderr)."""
-    stop = threading.Event()
-    role = run_master if master else run_follower
-    options = LockstepOptions(timeout_s=20.0)
-    th = threading.Thread(target=role, args=(peer.app, peer.endpoint, peer.receiver, options, stop, _quiet))
-    th.start()
-    out, err = io.StringIO(), io.StringIO()
-    try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-            code = cli(argv)
-    finally:
-        stop.set()
-        th.join(timeout=30)
-    return code, out.getvalue(), err.getvalue()
-
-
 def _plant_run(tag: str, argv: list[str], ecu: FakeEcu | None = None) -> tuple[int, str, str]:
     """``plant-emulator run --bus virtual:TAG --mode lockstep ARGV`` with a stand-in ECU: (exit, stdout, stderr)."""
     channel = f"virtual:wr-{tag}"
     bus = open_bus(channel)
     try:
         argv = ["run", "--bus", channel, "--mode", "lockstep", "--duration", "0.4", *argv]
-        return _cli_beside(channel, ecu_node(bus, ecu or FakeEcu()), False, main, argv)
+        return cli_beside(channel, ecu_node(bus, ecu or FakeEcu()), False, main, argv)
     finally:
         bus.shutdown()
 
@@ -158,22 +136,27 @@ def test_closed_loop_with_a_full_disk_under_truth_csv(tmp_path, capsys):
     assert _complete_csv(out / "ecu.csv") == 500  # the other stream is complete: one row per cycle
 
 
-def test_the_ecu_with_a_full_disk_under_its_bus_log(tmp_path):
-    """``ecu run --log`` on /dev/full beside a stand-in plant (the lockstep master, in a thread)."""
+@pytest.mark.parametrize("target", ["bus log", "ecu.csv"])
+def test_the_ecu_with_a_full_disk_under_its_files(tmp_path, target):
+    """``ecu run --log FILE`` on /dev/full, or ``--report DIR`` with DIR/ecu.csv on it (the ECU's record is
+    guarded like the plant's truth.csv), beside a stand-in plant (the lockstep master, in a thread): the run
+    stops at the refused write, one line naming the file, exit 2, the summary printed."""
     from ecu.cli import main as ecu_main
 
-    log = tmp_path / "ecu.log"
-    log.symlink_to(FULL)
-    channel = "virtual:wr-ecu"
+    full = tmp_path / "ecu.log" if target == "bus log" else tmp_path / "run" / "ecu.csv"
+    full.parent.mkdir(exist_ok=True)
+    full.symlink_to(FULL)
+    channel = f"virtual:wr-ecu-{target.replace(' ', '-')}"
     bus = open_bus(channel)
     node = plant_node(bus, FakePlant(), 2000)
+    option = ["--log", str(full)] if target == "bus log" else ["--report", str(full.parent)]
     try:
-        argv = ["run", "--bus", channel, "--mode", "lockstep", "--timeout", "5", "--log", str(log)]
-        code, out, err = _cli_beside(channel, node, True, ecu_main, argv)
+        argv = ["run", "--bus", channel, "--mode", "lockstep", "--timeout", "5", *option]
+        code, out, err = cli_beside(channel, node, True, ecu_main, argv)
     finally:
         bus.shutdown()
-    assert code != 0 and "Traceback" not in out + err, err
+    assert code == 2 and "Traceback" not in out + err, err
     assert "bus traffic of node ECU" in out
     last = err.strip().splitlines()[-1]
-    assert str(log) in last and "No space left on device" in last, last
+    assert str(full) in last and "No space left on device" in last, last
     assert node.app.steps < 2000  # the ECU stopped at its refused write, not at the end of the plant's run

@@ -26,6 +26,7 @@ from amt_hil.report.cli import report_after_run
 from ecu import CalibrationError, Ecu, load_calibration
 from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from ecu.calibration import Calibration
+from ecu.signal_columns import EcuSignalRecorder
 from hilbus.bench import Bench, DbcLink, Step, cycles
 from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
 from hilbus.bus.secoc import KEY_BYTES
@@ -33,6 +34,7 @@ from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.exit_codes import EXIT_FAILED, EXIT_USAGE
+from hilbus.runtime.record_mf4 import mf4_missing
 from plant_emulator import Plant, PlantEvent
 from plant_emulator.kpi import (
     KpiRecorder,
@@ -67,11 +69,14 @@ class EcuRecorder:
     """A bench observer: the KPIs' true signals after each step, the ECU's phase changes and kiss
     observations (at t_k), the OR of its fault bits, with ``trace`` one row per cycle for the CSV, and with
     ``out`` the run folder's truth.csv (the plant after each step, as the plant node writes it) and ecu.csv
-    (the ECU's signals of cycle k at t_k), streamed."""
+    (the ECU's signals of cycle k at t_k), streamed; with ``mf4`` also truth.mf4 and ecu.mf4 from them."""
 
-    def __init__(self, trace: bool = False, out: Path | None = None) -> None:
-        self.truth_csv = TruthRecorder(out / "truth.csv", realtime=False) if out is not None else None
-        self.ecu_csv = TruthRecorder(out / "ecu.csv", realtime=False) if out is not None else None
+    def __init__(self, trace: bool = False, out: Path | None = None, mf4: bool = False) -> None:
+        self.truth_csv: TruthRecorder | None = None
+        self.ecu_csv: EcuSignalRecorder | None = None
+        if out is not None:
+            self.truth_csv = TruthRecorder(out / "truth.csv", realtime=False, mf4=out / "truth.mf4" if mf4 else None)
+            self.ecu_csv = EcuSignalRecorder(out / "ecu.csv", realtime=False, mf4=out / "ecu.mf4" if mf4 else None)
         self.kpi = KpiRecorder()
         self.phases: list[tuple[float, int]] = []
         self.kiss: list[tuple[float, float, float]] = []
@@ -130,15 +135,17 @@ def run_closed_loop(
     overrides: dict[str, Any] | None = None,
     sensors: str | SensorSpec | None = None,
     out: Path | None = None,
+    mf4: bool = False,
 ) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
     (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
     calibration, a plant ``overrides`` entry ``"section.field": value``, a ``sensors`` set name or file) raises
-    ValueError or CalibrationError. ``out``: stream truth.csv and ecu.csv into this (existing) folder."""
+    ValueError or CalibrationError. ``out``: stream truth.csv and ecu.csv into this (existing) folder (``mf4``:
+    and their MF4 copies at the end)."""
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
     plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides, sensors=sensors)
-    rec = EcuRecorder(trace, out)
+    rec = EcuRecorder(trace, out, mf4)
     # the in-process loop sends no frame (the link only quantises and holds): a throwaway SecOC key
     link = DbcLink(Codec("PLANT", key=secrets.token_bytes(KEY_BYTES))) if dbc_effects else None
     bench = Bench(plant, ecu, link=link, observers=[rec])
@@ -228,6 +235,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--no-report", action="store_true", help="with --out: skip the figures and report.md")
     ap.add_argument(
+        "--mf4",
+        action="store_true",
+        help="with --out: also truth.mf4 and ecu.mf4 (ASAM MDF 4, SI units and comments; needs the mf4 extra)",
+    )
+    ap.add_argument(
         "--dbc-effects",
         action="store_true",
         help="quantise and hold the exchanged values as dbc/amt.dbc does (what a bus run sees)",
@@ -253,6 +265,10 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m amt_hil.closed_loop``: run, print the table; bad input is one line on stderr, exit 2."""
     args = _parser().parse_args(argv)
     out = Path(args.out) if args.out else None
+    why = ("--mf4 writes into the run folder: give --out DIR" if out is None else mf4_missing()) if args.mf4 else None
+    if why is not None:
+        print(f"closed_loop: {why}", file=sys.stderr)
+        return EXIT_USAGE
     if out is not None:
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -272,6 +288,7 @@ def main(argv: list[str] | None = None) -> int:
             overrides=parse_set(args.overrides),
             sensors=args.sensors,
             out=out,
+            mf4=args.mf4,
         )
     except (CalibrationError, DbcError, ValueError) as exc:
         print(f"closed_loop: {exc}", file=sys.stderr)
