@@ -74,8 +74,9 @@ def test_main_job_prints_kpis_and_writes_the_run_folder(main_job):
     out, stdout = main_job
     assert "N-1" in stdout and "1-2" in stdout and "E_d" in stdout
     written = ("bus.log", "truth.csv", "events.csv", "kpi.csv", "kpi.json", "runinfo.json", "runinfo-plant.json")
-    for name in (*written, "report.md", "shift_N-1.png", "shift_1-2.png"):  # the report by default
-        assert (out / name).stat().st_size > 0, name
+    for name in (*written, "ecu.csv", "runinfo-ecu.json", "report.md", "shift_N-1.png", "shift_1-2.png"):
+        assert (out / name).stat().st_size > 0, name  # the ECU's signals (ecu run --report) and the report
+    assert "ECU signals from: ecu.csv" in (out / "report.md").read_text()  # its references are plotted
     info = json.loads((out / "runinfo.json").read_text())
     assert info["mode"] == "lockstep" and info["bus"].startswith("udp:")
     assert info["dbc"]["sha256"] == _sha(DBC)

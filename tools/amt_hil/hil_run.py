@@ -38,6 +38,7 @@ from hilbus.cli.common import make_parser, positive
 from hilbus.cli.runinfo import FileRef, RunInfo, write_runinfo
 from hilbus.exit_codes import EXIT_FAILED, EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.host import Cyclictest
+from hilbus.runtime.record_mf4 import mf4_missing
 from plant_emulator.param_file import default_params_path, load_params
 from plant_emulator.param_overrides import add_set_option, apply_overrides, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
@@ -75,6 +76,12 @@ def _parser() -> argparse.ArgumentParser:
         "--no-report", action="store_true", help="skip the figures and report.md (amt-report DIR remakes them)"
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr while the nodes run")
+    p.add_argument(
+        "--mf4",
+        action="store_true",
+        help="also truth.mf4 and ecu.mf4 (ASAM MDF 4, SI units and comments, on the bus log's time base; the "
+        "mf4 extra)",
+    )
     p.add_argument(
         "--timeout",
         type=float,
@@ -183,7 +190,7 @@ def _check_inputs(args: argparse.Namespace) -> str:
             load_key(args.secoc_key)
     except (CalibrationError, ValueError, OSError) as exc:
         return " ".join(str(exc).split())
-    return ""
+    return (mf4_missing() or "") if args.mf4 else ""
 
 
 def _scenario_duration(scenario: str) -> float:
@@ -215,7 +222,10 @@ def _node_commands(args: argparse.Namespace, run_dir: Path, bus: str) -> tuple[l
     cpus = _cpus(args.cpus)
     # The ECU gets no --timeout: this script stops it when the plant is done, and a plant that is slow
     # to start (a JIT compilation on a loaded machine) must not make it give up.
-    ecu_cmd = [py, "-m", "ecu.cli", "run", *common] + (["--cpu", str(cpus[1])] if cpus else [])
+    mf4 = ["--mf4"] if args.mf4 else []
+    # the ECU's internal signals into the run folder (ecu.csv): the report plots its references from them
+    ecu_cmd = [py, "-m", "ecu.cli", "run", *common, "--report", str(run_dir), *mf4]
+    ecu_cmd += ["--cpu", str(cpus[1])] if cpus else []
     if args.calibration:
         ecu_cmd += ["--calibration", str(Path(args.calibration).resolve())]
     plant_cmd = [
@@ -234,6 +244,7 @@ def _node_commands(args: argparse.Namespace, run_dir: Path, bus: str) -> tuple[l
         str(run_dir / "bus.log"),
         "--report",
         str(run_dir),
+        *mf4,
     ]
     plant_cmd += ["--cpu", str(cpus[0])] if cpus else []
     if args.duration:

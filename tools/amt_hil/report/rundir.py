@@ -214,8 +214,8 @@ def _missing(ecu: dict[str, np.ndarray], source: str) -> list[str]:
     out = []
     if "omega_e_ref" not in ecu:
         out.append(
-            "ω_e and ω_c references, x_c reference: the ECU keeps them in its process in a bus run "
-            "(not on the bus); an in-process run (closed_loop --out) writes them to ecu.csv"
+            "ω_e and ω_c references, x_c reference: not on the bus, and no ecu.csv here (`ecu run --report "
+            "DIR` writes them into the plant's report folder; amt-hil and closed_loop --out do)"
         )
     return out
 
