@@ -214,3 +214,5 @@ class StepRecorder(WriteGuard):
                 write_mf4(self.path, self.mf4, self.columns, self.kinds, realtime=self.realtime, comment=self.what)
             except OSError as exc:
                 self.failed(f"{self.what} {self.mf4}", exc)
+            except Exception as exc:  # asammdf's own errors (MdfException, ...): one line, the CSV stays
+                self.error = f"cannot write {self.what} {self.mf4}: {' '.join(str(exc).split())}; the CSV is complete"

@@ -182,3 +182,25 @@ def test_ctrl_c_leaves_a_complete_ecu_csv_and_its_mf4(tmp_path):
     assert text.endswith("\n") and len(rows) > 10 and {len(r) for r in rows} == {len(rows[0])}
     mdf, channels = _mf4(tmp_path / "ecu.mf4")
     assert len(mdf.get("step").samples) == len(rows) - 1 and set(rows[0]) <= set(channels)
+
+
+def test_closed_loop_mf4_without_out_is_one_line_exit_2(capsys):
+    from amt_hil.closed_loop import main as closed_loop
+
+    assert closed_loop(["--scenario", "launch_1_2", "--mf4"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--out" in err and "\n" not in err
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+def test_an_mf4_on_a_full_disk_is_one_line_and_the_csv_stays(tmp_path):
+    from hilbus.runtime.recorder import StepRecorder
+
+    (tmp_path / "r.mf4").symlink_to("/dev/full")
+    rec = StepRecorder(tmp_path / "r.csv", realtime=False, mf4=tmp_path / "r.mf4")
+    for k in range(10):
+        rec.record(k, k * 1e-3, {"x": float(k)})
+    rec.close()
+    assert rec.error is not None and "\n" not in rec.error
+    assert str(tmp_path / "r.mf4") in rec.error and "No space left on device" in rec.error
+    assert len((tmp_path / "r.csv").read_text().splitlines()) == 11  # header and the 10 rows
