@@ -31,7 +31,9 @@ from hilbus.contract.messages import BASE_PERIOD_S
 from hilbus.contract.protocols import Controller
 from hilbus.contract.signals import Commands, EcuStatus
 from hilbus.runtime.app import NodeApp, Outputs
-from hilbus.runtime.recorder import StepRecorder
+
+if TYPE_CHECKING:
+    from hilbus.runtime.recorder import StepRecorder
 
 E2E_SET_REJECTS = 3  #: Fault.E2E_ERROR is set at this many rejected plant measurement frames ...
 E2E_WINDOW_CYCLES = 10  #: ... within this many computed cycles, and cleared after as many clean cycles
