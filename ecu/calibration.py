@@ -113,6 +113,18 @@ class EngineLag:
 
 
 @dataclass(frozen=True, slots=True)
+class ReportLag:
+    """Identification of the engine torque report's lag behind the delivered torque (ecu/report_lag.py)."""
+
+    nominal_s: float  #: s, the lag assumed until the ECU has seen the engine with the clutch open
+    max_s: float  #: s, plausibility limit of the estimate
+    memory_s: float  #: s, forgetting time of the fit, counted in fitted (open-clutch) cycles
+    prior_cycles: float  #: -, weight of the nominal value, in cycles of `excitation`
+    excitation: float  #: N*m/s, torque slope the prior weight is counted in
+    settle_s: float  #: s, an open clutch is fitted only after this long (the residual of T_c has decayed)
+
+
+@dataclass(frozen=True, slots=True)
 class EngineSpeedLoop:
     kp: tuple[float, ...]  #: N*m*s/rad per gear (C2); 0 <= kp < 450 N*m request range / 0.5 rpm (8.6e3)
     ki: tuple[float, ...]  #: N*m/rad per gear; 0 <= ki < kp's limit / dt (8.6e6)
@@ -221,6 +233,7 @@ class Calibration:
     kiss_point: KissPoint
     position_loop: PositionLoop
     engine_lag: EngineLag
+    report_lag: ReportLag
     engine_speed_loop: EngineSpeedLoop
     clutch_speed_loop: ClutchSpeedLoop
     torque_loop: TorqueLoop
@@ -249,6 +262,7 @@ _SECTIONS: dict[str, type] = {
     "kiss_point": KissPoint,
     "position_loop": PositionLoop,
     "engine_lag": EngineLag,
+    "report_lag": ReportLag,
     "engine_speed_loop": EngineSpeedLoop,
     "clutch_speed_loop": ClutchSpeedLoop,
     "torque_loop": TorqueLoop,

@@ -29,6 +29,7 @@ from ecu.open_detect import OpenWindow, no_torque, open_push
 from ecu.phase_laws import CycleInputs, LawState, Refs, SlipLoops, SyncLoop, follow_observation, on_entry, phase_law
 from ecu.phases import STANDSTILL_SPEED, PhaseInputs, PhaseState, next_phase, phase_init, recovery_phase
 from ecu.position_loop import position_loop
+from ecu.report_lag import ReportLagState, report_lag_init, report_lag_step
 from ecu.sample_window import SampleWindow, window_push
 from ecu.speed_loops import C3State
 from hilbus.contract.protocols import Controller
@@ -42,6 +43,8 @@ SlowInputs = tuple[int, Synchro, float, int, float]
 LAG_FIT_ABOVE_IDLE = 1.15
 _KISS_OPEN_PHASES = (Phase.STANDBY, Phase.SYNCHRONIZATION, Phase.FAULT, Phase.GO_TO_SLIPPING)  #: bias, arming
 _KISS_DETECT_PHASES = (Phase.GO_TO_SLIPPING, Phase.SLIPPING_CLOSING)  #: engagement approaching the kiss point
+#: the clutch is open here once the bearing is past the kiss point (the report-lag fit)
+_REPORT_LAG_PHASES = (Phase.STANDBY, Phase.SYNCHRONIZATION, Phase.GO_TO_SLIPPING, Phase.SLIPPING_OPENING)
 
 
 class EcuState(NamedTuple):
@@ -64,6 +67,7 @@ class EcuState(NamedTuple):
     lag: LagState | None = None  #: engine torque-response identification (None: from the first computed cycle)
     slip_win: SampleWindow = SampleWindow()  #: slip history of this slipping-closing (lock-up detection)
     open_win: OpenWindow = OpenWindow()  #: engine speed and torque of this slipping-opening (clutch-open test)
+    rlag: ReportLagState | None = None  #: the torque report's lag identification (None: from the first cycle)
 
 
 def ecu_init(d: Derived, m: Measurements) -> EcuState:
@@ -131,9 +135,10 @@ def ecu_step(
     e = _estimate(d, s, m, ages, elapsed, k)
     u = PhaseInputs(t, e.tc_hat, e.kiss.estimate, e.started, lost, verdict is Verdict.RECOVERED, e.locked, e.no_torque)
     ph = next_phase(s.ph, m, u, cal)
-    c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, e.tc_hat, e.kiss, e.lag.tau)
+    tau_e = engine_only_lag(cal, e.lag.tau, e.rlag.tau)
+    c = CycleInputs(t, m, ph, ph.phase != s.ph.phase, e.tc_hat, e.kiss, tau_e)
     law = _references(d, s.law, c, e)
-    engine, cur, i_pos, sat_time = _outputs(d, s, c, law, e.lag.tau, ages, lost)
+    engine, cur, i_pos, sat_time = _outputs(d, s, c, law, tau_e, ages, lost)
 
     faults = fault_word(cal, m, ph.timeout, lost, e2e_error, sat_time)
     slow_out = (law.refs.ts, law.refs.gear_request) if slow_tick else s.slow_out
@@ -141,7 +146,7 @@ def ecu_step(
     status = EcuStatus(ph.phase, ph.target_gear, e.tc_hat, e.kiss.estimate, faults, mon.episodes, False)
     new = EcuState(
         k, ph, e.est, e.kiss, e.tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, e.lag,
-        e.slip_win, e.open_win,
+        e.slip_win, e.open_win, e.rlag,
     )  # fmt: skip
     return new, cmd, status
 
@@ -152,6 +157,7 @@ class Estimates(NamedTuple):
     est: EstimatorState
     tc_hat: float  #: N*m, T_c hat (eq. 24)
     lag: LagState  #: engine torque-response identification
+    rlag: ReportLagState  #: torque report's lag identification
     kiss: KissState
     observed: bool  #: a new kiss observation this cycle
     started: bool  #: the clutch started to transmit torque
@@ -167,10 +173,16 @@ def _estimate(d: Derived, s: EcuState, m: Measurements, ages: InputAges, elapsed
     cal = d.cal
     dt = cal.cycle.dt
     h = sample_interval(s.est, ages.speeds, elapsed * dt)
+    h = h if h >= 0.5 * dt else 0.0
     lag = _learn_lag(d, s, m, k)
+    rlag = s.rlag if s.rlag is not None else report_lag_init(cal.report_lag, s.est.torque_f)
     est, tc_hat = estimator_step(
-        s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h if h >= 0.5 * dt else 0.0, ages.speeds
+        s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h, ages.speeds, rlag.tau
     )
+    if h > 0.0:  # the fit on the uncompensated estimate: the open clutch's T_c hat is the report's error alone
+        clutch_open = s.ph.phase in _REPORT_LAG_PHASES and m.x_c >= s.kiss.estimate + 0.5 * cal.clutch.open_margin
+        tc0 = est.torque_f - cal.model.J_e * est.d_omega - s.kiss.bias
+        rlag = report_lag_step(cal.report_lag, rlag, est.torque_f, tc0, clutch_open, cal.estimator.tau, h)
     kiss, observed, started = _learn_kiss(d, s, m, tc_hat)
     # after an overrun the window takes the new sample as the next one: for a slipping clutch the compressed gap
     # steepens the slope (never an early lock-up), for a locked one the slip is zero either way; restarting the
@@ -183,6 +195,7 @@ def _estimate(d: Derived, s: EcuState, m: Measurements, ages: InputAges, elapsed
         est,
         tc_hat,
         lag,
+        rlag,
         kiss,
         observed,
         started,
@@ -191,6 +204,12 @@ def _estimate(d: Derived, s: EcuState, m: Measurements, ages: InputAges, elapsed
         lock_seen(win, d.lock_n, d.lock_mean_max, d.lock_slope_max, dt),
         no_torque(owin, d.open_n, cal.model.J_e, d.open_bound, dt),
     )
+
+
+def engine_only_lag(cal: Calibration, tau_fit: float, tau_report: float) -> float:
+    """The engine's own torque lag (s): the fit from request to report sees the engine and the report's lag in
+    series, about their sum for two first-order lags; what the plans and the decoupling need is the engine's."""
+    return max(cal.engine_lag.min_s, tau_fit - tau_report)
 
 
 def _references(d: Derived, law: LawState, c: CycleInputs, e: Estimates) -> LawState:
@@ -335,6 +354,8 @@ class Ecu:
         if s is None:
             return {}
         r, slip = s.law.refs, s.law.slip
+        lag = s.lag.tau if s.lag is not None else self.calibration.engine_lag.nominal_s
+        report_lag = s.rlag.tau if s.rlag is not None else self.calibration.report_lag.nominal_s
         return {
             "t": s.k * self.calibration.cycle.dt,
             "phase": int(s.ph.phase),
@@ -360,7 +381,8 @@ class Ecu:
             "faults": int(s.status.faults) if s.status is not None else 0,
             "fault_episodes": s.mon.episodes,
             "held_cycles": s.mon.held_cycles,
-            "engine_lag": s.lag.tau if s.lag is not None else self.calibration.engine_lag.nominal_s,
+            "engine_lag": engine_only_lag(self.calibration, lag, report_lag),
+            "report_lag": report_lag,
         }
 
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+from ecu.report_lag import compensated
+
 
 class EstimatorState(NamedTuple):
     omega_prev: float  #: rad/s, last engine speed sample
@@ -32,16 +34,26 @@ def sample_interval(s: EstimatorState, age: float, elapsed_s: float) -> float:
 
 
 def estimator_step(
-    s: EstimatorState, omega_e: float, engine_torque: float, J_e: float, tau: float, h: float, age: float = 0.0
+    s: EstimatorState,
+    omega_e: float,
+    engine_torque: float,
+    J_e: float,
+    tau: float,
+    h: float,
+    age: float = 0.0,
+    report_lag: float = 0.0,
 ) -> tuple[EstimatorState, float]:
     """Advance to a sample taken ``h`` s after the last one and ``age`` s before now; returns (state,
-    T_c hat [N*m]). ``h`` <= 0 (no new sample): the state is kept, only its lag grows."""
-    if h <= 0.0:
-        return s._replace(lag=age), s.torque_f - J_e * s.d_omega
-    k = 1.0 / (tau + h)
-    d = (tau * s.d_omega + (omega_e - s.omega_prev)) * k
-    tf = (tau * s.torque_f + h * engine_torque) * k
-    return EstimatorState(omega_e, d, tf, age), tf - J_e * d
+    T_c hat [N*m]). ``h`` <= 0 (no new sample): the state is kept, only its lag grows. ``report_lag``: how
+    late the torque report is (s, ``ecu/report_lag.py``); the filtered report is lead-compensated by it."""
+    if h > 0.0:
+        k = 1.0 / (tau + h)
+        d = (tau * s.d_omega + (omega_e - s.omega_prev)) * k
+        tf = (tau * s.torque_f + h * engine_torque) * k
+        s = EstimatorState(omega_e, d, tf, age)
+    else:
+        s = s._replace(lag=age)
+    return s, compensated(s.torque_f, engine_torque, report_lag, tau) - J_e * s.d_omega
 
 
 def lowpass(y: float, u: float, tau: float, dt: float) -> float:

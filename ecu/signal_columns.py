@@ -38,7 +38,8 @@ ECU_COLUMNS: dict[str, Column] = {
     "faults": Column("", "fault bits of ECU_Status"),
     "fault_episodes": Column("", "safe-state episodes caused by missing inputs"),
     "held_cycles": Column("", "cycles run with outputs held"),
-    "engine_lag": Column("s", "identified engine lag tau"),
+    "engine_lag": Column("s", "the engine's own torque lag as identified (request-to-report fit less report_lag)"),
+    "report_lag": Column("s", "identified lag of the torque report behind the delivered torque"),
 }
 
 

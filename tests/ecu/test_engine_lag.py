@@ -56,3 +56,61 @@ def test_the_loop_shrinks_only_on_a_slower_engine():
     w = 30.0  # rad/s, kp/J_e of the shipped C2
     assert loop_scale(CAL, CAL.nominal_s, w) == 1.0
     assert loop_scale(CAL, 0.1, w) * w * 0.1 == pytest.approx(CAL.crossover_lag)
+
+
+def _small_steps(tau: float, noise: float, fit, seconds: float = 3.0, seed: int = 2) -> float:
+    """Request steps of 2.5-6 N*m every 50 ms around 60 N*m, the size a closed loop's corrections have, and
+    ``noise`` N*m on the report; ``fit(u_prev, y, k)`` is called every cycle and returns its tau."""
+    rng = random.Random(seed)
+    te, u = 60.0, 60.0
+    tau_hat = math.nan
+    for k in range(1, int(seconds / DT)):
+        u_prev = u
+        te = u_prev + (te - u_prev) * math.exp(-DT / tau)
+        tau_hat = fit(u_prev, te + rng.gauss(0.0, noise), k)
+        if k % 50 == 0:
+            u = te + rng.choice((-1.0, 1.0)) * rng.uniform(2.5, 6.0)
+    return tau_hat
+
+
+def _shipped():
+    state = {"s": lag_init(CAL, 60.0)}
+
+    def fit(u_prev: float, y: float, k: int) -> float:
+        state["s"] = lag_step(CAL, state["s"], y, u_prev, True, k, DT)
+        return state["s"].tau
+
+    return fit
+
+
+def _plain_least_squares():
+    """An ordinary least-squares fit of the same model, written out here: no prior, no forgetting, every cycle
+    with |u - y[k-1]| >= min_step."""
+    acc = {"a11": 0.0, "a12": 0.0, "a22": 0.0, "r1": 0.0, "r2": 0.0, "y": 60.0}
+
+    def fit(u_prev: float, y: float, k: int) -> float:
+        p1, p2, dy = u_prev, -acc["y"], y - acc["y"]
+        if abs(u_prev - acc["y"]) >= CAL.min_step:
+            for key, v in (("a11", p1 * p1), ("a12", p1 * p2), ("a22", p2 * p2), ("r1", p1 * dy), ("r2", p2 * dy)):
+                acc[key] += v
+        acc["y"] = y
+        det = acc["a11"] * acc["a22"] - acc["a12"] ** 2
+        b = (acc["a11"] * acc["r2"] - acc["a12"] * acc["r1"]) / det if det > 0.0 else math.nan
+        return -DT / math.log(1.0 - b) if 0.0 < b < 1.0 else math.nan
+
+    return fit
+
+
+@pytest.mark.parametrize("seed", [2, 4])
+def test_report_noise_on_small_steps_does_not_make_the_engine_look_fast(seed):
+    # instrumental variables are consistent under white report noise: 1 N*m moves the estimate by its scatter
+    # only, judged against the same fit without noise (which the nominal prior holds a little towards 20 ms)
+    clean = _small_steps(0.04, 0.0, _shipped(), seed=seed)
+    assert _small_steps(0.04, 1.0, _shipped(), seed=seed) == pytest.approx(clean, rel=0.15)
+
+
+def test_plain_least_squares_is_biased_there():
+    # the sensitivity twin: least squares reads the same noisy 40 ms engine as much faster
+    clean = _small_steps(0.04, 0.0, _plain_least_squares())
+    assert clean == pytest.approx(0.04, rel=0.05)
+    assert _small_steps(0.04, 1.0, _plain_least_squares()) < 0.7 * clean

@@ -52,7 +52,7 @@ class Case:
     nominal_offset_mm: float = 0.0  #: the ECU's nominal characteristic this far off the true one
     overrides: tuple[tuple[str, Any], ...] = ()
     sensors: str | None = None  #: a named sensor set
-    torque_gain_error: float | None = None  #: -, the engine's reported torque reads this much high (+) or low
+    torque_report: tuple[tuple[str, float], ...] = ()  #: the engine torque report's sensor fields (lag_s, gain_error..)
 
 
 def _grade(percent: float) -> tuple[tuple[str, Any], ...]:
@@ -68,8 +68,14 @@ MATRIX: tuple[Case, ...] = (
     Case("sensors-realistic", "the realistic sensor set (toothed wheels, noise, lagged torque)", sensors="realistic"),
     Case("lag-50ms", "engine torque lag 50 ms (20 nominal)", overrides=(("engine.torque_lag_s", 0.05),)),
     Case("lag-100ms", "engine torque lag 100 ms", overrides=(("engine.torque_lag_s", 0.10),)),
-    Case("torque-read+10", "reported engine torque 10 % high", torque_gain_error=0.10),
-    Case("torque-read-10", "reported engine torque 10 % low", torque_gain_error=-0.10),
+    Case("torque-read+10", "reported engine torque 10 % high", torque_report=(("gain_error", 0.10),)),
+    Case("torque-read-10", "reported engine torque 10 % low", torque_report=(("gain_error", -0.10),)),
+    Case(
+        "report-lag-20ms", "torque report 20 ms late, 1 N*m noise", torque_report=(("lag_s", 0.02), ("noise_sd", 1.0))
+    ),
+    Case(
+        "report-lag-40ms", "torque report 40 ms late, 1 N*m noise", torque_report=(("lag_s", 0.04), ("noise_sd", 1.0))
+    ),
     Case("mass-1200", "vehicle 1200 kg", overrides=(("vehicle.mass_kg", 1200.0),)),
     Case("mass-1700", "vehicle 1700 kg", overrides=(("vehicle.mass_kg", 1700.0),)),
     Case("wear-medium", "medium-wear clutch (kiss 2 mm closer)", clutch="medium"),
@@ -109,12 +115,10 @@ class Verdict:
 
 
 def _sensor_spec(case: Case) -> SensorSpec | str | None:
-    if case.torque_gain_error is None:
+    if not case.torque_report:
         return case.sensors
     base = load_sensor_set(case.sensors or "ideal", "robustness")
-    return SensorSpec.from_mapping(
-        {"engine_torque": {"gain_error": case.torque_gain_error}}, f"robustness case {case.name}", base
-    )
+    return SensorSpec.from_mapping({"engine_torque": dict(case.torque_report)}, f"robustness case {case.name}", base)
 
 
 def judge_row(r: ShiftKpi) -> tuple[str, ...]:
