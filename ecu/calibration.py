@@ -164,6 +164,7 @@ class References:
     ramp_margin: float  #: s, design time left after the ramp (upshifts)
     slip_ready: tuple[float, ...]  #: rad/s per gear
     slip_pre: tuple[float, ...]  #: rad/s per gear
+    ready_wait: tuple[float, ...]  #: s per gear: go-to-slipping closes in after this long at the latest
     upshift_torque_share: tuple[float, ...]  #: -, per gear: share of the driver's torque carried while slipping
     engine_rate: float  #: rad/s^2
     drag_use: float  #: -, share of the drag torque a falling engine-speed ramp may use
@@ -284,6 +285,7 @@ _PER_GEAR = {
     ("references", "torque_ramp_time"),
     ("references", "slip_ready"),
     ("references", "slip_pre"),
+    ("references", "ready_wait"),
     ("references", "upshift_torque_share"),
 }
 

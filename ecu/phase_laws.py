@@ -186,8 +186,13 @@ def _go_to_slipping(d: Derived, c: CycleInputs, s: LawState) -> LawState:
         omega_c_sync = omega_sync(cal.model, m.omega_w, g_new)  # smooth, unlike the disc speed under first torque
         target_e = max(omega_c_sync + per_gear(cal.references.slip_pre, g_new), en.omega_ref_floor)
         slip = m.omega_e - omega_c_sync
+        # closes in at slip_ready, or after ready_wait in go-to-slipping at the latest (the clutch takes over the
+        # rest of the engine's fall; stretched for a slower engine than the nominal, as the plans are), or where
+        # the engine reaches its floor
+        slow = max(c.engine_lag / cal.engine_lag.nominal_s, 1.0)
+        waited = c.t - c.ph.t_entry >= slow * per_gear(cal.references.ready_wait, g_new)
         ready = 0.0 < slip <= per_gear(cal.references.slip_ready, g_new) or (
-            m.omega_e <= en.omega_ref_floor + 2.0 and slip > 0.0
+            (m.omega_e <= en.omega_ref_floor + 2.0 or waited) and slip > 0.0
         )
     omega_e_ref, d_omega_e_ref = _engine_ramp(cal, r.omega_e_ref, target_e)
     hold = kiss.estimate + pr.hold_margin
