@@ -97,10 +97,14 @@ class RxSupervisor:
         self.other: dict[str, dict[str, int]] = {}  #: DBC messages this node does not receive -> reason counts
         self._late: set[str] = set()
         self.e2e: dict[str, E2EMachine] = {n: E2EMachine(s.e2e) for n, s in codec.rx.items()}
+        #: per RX message: its sender's cycles up to the latest used frame, counted from the alive counter
+        #: (each used frame 1 + the frames it shows lost; a first frame after a timeout counts 1): the sender's
+        #: time base, which a sender that pauses does not advance (``InputAges.plant_cycle``)
+        self.sequence: dict[str, int] = dict.fromkeys(codec.rx, 0)
         #: per RX message: the last used frame not yet followed by a good one, and the last that was (its
-        #: values and time): a counter failure takes the message back to the confirmed one
-        self._pending: dict[str, tuple[dict[str, float], float]] = {}
-        self._confirmed: dict[str, tuple[dict[str, float], float]] = {}
+        #: values, time and sequence): a counter failure takes the message back to the confirmed one
+        self._pending: dict[str, tuple[dict[str, float], float, int]] = {}
+        self._confirmed: dict[str, tuple[dict[str, float], float, int]] = {}
         #: frames on this node's own TX ids that it did not send, per message (the endpoint counts them), and
         #: the frames that show a second node of this kind (``Endpoint.counts.twins``: cross-talk)
         self.foreign: Counter[str] = Counter()
@@ -189,13 +193,15 @@ class RxSupervisor:
             pending = self._pending.get(result.name)
             if pending is not None and after_good:
                 self._confirmed[result.name] = pending
-            self._pending[result.name] = (result.signals, now)
+            seq = self.sequence[result.name] + 1 + (0 if result.name in self._late else result.lost)
+            self._pending[result.name] = (result.signals, now, seq)
             if last is not None:
                 counts.longest_gap_s = max(counts.longest_gap_s, now - last)
             if result.name not in self._late:  # a counter gap across a timeout is the timeout, not lost frames
                 counts.lost += result.lost
             self.latest[result.name] = result.signals
             self.last_rx[result.name] = now
+            self.sequence[result.name] = seq
             self._late.discard(result.name)
             return result
         name = result.name
@@ -210,7 +216,7 @@ class RxSupervisor:
                 self._pending.pop(name, None)
                 confirmed = self._confirmed.get(name)
                 if confirmed is not None:
-                    self.latest[name], self.last_rx[name] = confirmed
+                    self.latest[name], self.last_rx[name], self.sequence[name] = confirmed
         else:
             per = self.other.setdefault(name, {})
             per[result.reason] = per.get(result.reason, 0) + 1

@@ -45,7 +45,11 @@ Latest = Mapping[str, Mapping[str, float]]
 
 
 class AgeSource(Protocol):
-    """Anything that tells the age of a received message's latest valid value (``RxSupervisor``)."""
+    """Anything that tells the age of a received message's latest valid value and its sender's cycle
+    (``RxSupervisor``)."""
+
+    @property
+    def sequence(self) -> Mapping[str, int]: ...
 
     def age(self, name: str, now: float) -> float: ...
 
@@ -58,8 +62,11 @@ class Quantizer(Protocol):
 
 
 def input_ages(rx: AgeSource, now: float) -> InputAges:
-    """ECU side: the age of each measurement message at ``now`` (from the receive supervision)."""
-    return InputAges(rx.age(SPEEDS, now), rx.age(CLUTCH_LOOP, now), rx.age(GEARBOX, now), rx.age(DRIVER, now))
+    """ECU side: the age of each measurement message at ``now`` and the plant cycle of the speed sample
+    (from the receive supervision)."""
+    return InputAges(
+        rx.age(SPEEDS, now), rx.age(CLUTCH_LOOP, now), rx.age(GEARBOX, now), rx.age(DRIVER, now), rx.sequence[SPEEDS]
+    )
 
 
 def measurements_to_signals(m: Measurements) -> dict[str, dict[str, float]]:

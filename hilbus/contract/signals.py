@@ -90,12 +90,18 @@ class EcuStatus:
 class InputAges:
     """Age of the latest valid value of each measurement message at this cycle [s]: the time since its
     last valid frame arrived (AUTOSAR COM deadline monitoring); ``inf`` = never received. The ECU's
-    input monitor turns them into hold / safe state / recovery."""
+    input monitor turns them into hold / safe state / recovery. With them, the plant cycle of the speed
+    sample (the plant's time base, which the ECU's phase clocks follow)."""
 
     speeds: float = 0.0  #: PLANT_Speeds (omega_e, omega_c, omega_w), 1 ms
     clutch_loop: float = 0.0  #: PLANT_ClutchLoop (x_c, p_a, T_e), 1 ms
     gearbox: float = 0.0  #: PLANT_Gearbox (gear, synchro), 10 ms
     driver: float = 0.0  #: PLANT_Driver (pedal, shift request, brake pedal), 10 ms
+    #: the plant cycle of the latest PLANT_Speeds sample: the plant's cycles sent up to it, counted by the
+    #: receive supervision from the E2E alive counter (``RxSupervisor.sequence``); the difference between two
+    #: calls is the plant time between their samples, which a stalled plant (a pause of the car) does not
+    #: advance while the wall clock runs on. None: not counted (the controller takes its own elapsed cycles)
+    plant_cycle: int | None = None
 
     @property
     def fast(self) -> float:

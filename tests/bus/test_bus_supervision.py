@@ -162,3 +162,18 @@ def test_one_stray_contract_id_frame_does_not_end_a_run_two_of_a_stream_do():
     assert sup.contract_mismatch is None
     sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", other)), 0.4)
     assert sup.contract_mismatch is not None and f"{other['PlantContractId']:#010x}" in sup.contract_mismatch
+
+
+def test_the_sequence_counts_the_senders_cycles_of_the_used_sample():
+    # the plant's time base as the ECU sees it (InputAges.plant_cycle): one per frame sent, lost ones included
+    plant, ecu = Codec("PLANT"), Codec("ECU")
+    sup = RxSupervisor(ecu, start=0.0)
+    sent = [plant.encode("PLANT_Speeds", {"EngineSpeed": 100.0 * k}) for k in range(1, 7)]
+    for k in (0, 1, 3):  # the third frame lost on the way: a counter step of 2
+        sup.on_frame(ecu.decode(sent[k]), 1e-3 * k)
+    assert sup.sequence["PLANT_Speeds"] == 4 and sup.sequence["PLANT_ClutchLoop"] == 0
+    sup.on_frame(ecu.decode(sent[3]), 0.004)  # a repeat is no new cycle; the values go back to the confirmed frame
+    assert sup.latest["PLANT_Speeds"]["EngineSpeed"] == 200.0 and sup.sequence["PLANT_Speeds"] == 2
+    sup.update(0.010)  # a receive timeout: the counter gap across it is unknown, the next frame counts one
+    sup.on_frame(ecu.decode(sent[5]), 0.011)
+    assert sup.latest["PLANT_Speeds"]["EngineSpeed"] == 600.0 and sup.sequence["PLANT_Speeds"] == 3

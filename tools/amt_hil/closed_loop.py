@@ -18,6 +18,7 @@ import argparse
 import csv
 import secrets
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,7 +28,7 @@ from ecu import CalibrationError, Ecu, load_calibration
 from ecu.calibration import DEFAULT_PATH as CALIBRATION
 from ecu.calibration import Calibration
 from ecu.signal_columns import EcuSignalRecorder
-from hilbus.bench import Bench, DbcLink, Step, cycles
+from hilbus.bench import Bench, DbcLink, PauseProfile, PausingPlant, Step, cycles
 from hilbus.bus.codec import DEFAULT_DBC, Codec, DbcError
 from hilbus.bus.secoc import KEY_BYTES
 from hilbus.cli.common import make_parser, positive
@@ -52,6 +53,8 @@ from plant_emulator.param_overrides import add_set_option, parse_set
 from plant_emulator.scenario import load_scenario, scenarios_dir
 from plant_emulator.sensors import SensorSpec, add_sensors_option
 
+PAUSED_RUN_LIMIT = 10  #: a paused plant's run ends after at most this many times its cycles of wall (bench) time
+
 
 @dataclass
 class ClosedLoopResult:
@@ -69,9 +72,18 @@ class EcuRecorder:
     """A bench observer: the KPIs' true signals after each step, the ECU's phase changes and kiss
     observations (at t_k), the OR of its fault bits, with ``trace`` one row per cycle for the CSV, and with
     ``out`` the run folder's truth.csv (the plant after each step, as the plant node writes it) and ecu.csv
-    (the ECU's signals of cycle k at t_k), streamed; with ``mf4`` also truth.mf4 and ecu.mf4 from them."""
+    (the ECU's signals of cycle k at t_k), streamed; with ``mf4`` also truth.mf4 and ecu.mf4 from them.
+    ``stepped``: whether the bench cycle just run stepped the plant (a paused plant's state repeats; the KPIs
+    and truth.csv take it once)."""
 
-    def __init__(self, trace: bool = False, out: Path | None = None, mf4: bool = False) -> None:
+    def __init__(
+        self,
+        trace: bool = False,
+        out: Path | None = None,
+        mf4: bool = False,
+        stepped: Callable[[], bool] | None = None,
+    ) -> None:
+        self.stepped = stepped
         self.truth_csv: TruthRecorder | None = None
         self.ecu_csv: EcuSignalRecorder | None = None
         if out is not None:
@@ -87,14 +99,17 @@ class EcuRecorder:
 
     def __call__(self, step: Step) -> None:
         truth = step.truth()
-        self.kpi.record(truth)
+        new = self.stepped is None or self.stepped()
+        if new:
+            self.kpi.record(truth)
         self.faults |= int(step.status.faults)
         if int(step.status.phase) != self._phase:
             self._phase = int(step.status.phase)
             self.phases.append((step.t, self._phase))
         sig = step.signals()
         if self.truth_csv is not None and self.ecu_csv is not None:
-            self.truth_csv.record(step.k + 1, (step.k + 1) * BASE_PERIOD_S, truth)
+            if new:
+                self.truth_csv.record(step.k + 1, (step.k + 1) * BASE_PERIOD_S, truth)
             self.ecu_csv.record(step.k, step.k * BASE_PERIOD_S, sig)
         if sig["kiss_observations"] != self._observations:
             self._observations = sig["kiss_observations"]
@@ -136,23 +151,30 @@ def run_closed_loop(
     sensors: str | SensorSpec | None = None,
     out: Path | None = None,
     mf4: bool = False,
+    pauses: PauseProfile | None = None,
 ) -> ClosedLoopResult:
     """Run one scenario closed loop (``duration`` seconds, default the scenario's); returns the KPI rows and
     what the ECU did. ``dbc_effects``: the exchanged values quantised and held as the bus contract does
     (:class:`hilbus.bench.DbcLink`), else handed over exactly. Bad input (scenario, clutch wear,
     calibration, a plant ``overrides`` entry ``"section.field": value``, a ``sensors`` set name or file) raises
     ValueError or CalibrationError. ``out``: stream truth.csv and ecu.csv into this (existing) folder (``mf4``:
-    and their MF4 copies at the end)."""
+    and their MF4 copies at the end). ``pauses``: the plant starved of CPU (:class:`hilbus.bench.PausingPlant`:
+    it pauses, the ECU runs on)."""
     ecu = Ecu.create(_calibration(calibration, nominal_offset_mm, kiss_initial_mm))
     plant = Plant.create(clutch=clutch, scenario=scenario, overrides=overrides, sensors=sensors)
-    rec = EcuRecorder(trace, out, mf4)
+    starved = PausingPlant(plant, pauses) if pauses is not None else None
+    rec = EcuRecorder(trace, out, mf4, None if starved is None else lambda: starved.stepped)
     # the in-process loop sends no frame (the link only quantises and holds): a throwaway SecOC key
     link = DbcLink(Codec("PLANT", key=secrets.token_bytes(KEY_BYTES))) if dbc_effects else None
-    bench = Bench(plant, ecu, link=link, observers=[rec])
+    bench = Bench(starved or plant, ecu, link=link, inputs=starved, observers=[rec])
     if rec.truth_csv is not None:
         rec.truth_csv.record(0, 0.0, plant.truth())  # row 0: the initial state, as the plant node writes it
     try:
-        bench.run(cycles(duration if duration is not None else plant.scenario.duration_s))
+        n = cycles(duration if duration is not None else plant.scenario.duration_s)
+        if starved is None:
+            bench.run(n)
+        else:  # the scenario's time is the plant's: run on until the paused car has lived it
+            bench.run(PAUSED_RUN_LIMIT * n, until=lambda _: starved.steps >= n)
     finally:
         for f in (rec.truth_csv, rec.ecu_csv):
             if f is not None:
