@@ -50,7 +50,7 @@ _REPORT_LAG_PHASES = (Phase.STANDBY, Phase.SYNCHRONIZATION, Phase.GO_TO_SLIPPING
 class EcuState(NamedTuple):
     """Everything the ECU keeps from one cycle to the next."""
 
-    k: int  #: cycle counter (t = k*dt)
+    k: int  #: cycle counter on the ECU's own clock (its wall time k*dt)
     ph: PhaseState
     est: EstimatorState
     kiss: KissState
@@ -68,6 +68,10 @@ class EcuState(NamedTuple):
     slip_win: SampleWindow = SampleWindow()  #: slip history of this slipping-closing (lock-up detection)
     open_win: OpenWindow = OpenWindow()  #: engine speed and torque of this slipping-opening (clutch-open test)
     rlag: ReportLagState | None = None  #: the torque report's lag identification (None: from the first cycle)
+    plant_cycle: int | None = None  #: the plant cycle of the last call's speed sample (InputAges.plant_cycle)
+    #: the time base of phases, plans and the estimator (t = plant_k*dt): the plant's cycles between the speed
+    #: samples, the ECU's own (``elapsed``) where they are not counted
+    plant_k: int = 0
 
 
 def ecu_init(d: Derived, m: Measurements) -> EcuState:
@@ -118,21 +122,24 @@ def ecu_step(
     node's receive supervision): late fast inputs hold the outputs, lost ones lead to the safe state
     (Phase.FAULT) and their return to a recovery (``ecu/input_monitor.py``). ``e2e_error``: the node's
     debounced E2E fault, reported in the status. ``elapsed``: base cycles since the last call (more than
-    1 after a realtime overrun: the ECU's clock, its phase times and the estimator's sample interval
-    follow the time that passed; its loops and ramps take one step).
+    1 after a realtime overrun): the ECU's own clock (``k``, the input monitor, the slow task) follows it.
+    Its time base (phase times, plans, the estimator's sample interval) follows the plant's time between the
+    speed samples (:func:`plant_cycles`: ``elapsed`` where the plant's cycles are not counted), so that a
+    starved plant's pauses do not run the plan ahead of the car; its loops and ramps take one step.
 
     The stages: input monitor and slow task, estimates (T_c hat, engine lag, kiss point, the lock-up and
     clutch-open windows), the phase (Fig. 5), the phase's references, the outputs (engine torque, bearing)."""
     cal = d.cal
     dt = cal.cycle.dt
     mon, verdict = monitor_step(s.mon, ages, cal.rx, elapsed * dt)
+    n = plant_cycles(s, ages, elapsed)
     if verdict is Verdict.HELD and s.cmd is not None and s.status is not None:
-        return _hold(d, s, mon, s.cmd, s.status, elapsed)
+        return _hold(d, s, mon, s.cmd, s.status, elapsed, n, ages.plant_cycle)
     lost = verdict is Verdict.LOST
     m, slow_in, slow_tick = _slow_task(s, m, cal.cycle.slow_every, elapsed)
-    k = s.k + elapsed
-    t = k * dt
-    e = _estimate(d, s, m, ages, elapsed, k)
+    k, plant_k = s.k + elapsed, s.plant_k + n
+    t = plant_k * dt
+    e = _estimate(d, s, m, ages, n, plant_k)
     u = PhaseInputs(t, e.tc_hat, e.kiss.estimate, e.started, lost, verdict is Verdict.RECOVERED, e.locked, e.no_torque)
     ph = next_phase(s.ph, m, u, cal)
     tau_e = engine_only_lag(cal, e.lag.tau, e.rlag.tau)
@@ -146,9 +153,23 @@ def ecu_step(
     status = EcuStatus(ph.phase, ph.target_gear, e.tc_hat, e.kiss.estimate, faults, mon.episodes, False)
     new = EcuState(
         k, ph, e.est, e.kiss, e.tc_hat, law, engine, i_pos, sat_time, slow_in, slow_out, mon, cmd, status, e.lag,
-        e.slip_win, e.open_win, e.rlag,
+        e.slip_win, e.open_win, e.rlag, ages.plant_cycle, plant_k,
     )  # fmt: skip
     return new, cmd, status
+
+
+def plant_cycles(s: EcuState, ages: InputAges, elapsed: int) -> int:
+    """Base cycles of plant time from the last call's speed sample to this call's: the difference of their
+    plant cycles (0 for the same sample; a stalled plant pauses the car while the wall clock runs on), or
+    ``elapsed`` where they are not counted (the bench without a plant-pause model, the first call)."""
+    if ages.plant_cycle is None or s.plant_cycle is None:
+        return elapsed
+    return max(ages.plant_cycle - s.plant_cycle, 0)
+
+
+def _counted(s: EcuState, plant_cycle: int | None) -> bool:
+    """The plant's cycles are counted at this call and the last (the time base is the plant's)."""
+    return plant_cycle is not None and s.plant_cycle is not None
 
 
 class Estimates(NamedTuple):
@@ -167,18 +188,21 @@ class Estimates(NamedTuple):
     no_torque: bool  #: the open window shows no clutch torque
 
 
-def _estimate(d: Derived, s: EcuState, m: Measurements, ages: InputAges, elapsed: int, k: int) -> Estimates:
-    """T_c hat over the time between the speed samples, the engine lag, the kiss point, and the windows of the
-    phases that judge a noisy signal over time (lock-up in slipping-closing, no torque in slipping-opening)."""
+def _estimate(d: Derived, s: EcuState, m: Measurements, ages: InputAges, n: int, plant_k: int) -> Estimates:
+    """T_c hat over the time between the speed samples (``n`` plant cycles since the last call's; without a
+    count, from the samples' ages and the ``n`` wall cycles), the engine lag, the kiss point, and the
+    windows of the phases that judge a noisy signal over time (lock-up in slipping-closing, no torque in
+    slipping-opening)."""
     cal = d.cal
     dt = cal.cycle.dt
-    h = sample_interval(s.est, ages.speeds, elapsed * dt)
+    # counted, the estimator's lag is plant time from its last sample to the last call's (held cycles), and the
+    # sample is the time base's own (age 0); without a count n is the wall cycles, the samples' ages say the rest
+    age = 0.0 if _counted(s, ages.plant_cycle) else ages.speeds
+    h = sample_interval(s.est, age, n * dt)
     h = h if h >= 0.5 * dt else 0.0
-    lag = _learn_lag(d, s, m, k)
+    lag = _learn_lag(d, s, m, plant_k)
     rlag = s.rlag if s.rlag is not None else report_lag_init(cal.report_lag, s.est.torque_f)
-    est, tc_hat = estimator_step(
-        s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h, ages.speeds, rlag.tau
-    )
+    est, tc_hat = estimator_step(s.est, m.omega_e, m.engine_torque, cal.model.J_e, cal.estimator.tau, h, age, rlag.tau)
     if h > 0.0:  # the fit on the uncompensated estimate: the open clutch's T_c hat is the report's error alone
         clutch_open = s.ph.phase in _REPORT_LAG_PHASES and m.x_c >= s.kiss.estimate + 0.5 * cal.clutch.open_margin
         tc0 = est.torque_f - cal.model.J_e * est.d_omega - s.kiss.bias
@@ -236,14 +260,27 @@ def _outputs(
 
 
 def _hold(
-    d: Derived, s: EcuState, mon: MonitorState, cmd: Commands, status: EcuStatus, elapsed: int = 1
+    d: Derived,
+    s: EcuState,
+    mon: MonitorState,
+    cmd: Commands,
+    status: EcuStatus,
+    elapsed: int = 1,
+    n: int = 1,
+    plant_cycle: int | None = None,
 ) -> tuple[EcuState, Commands, EcuStatus]:
     """Inputs late but within the fault-tolerant time: every loop and phase clock paused (the phase entry
-    time moves with the clock, so references and timeouts do not advance), the outputs held
-    (:func:`ecu.input_monitor.held_outputs`)."""
+    time moves with the time base, ``n`` cycles, so references and timeouts do not advance), the outputs held
+    (:func:`ecu.input_monitor.held_outputs`). Speed samples that came meanwhile (``plant_cycle`` counted)
+    widen the estimator's next interval by their plant time."""
+    dt = d.cal.cycle.dt
     cmd, status = held_outputs(d.cal.position_loop, s.i_pos, cmd, status)
-    ph = s.ph._replace(t_entry=s.ph.t_entry + elapsed * d.cal.cycle.dt)
-    return s._replace(k=s.k + elapsed, ph=ph, mon=mon, status=status), cmd, status
+    ph = s.ph._replace(t_entry=s.ph.t_entry + n * dt)
+    est = s.est._replace(lag=s.est.lag + n * dt) if _counted(s, plant_cycle) else s.est
+    new = s._replace(
+        k=s.k + elapsed, plant_k=s.plant_k + n, ph=ph, est=est, mon=mon, status=status, plant_cycle=plant_cycle
+    )
+    return new, cmd, status
 
 
 def _slow_task(
@@ -341,8 +378,8 @@ class Ecu:
     def step(
         self, m: Measurements, ages: InputAges = FRESH, e2e_error: bool = False, elapsed: int = 1
     ) -> tuple[Commands, EcuStatus]:
-        """One 1 ms cycle on ``m``; ``ages`` and ``e2e_error`` from the node's receive supervision, ``elapsed``
-        base cycles since the last call (from the node's clock)."""
+        """One 1 ms cycle on ``m``; ``ages`` (with the speed sample's plant cycle) and ``e2e_error`` from the
+        node's receive supervision, ``elapsed`` base cycles since the last call (from the node's clock)."""
         if self._s is None:
             self._s = ecu_init(self._d, m)
         self._s, cmd, status = ecu_step(self._d, self._s, m, ages, e2e_error, max(1, elapsed))
@@ -358,6 +395,7 @@ class Ecu:
         report_lag = s.rlag.tau if s.rlag is not None else self.calibration.report_lag.nominal_s
         return {
             "t": s.k * self.calibration.cycle.dt,
+            "t_plant": s.plant_k * self.calibration.cycle.dt,  #: the time base of phases and plans
             "phase": int(s.ph.phase),
             "target_gear": s.ph.target_gear,
             "omega_e_ref": r.omega_e_ref,

@@ -68,9 +68,11 @@ class Controller(Protocol):
     def step(
         self, m: Measurements, ages: InputAges = ..., e2e_error: bool = ..., elapsed: int = ...
     ) -> tuple[Commands, EcuStatus]:
-        """One base cycle on ``m``; ``ages`` says how old each input group is, ``e2e_error`` that the node's
-        end-to-end supervision reports a fault (an input INVALID, a foreign frame, rejects), ``elapsed`` how
-        many base cycles passed since the last call (1, or more when a realtime node overran its deadlines)."""
+        """One base cycle on ``m``; ``ages`` says how old each input group is (and, in ``plant_cycle``, the
+        plant cycle of the speed sample: the plant's time, which stops while a starved plant pauses the car),
+        ``e2e_error`` that the node's end-to-end supervision reports a fault (an input INVALID, a foreign frame,
+        rejects), ``elapsed`` how many base cycles of wall time passed since the last call (1, or more when a
+        realtime node overran its deadlines)."""
         ...
 
     def signals(self) -> Mapping[str, Any]:
