@@ -20,7 +20,8 @@ from hilbus.contract.protocols import PlantEventRecord, PlantModel
 from hilbus.contract.signals import Commands, InputAges, Measurements
 
 #: beside a CPU hog, bench_realtime's most starved plant: up to 14 000 overruns in a 45 s run, 1 500 of them
-#: skipped cycles (the rest are late cycles: ~280/s); its longest stalls 5-100 ms (README, the realtime table)
+#: skipped cycles (the rest are late cycles: ~280/s); its longest stalls 5-100 ms (issue 8; README, the realtime
+#: table: "worst node stall")
 RUN_S = 45.0  #: s, the default drive those counts are for
 OVERRUNS, SKIPPED = 14_000, 1_500
 

@@ -15,10 +15,10 @@ import math
 
 import pytest
 
-from ecu import Ecu
+from ecu import Ecu, load_calibration
 from hilbus.bench import Bench, PauseProfile, PausingPlant, Step, cycles
 from hilbus.bench.pauses import OVERRUNS, RUN_S, SKIPPED
-from hilbus.contract.signals import Phase
+from hilbus.contract.signals import Fault, InputAges, Phase
 from plant_emulator import Plant
 from plant_emulator.kpi import KpiRecorder, ShiftKpi, shift_kpis
 from tests.nodes.fakes import FakeEcu, FakePlant
@@ -117,3 +117,19 @@ def test_the_same_plant_against_the_ecus_own_clock_misses_the_criterion(referenc
     # pauses and its estimator differentiates over wall time, and the shift leaves the 10 % band
     deviations = [_deviation(kpis, reference) for kpis, _, _ in uncounted]
     assert max(deviations) > TOLERANCE, deviations
+
+
+def test_a_silent_plant_still_ends_in_the_safe_state_after_the_fault_tolerant_time_of_wall_time():
+    # the plant's time stops with its frames, the ECU's deadline monitoring does not: the same sample (plant
+    # cycle 0) growing older by a cycle per call reaches FAULT on the first cycle past the 60 ms
+    rx = load_calibration().rx
+    m = Plant.create(clutch="new", scenario=SCENARIO).measurements()
+    ecu = Ecu.create()
+    phases = []
+    for k in range(100):
+        age = k * 1e-3
+        _, status = ecu.step(m, InputAges(age, age, age, age, 0))
+        phases.append((k, status.phase, bool(status.faults & Fault.RX_TIMEOUT)))
+    first = next(k for k, ph, lost in phases if ph == Phase.FAULT)
+    assert first == math.floor(rx.fault_time_fast / 1e-3 + 1e-6) + 1
+    assert all(lost for k, _, lost in phases[first:]) and phases[0][1] == Phase.ENGAGED
