@@ -24,7 +24,7 @@ from plant_emulator.kpi import KpiRecorder, ShiftKpi, shift_kpis
 from tests.nodes.fakes import FakeEcu, FakePlant
 
 SCENARIO = "shift_3_4"  #: one 3-4 upshift, 1.6 s: the shift whose E_d halved in the realtime misses
-SEEDS = (0, 1, 2, 3)  #: the first four seeds, none picked
+SEEDS = tuple(range(6))  #: the first six seeds, none picked
 TOLERANCE = 0.10  #: issue 8's pass criterion for a realtime run (E_d and dt within 10 % of lockstep)
 #: the benchmark's most starved plant, with its 5-100 ms stalls made frequent enough for a 1.6 s shift (2 per
 #: second instead of 1 per 20 s) and kept under the ECU's 60 ms fault-tolerant time (a fault episode would
