@@ -15,6 +15,7 @@ _RADS = "rad/s"
 
 ECU_COLUMNS: dict[str, Column] = {
     "t": Column("s", "ECU cycle time k*dt"),
+    "t_plant": Column("s", "the plant's time as the ECU counts its samples: the time base of phases and plans"),
     "phase": Column("", "engagement phase (Fig. 5; hilbus.contract.signals.Phase)"),
     "target_gear": Column("", "gear the shift goes to"),
     "omega_e_ref": Column(_RADS, "engine speed reference"),

@@ -132,6 +132,6 @@ def test_hil_run_gives_both_nodes_one_key_through_their_environment(tmp_path, mo
     args = argparse.Namespace(
         mode="lockstep", rt_priority=None, mlock=False, transport=None, scenario="default", cpus="none",
         calibration=None, timeout=30.0, clutch="new", duration=None, overrides=[], sensors=None,
-        secoc_key=str(tmp_path / "key"),
+        secoc_key=str(tmp_path / "key"), mf4=False,
     )  # fmt: skip
     assert all(key not in " ".join(cmd) for cmd in _node_commands(args, tmp_path, "udp:1"))
