@@ -166,6 +166,7 @@ class References:
     slip_pre: tuple[float, ...]  #: rad/s per gear
     ready_wait: tuple[float, ...]  #: s per gear: go-to-slipping closes in after this long at the latest
     upshift_torque_share: tuple[float, ...]  #: -, per gear: share of the driver's torque carried while slipping
+    upshift_torque_min: tuple[float, ...]  #: N*m per gear: the least clutch torque an upshift's plan carries
     engine_rate: float  #: rad/s^2
     drag_use: float  #: -, share of the drag torque a falling engine-speed ramp may use
     engine_arrive_tau: float  #: s, the engine-speed ramp ends in a first-order approach of this time constant
@@ -287,6 +288,7 @@ _PER_GEAR = {
     ("references", "slip_pre"),
     ("references", "ready_wait"),
     ("references", "upshift_torque_share"),
+    ("references", "upshift_torque_min"),
 }
 
 

@@ -70,6 +70,7 @@ def plan_at_entry(
         driver_torque=te_drv,
         torque_share=per_gear(r.upshift_torque_share, gear),
         te_min=r.drag_use * drag(cal.engine, common["omega_e"]),
+        tc_floor=per_gear(r.upshift_torque_min, gear),
         **common,
     )
 

@@ -79,6 +79,7 @@ def plan_engagement(
     blend_margin: float = 0.0,
     torque_share: float = 1.0,
     te_min: float = -math.inf,
+    tc_floor: float = 0.0,
 ) -> EngagementPlan:
     """Plan one engagement over the design time `duration`.
 
@@ -105,7 +106,7 @@ def plan_engagement(
         )
     else:
         blend_time = blend_margin = 0.0
-        tc_target = torque_share * (driver_torque - J_e * (driver_torque - load) / (J + J_e))
+        tc_target = max(torque_share * (driver_torque - J_e * (driver_torque - load) / (J + J_e)), tc_floor)
     tc_target = min(max(tc_target, 0.25 * abs(load) + 5.0), tc_max)
     if lock_speed is None and ramp_rate > 0.0:
         ramp_time = max(ramp_time, abs(tc_target - tc_start) / ramp_rate)

@@ -1,5 +1,7 @@
 """Upshift planning against a slower engine than the calibration's nominal one (ecu/planning.py)."""
 
+import dataclasses
+
 import pytest
 
 from ecu import load_calibration
@@ -34,3 +36,21 @@ def test_a_slower_engine_stretches_the_ramp_and_the_design_time_in_proportion(fa
     assert slow.duration >= slow.ramp_time + r.ramp_margin - 1e-12
     assert slow.duration >= nominal.duration
     assert slow.tc_target == pytest.approx(nominal.tc_target)  # the same torque, taken up more slowly
+
+
+def test_a_low_pedal_plan_carries_the_floor_torque_and_is_shorter_for_it():
+    # 15 % pedal: the driver's torque alone (share 1 on 2nd) would pull the engine down slowly (feasible_duration)
+    # 1-2 at gear in, 15 % pedal: engine 246 rad/s, 2nd's synchronous speed 146 (the pedal15 drive)
+    omega_w = 146.0 / (per_gear(CAL.model.gear_ratios, 2) * CAL.model.final_drive)
+    low = dataclasses.replace(M, omega_e=246.0, omega_c=146.0, omega_w=omega_w, pedal=0.15, gear=2)
+    floor = per_gear(CAL.references.upshift_torque_min, 2)
+    plan = plan_at_entry(CAL, low, 2, -100.0, 0.0, low.omega_c, low.omega_e, 0.0)
+    assert plan.tc_target == pytest.approx(floor)
+    no_floor = dataclasses.replace(CAL, references=dataclasses.replace(CAL.references, upshift_torque_min=(0.0,) * 5))
+    without = plan_at_entry(no_floor, low, 2, -100.0, 0.0, low.omega_c, low.omega_e, 0.0)
+    assert without.tc_target < floor and without.duration > plan.duration
+
+
+def test_the_default_drives_pedal_is_above_the_floor():
+    plan = _plan(CAL.engine_lag.nominal_s)  # 40 % pedal, 5th
+    assert plan.tc_target > per_gear(CAL.references.upshift_torque_min, 5)
