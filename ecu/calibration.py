@@ -83,6 +83,8 @@ class KissPoint:
     bias_tau: float  #: s, filter of the T_c hat bias measured with the clutch open
     gain: float  #: -, in (0, 1]: share of the observed kiss-point error taken per engagement
     max_step: float  #: m
+    settled_step: float  #: m, largest deviation of an observation from the estimate once it has settled ...
+    settled_after: int  #: ... after this many observations
     x_min: float  #: m
     x_max: float  #: m
 

@@ -239,7 +239,7 @@ def engine_only_lag(cal: Calibration, tau_fit: float, tau_report: float) -> floa
 def _references(d: Derived, law: LawState, c: CycleInputs, e: Estimates) -> LawState:
     """The phase's law after its entry actions; a kiss observation moves the curve shift at once."""
     if e.observed:  # use this engagement's own observation for the curve shift at once
-        law = follow_observation(law, e.kiss.last_obs - d.inverse.kiss)
+        law = follow_observation(law, e.kiss.last_used - d.inverse.kiss)
     if c.entered:
         law = on_entry(d, c, law)
     return phase_law(d, c, law)

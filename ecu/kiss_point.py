@@ -26,6 +26,7 @@ class KissState(NamedTuple):
     n_obs: int  #: number of observations so far
     last_obs: float  #: m, last raw observation (nan before the first)
     run_high: int = 0  #: consecutive cycles with T_c hat - bias above twice the threshold, in any phase
+    last_used: float = math.nan  #: m, last observation as used: within the plausible step of the estimate
 
 
 def kiss_init(estimate: float, x_c: float) -> KissState:
@@ -61,6 +62,7 @@ def kiss_step(
     if run < p.debounce:
         return s._replace(x_f=x_f, run=run, x_run=x_run), False
     obs = x_run + offset_at_threshold
-    step = max(-p.max_step, min(p.max_step, p.gain * (obs - s.estimate)))
-    est = max(p.x_min, min(p.x_max, s.estimate + step))
-    return KissState(est, False, s.bias, x_f, 0, x_run, s.n_obs + 1, obs), True
+    limit = p.max_step if s.n_obs < p.settled_after else p.settled_step
+    used = s.estimate + max(-limit, min(limit, obs - s.estimate))
+    est = max(p.x_min, min(p.x_max, s.estimate + p.gain * (used - s.estimate)))
+    return KissState(est, False, s.bias, x_f, 0, x_run, s.n_obs + 1, obs, s.run_high, used), True

@@ -53,3 +53,18 @@ def test_estimate_converges_from_2mm_off_within_five_engagements():
     assert s.n_obs == 5
     assert abs(s.estimate - 0.0140) < 0.3e-3
     assert math.isfinite(s.bias) and abs(s.bias) < 0.5
+
+
+def test_a_settled_estimate_moves_at_most_settled_step_per_observation():
+    # a false start of torque reads the kiss point far too open; once the first observation has taught the
+    # estimate, one observation may move it by gain * settled_step at most, and the engagement in progress uses
+    # the observation only as far as that step
+    cal = load_calibration()
+    inv = InverseMap.from_clutch(cal.clutch)
+    p = cal.kiss_point
+    first = _engagement(kiss_init(0.016, 0.02), cal, inv, 0.0140, 0.012)
+    assert first.estimate == pytest.approx(0.016 + p.gain * (first.last_obs - 0.016))  # free: from a wrong start
+    s = _engagement(first, cal, inv, first.estimate + 0.005, 0.012)  # reads 5 mm more open
+    assert s.last_obs - first.estimate > 0.004
+    assert s.last_used == pytest.approx(first.estimate + p.settled_step)
+    assert s.estimate - first.estimate == pytest.approx(p.gain * p.settled_step)
