@@ -6,7 +6,9 @@ report and compared with the plant's KPIs from its true states, within what the 
   up to 10 ms late, never early;
 - lock-up: the plant's LOCKUP lies between two 1 ms samples; the bus sees the slip inside one resolution
   step from the first sample after it, or the next when the last slipping step was itself smaller than a
-  resolution step: at most 2 ms late;
+  resolution step: at most 2 ms late; and early by as long as the last slip takes to fall through one
+  resolution step (the bus reads a slip below one step as none): 0.125 rpm / |domega_sl/dt| at lock-up, 0.9 ms
+  for the launch's 14 rad/s^2;
 - min ω_e: the same 1 ms samples through the DBC, half a resolution step (0.0625 rpm) each;
 - the capture has no defect: every cyclic message at its period, no CRC failure, no counter gap.
 """
@@ -56,8 +58,9 @@ def test_the_launch_agrees_with_the_live_run_within_the_bus_resolution(drive):
     t, b = live["N-1"], bus["N-1"]
     assert t.complete and b["status"] == "complete"
     assert 0 <= b["t_request"] - t.t_request < SLOW_MSG_S + 1e-9
-    assert 0 <= b["t_lockup"] - t.t_lockup <= LOCK_LAG_S + 1e-9
-    assert abs(b["dt_gear_in"] - t.dt_gear_in) <= SLOW_MSG_S + LOCK_LAG_S + 1e-9
+    early = 2.0 * HALF_RPM_STEP / t.slip_accel_lockup  # s: a slip below one resolution step reads as none
+    assert -early - 1e-9 <= b["t_lockup"] - t.t_lockup <= LOCK_LAG_S + 1e-9
+    assert abs(b["dt_gear_in"] - t.dt_gear_in) <= SLOW_MSG_S + LOCK_LAG_S + early + 1e-9
     assert abs(b["omega_e_min"] - t.omega_e_min) <= HALF_RPM_STEP + 1e-9
     assert b["jerk_peak"] is None  # not on the bus
 
