@@ -246,9 +246,7 @@ class RxSupervisor:
                     self.codec.resync(name)
                     if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
                         self.e2e[name].reset()
-        for name, n in self.twins.items():
-            if n >= TWIN_FRAMES and self.cross_talk is None:
-                self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
+        self.check_twins(now)
         for name, n in self.foreign.items():
             if n != self._foreign_seen[name]:
                 if now - self._foreign_last.get(name, -math.inf) > FOREIGN_QUIET_S:
@@ -256,6 +254,25 @@ class RxSupervisor:
                 self._foreign_seen[name] = n
                 self._foreign_last[name] = now
         return out
+
+    def check_twins(self, now: float) -> None:
+        """Cross-talk once the endpoint saw another node of this kind (``twins``). Part of :meth:`update`, and
+        called by lockstep while it waits too: there a second bench's frames stall the steps, so no update."""
+        for name, n in self.twins.items():
+            if n >= TWIN_FRAMES and self.cross_talk is None:
+                self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
+
+    def second_sender(self, name: str, steps: int, now: float) -> None:
+        """Lockstep: ``steps`` groups in a row held two different frames of ``name``. The peer sends one frame
+        per message and step and resends the same bytes, so another sender is on the bus (an intruder, a second
+        bench, a node started twice) and its frames cannot be told from the peer's: the run ends."""
+        if self.cross_talk is None:
+            self.cross_talk = (
+                f"second sender: {steps} lockstep steps in a row held two different {name} frames: an intruder, "
+                "another bench on the same bus or udp port, or a node started twice; lockstep cannot tell the "
+                "peer's frames from its, so the run ends (give each run its own --bus udp:PORT)"
+            )
+            self.events.append((now, "CROSS_TALK", self.cross_talk))
 
     def e2e_invalid(self, names: Iterable[str]) -> bool:
         """True if any of ``names`` is INVALID or INIT in its E2E state machine (its values are not used)."""

@@ -21,6 +21,14 @@ or not, so two nodes with different DBCs (an id moved on one side: that side's f
 step) end with a one-line refusal on both sides (the refusing node sends its own id once more on the way
 out) instead of waiting for each other.
 
+Another sender on the bus (an intruder with a valid CRC, a second bench on the same udp port): the peer
+sends one frame per message and step and resends the same bytes, so two different frames of one message
+between two markers refuse the group (counted as ``conflicts``; the peer resends), and ``CONFLICT_STEPS``
+such groups in a row end the run with a one-line reason and exit 2, like cross-talk in realtime
+(``RxSupervisor.second_sender``). A twin of the node's own kind (``Endpoint.counts.twins``) is checked while
+a step waits, too, not only once it completes. Without this both stalled until the peer timeout and
+ended blaming a silent peer.
+
 Peer silence: the master counts the time since the last complete answer, the follower the time since
 the last valid marker; frames that fail their checks, or ids the node does not expect, keep nobody
 alive. ``timeout_s`` then ends the run with a one-line reason (exit code 3, ``EXIT_PEER``, when the peer
@@ -53,6 +61,10 @@ LOCKSTEP_EPOCH_S = 946_684_800.0
 LOCKSTEP_EPOCH_UTC = "2000-01-01T00:00:00Z"
 
 RETRANSMIT_S = 0.05  #: master: resend step k when the answer takes longer [s]
+#: groups in a row holding two different frames of one message that end the run: the peer sends one per step
+#: and resends the same bytes, so that is a second sender. One such group is legitimate (a follower that died
+#: mid-answer and its restarted successor: their frames of one step differ once, then the resend is clean)
+CONFLICT_STEPS = 3
 POLL_S = 0.05  #: follower: receive poll, so a stop request is seen quickly [s]
 SPIN_S = 0.002  #: a node process polls this long before blocking: the peer's answer comes within it [s]
 
@@ -98,6 +110,10 @@ class _Framer:
         self.contract_frame = codec.rx[peer_contract[0]].frame_id if peer_contract is not None else None
         self.frames: dict[int, tuple[can.Message, Decoded | Rejected | None]] = {}
         self.mixed = False
+        self.names = {s.frame_id: n for n, s in codec.rx.items()}
+        self.contested: set[int] = set()  #: ids with two different frames since the last marker
+        self.conflict_streak = 0  #: complete-looking groups in a row refused for a contested id
+        self.conflicts: Counter[str] = Counter()  #: refused groups per contested message, over the run
 
     def sort(self, msg: can.Message, now: float) -> tuple[int, int] | None:
         """Take one received frame: a data frame is kept for the group (a damaged one is counted at ``now``),
@@ -131,6 +147,7 @@ class _Framer:
         held = self.frames.setdefault(msg.arbitration_id, (msg, pre))
         if held[0] is not msg and held[0].data != msg.data:
             self.mixed = True
+            self.contested.add(msg.arbitration_id)
         return None
 
     def _marker(self, msg: can.Message) -> tuple[int, int] | None:
@@ -140,16 +157,30 @@ class _Framer:
             return None
         return int(d.signals[self.index_signal]), int(d.signals[self.frames_signal])
 
-    def take(self, n: int) -> KeptFrames | None:
-        """The frames since the last marker if they are one each of exactly n messages; starts anew."""
-        frames, mixed = list(self.frames.values()), self.mixed
+    def take(self, n: int, now: float) -> KeptFrames | None:
+        """The frames since the last marker if they are one each of exactly n messages; starts anew. Two
+        different frames of one message refuse the group (the peer resends); ``CONFLICT_STEPS`` such groups
+        in a row make the supervision end the run (:meth:`RxSupervisor.second_sender`)."""
+        frames, mixed, contested = list(self.frames.values()), self.mixed, self.contested
         self.clear()
-        return None if mixed or len(frames) != n else frames
+        if contested:
+            self.conflict_streak += 1
+            for frame_id in contested:
+                self.conflicts[self.names[frame_id]] += 1
+            if self.conflict_streak >= CONFLICT_STEPS:
+                name = self.names[min(contested)]
+                self.receiver.supervisor.second_sender(name, self.conflict_streak, now)
+            return None
+        if mixed or len(frames) != n:
+            return None
+        self.conflict_streak = 0
+        return frames
 
     def clear(self) -> None:
         """Forget the frames since the last marker (a stale or repeated marker closed them)."""
         self.frames = {}
         self.mixed = False
+        self.contested = set()
 
     def deliver(self, k: int, now: float, frames: KeptFrames) -> None:
         """A complete step's frames to the receive path (decoded already, or through the transport model)."""
@@ -191,7 +222,9 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
             stats["resends"] += 1
             sent_at = now
         got = None if msg is None else framer.sort(msg, t_k)
-        if framer.receiver.supervisor.refusal is not None:
+        sup = framer.receiver.supervisor
+        sup.check_twins(t_k)  # a second bench's frames stall the steps: no update() to see its twin meanwhile
+        if sup.refusal is not None:
             return None
         if got is None:
             continue
@@ -199,10 +232,12 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
             framer.clear()
             stats["stale"] += 1
             continue
-        answer = framer.take(got[1])
+        answer = framer.take(got[1], t_k)
         stats["incomplete" if answer is None else "answered"] += 1
         if answer is not None:
             return answer
+        if sup.refusal is not None:
+            return None
     return None
 
 
@@ -256,6 +291,7 @@ def run_master(
         outputs = app.cycle(k, (k - 1) * dt, sup, 1)
     after_send(app)
     endpoint.flush_log()
+    link.stats.update(link.framer.conflicts and {"conflicts": link.framer.conflicts.total()})
     if app.done:
         reason = f"{app.name}: done"
     return RunResult(code, reason, "lockstep", k, time.monotonic() - start, None, dict(link.stats))
@@ -333,7 +369,9 @@ def run_follower(
             else:  # the master finished (or died) after a step: the follower's run is over
                 code, reason = EXIT_OK, watch.went_silent(f"after step {last}")
             break
-        got = None if msg is None else link.framer.sort(msg, (0 if last is None else last + 1) * dt)
+        t_next = (0 if last is None else last + 1) * dt
+        got = None if msg is None else link.framer.sort(msg, t_next)
+        sup.check_twins(t_next)  # a second bench's frames stall the steps: no update() to see its twin meanwhile
         if sup.refusal is not None:  # another DBC or cross-talk: refuse, tell it ours
             endpoint.send_contract_id()
             code, reason = EXIT_USAGE, f"{app.name}: {sup.refusal}"
@@ -354,12 +392,13 @@ def run_follower(
                 break
             _answer_again(link, j, last, stored)
             continue
-        frames = link.framer.take(n)
-        if frames is None:  # a frame of this step was lost: wait for the master's resend
+        frames = link.framer.take(n, t_next)
+        if frames is None:  # a frame of this step was lost (or another sender's came): wait for the resend
             stats["incomplete"] += 1
             continue
         stored = _serve(app, link, schedule, j, last, frames)
         last = j
         stats["steps"] += 1
     endpoint.flush_log()
+    stats.update(link.framer.conflicts and {"conflicts": link.framer.conflicts.total()})
     return RunResult(code, reason, "lockstep", stats["steps"], time.monotonic() - start, None, dict(stats))
