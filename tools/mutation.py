@@ -6,27 +6,49 @@ per module (target >= 90 %).
     nice -n 10 python tools/mutation.py [--module e2e] [--survivors]
 
 Each module is mutated by mutmut in a throw-away copy of this work tree (the tracked and untracked
-files; mutmut edits the file in place), against only the fast unit tests of that module, so a full run
-takes minutes. Not part of CI (docs/bus-contract.md, "Mutation testing", holds the figures and which
-survivors are equivalent mutants).
+files; mutmut edits the file in place), against only the fast unit tests of that module. mutmut's runner
+is a small client of a fork server started here: the server imports the third-party libraries once
+(python-can, cantools, numpy, cryptography, pytest, ...) and forks a child per mutant that imports the
+project afresh and runs pytest in-process, so a mutant costs its tests' time, not an interpreter start and
+half a second of imports. Not part of CI (docs/bus-contract.md, "Mutation testing", holds the figures
+and which survivors are equivalent mutants).
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import contextlib
 import json
 import os
 import shutil
+import signal
+import socket
 import sqlite3
 import subprocess
 import sys
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PYTEST = "python -m pytest -x -q -p no:xdist -p no:cacheprovider -o addopts="
+PYTEST_ARGS = ("-x", "-q", "-p", "no:xdist", "-p", "no:cacheprovider", "-o", "addopts=")
+#: imported once by the fork server (never the project's packages: those are what is mutated)
+PRELOAD = (
+    "can",
+    "cantools",
+    "numpy",
+    "numba",
+    "msgpack",
+    "e2e.p11",
+    "cryptography.hazmat.primitives.cmac",
+    "pytest",
+    "hypothesis",
+    "_pytest.python",
+    "matplotlib",
+)
+CHILD_LIMIT_S = 120  #: a mutant whose tests take longer is a hang: its child is killed (counted as killed)
 E2E_TESTS = ("tests/bus/test_bus_e2e.py", "tests/bus/test_bus_supervision.py", "tests/bus/test_secoc.py")
 CROSS_TALK_UNIT = (
     "tests/nodes/test_cross_talk.py::test_two_interleaved_contract_id_streams_are_cross_talk",
@@ -98,13 +120,64 @@ def statuses(cache: Path) -> dict[str, int]:
         return dict(db.execute("SELECT status, COUNT(*) FROM Mutant GROUP BY status").fetchall())
 
 
+def serve(path: str) -> None:
+    """The fork server: preload, then per request fork a child that runs pytest on the request's arguments
+    in the current directory with the project imported afresh, and answer its exit code."""
+    for name in PRELOAD:
+        with contextlib.suppress(ImportError):
+            __import__(name)
+    import pytest
+
+    sys.dont_write_bytecode = True  # mutmut rewrites a file in place within the same second
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    server.bind(path)
+    server.listen(1)
+    while True:
+        conn, _ = server.accept()
+        args = json.loads(conn.recv(65536).decode())
+        pid = os.fork()
+        if pid == 0:
+            signal.alarm(CHILD_LIMIT_S)
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, 1), os.dup2(devnull, 2)
+            code = int(pytest.main(args))
+            conn.sendall(str(code).encode())
+            os._exit(0)
+        conn.close()
+        os.waitpid(pid, 0)
+
+
+def client(path: str, args: list[str]) -> int:
+    """mutmut's runner: ask the fork server to run pytest with ``args``; its exit code (1 if the child died)."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
+        conn.connect(path)
+        conn.sendall(json.dumps(args).encode())
+        reply = conn.recv(16)
+    return int(reply) if reply else 1
+
+
 def run_target(target: Target, work: Path, survivors: bool) -> dict[str, int]:
     """mutmut on one module in ``work``; its status counts (survivors' diffs printed if asked)."""
     env = dict(os.environ, PYTHONPATH=f"{work}:{work / 'tools'}", PYTHONDONTWRITEBYTECODE="1")
     ranges = line_ranges((work / target.path).read_text(), target.functions) if target.functions else []
     env["MUTATION_LINES"] = json.dumps(ranges)
     tests = [t for t in target.tests if (work / t.split("::")[0]).exists()]
-    runner = f"{PYTEST} {' '.join(tests)}"
+    sock = str(work / f".server-{target.key}")
+    server = subprocess.Popen([sys.executable, __file__, "--serve", sock], cwd=work, env=env)
+    while not os.path.exists(sock):
+        if server.poll() is not None:
+            sys.exit(f"mutation: the fork server for {target.path} did not start")
+        time.sleep(0.05)
+    runner = " ".join([sys.executable, str(work / "tools" / "mutation.py"), "--client", sock, *PYTEST_ARGS, *tests])
+    try:
+        counts = _mutmut(target, work, env, runner, survivors)
+    finally:
+        server.kill()
+        server.wait()
+    return counts
+
+
+def _mutmut(target: Target, work: Path, env: dict[str, str], runner: str, survivors: bool) -> dict[str, int]:
     cmd = ["mutmut", "run", "--paths-to-mutate", target.path, "--runner", runner, "--no-progress"]
     done = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True)
     if not (work / ".mutmut-cache").exists():
@@ -135,7 +208,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--module", action="append", choices=[t.key for t in TARGETS], help="only these (repeatable)")
     parser.add_argument("--survivors", action="store_true", help="print each surviving mutant's diff")
     parser.add_argument("--keep", action="store_true", help="keep the mutated copy (its path is printed)")
-    args = parser.parse_args(argv)
+    parser.add_argument("--serve", metavar="SOCKET", help=argparse.SUPPRESS)
+    parser.add_argument("--client", metavar="SOCKET", help=argparse.SUPPRESS)
+    args, rest = parser.parse_known_args(argv)
+    if args.serve:
+        serve(args.serve)
+    if args.client:
+        return client(args.client, rest)
+    if rest:
+        parser.error(f"unrecognized arguments: {' '.join(rest)}")
     if shutil.which("mutmut") is None:
         print("mutation: mutmut not found; pip install -e '.[mutation]'", file=sys.stderr)
         return 2

@@ -246,6 +246,7 @@ class RxSupervisor:
                     self.codec.resync(name)
                     if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
                         self.e2e[name].reset()
+                    self._pending.pop(name, None)  # the next frame is a new start: it confirms nothing before
         self.check_twins(now)
         for name, n in self.foreign.items():
             if n != self._foreign_seen[name]:

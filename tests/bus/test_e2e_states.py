@@ -1,0 +1,101 @@
+"""The E2E state machine and the receive supervision against AUTOSAR E2E_SMCheck's rules and the receive
+rule of docs/bus-contract.md, where the mutation run (tools/mutation.py) found them unchecked: the states'
+names in the outputs, MinOkStateInit after a reset, the window sliding, a receive timeout, the confirmed
+frame a counter failure goes back to, the events and summary lines."""
+
+from __future__ import annotations
+
+import pytest
+
+from hilbus.bus.codec import Codec
+from hilbus.bus.dbc import E2EConfig
+from hilbus.bus.e2e import E2EMachine, E2EState
+from hilbus.bus.supervision import RxState, RxSupervisor
+from hilbus.contract.messages import ACTUATION
+from plant_emulator.node import e2e_summary
+from tests.secoc_helpers import plain_dbc
+
+PLAIN = plain_dbc()
+REAL_A, SPOOF_A = 0.5, 2.0  #: solenoid currents of the real ECU and of an intruder [A]
+DT = 1e-3  #: ECU_Actuation's cycle [s]; its receive deadline is 3 ms (GenMsgTimeoutTime)
+
+
+def test_the_outputs_name_the_autosar_states():
+    """run.json and the event lines carry E2E_SMCheck's state names (NODATA, INIT, VALID, INVALID)."""
+    assert [s.value for s in E2EState] == ["nodata", "init", "valid", "invalid"]
+    sup = RxSupervisor(Codec("PLANT", PLAIN), start=0.0)
+    assert e2e_summary(sup)["messages"][ACTUATION]["state"] == "nodata"
+
+
+@pytest.mark.parametrize("min_ok_init", [2, 3])
+def test_after_a_reset_min_ok_init_good_frames_are_needed_again(min_ok_init):
+    """AUTOSAR: a reset (E2E_SMCheckInit) clears the OK count; MinOkStateInit good frames in a row leave INIT."""
+    m = E2EMachine(E2EConfig(window=4, max_error_valid=1, min_ok_init=min_ok_init, min_ok_invalid=3))
+    for _ in range(2):  # from start-up, then again after a reset
+        for _ in range(min_ok_init - 1):
+            assert not m.feed(True) and m.state is E2EState.INIT
+        assert m.feed(True) and m.state is E2EState.VALID
+        m.reset()
+        assert m.state is E2EState.NODATA
+
+
+def test_the_window_slides_one_failure_tolerated_at_a_time():
+    """Window 4, MaxErrorStateValid 1: failures 4 frames apart never make it INVALID, 3 apart do."""
+    m = E2EMachine(E2EConfig(window=4, max_error_valid=1, min_ok_init=1, min_ok_invalid=2))
+    assert m.feed(True)
+    for _ in range(10):
+        assert not m.feed(False) and m.state is E2EState.VALID
+        assert [m.feed(True) for _ in range(3)] == [False, True, True]  # the first after it not alone
+    assert not m.feed(False)
+    assert [m.feed(True) for _ in range(2)] == [False, True]
+    assert not m.feed(False) and m.state is E2EState.INVALID  # two failures within 4 frames
+    assert m.ok_run == 0 and not m.feed(True) and m.feed(True) and m.state is E2EState.VALID
+    assert m.errors == 0 and not m.window  # a new window from VALID on
+
+
+def _actuation(ecu: Codec, current: float, counter: int | None = None):
+    layout = ecu._by_name[ACTUATION]
+    if counter is not None:
+        layout.counter = counter
+    return ecu.encode(ACTUATION, {"SolenoidCurrent": current, "EngineTorqueRequest": 0.0})
+
+
+def test_a_frame_a_receive_timeout_followed_is_never_confirmed():
+    """The rule: a counter failure takes the values back to the last frame that a good frame *in sequence*
+    followed. A spoof that got through as the last frame before a receive timeout is followed by nothing in
+    sequence (the next frame is a new start), so after a failure the real frame before it is held, not the
+    spoof, though the message is past its deadline (RxTimeoutAction Hold)."""
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    t = 0.0
+    for _ in range(10):
+        t += DT
+        assert sup.on_frame(plant.decode(_actuation(ecu, REAL_A)), t) is not None
+    t += DT
+    nxt = ecu._by_name[ACTUATION].counter
+    assert sup.on_frame(plant.decode(_actuation(Codec("ECU", PLAIN), SPOOF_A, counter=nxt)), t) is not None
+    t += 10 * DT  # silence past the 3 ms deadline
+    assert sup.update(t) == [ACTUATION] and sup.e2e[ACTUATION].state is E2EState.NODATA
+    resumed = _actuation(ecu, REAL_A)  # the real ECU again (its counter = the spoof's: a new start)
+    assert sup.on_frame(plant.decode(resumed), t) is not None
+    assert sup.on_frame(plant.decode(resumed), t + DT) is None  # REPEATED: back to the confirmed frame
+    assert sup.state(ACTUATION, t + DT) is RxState.TIMEOUT
+    assert sup.values(ACTUATION, t + DT)["SolenoidCurrent"] == REAL_A
+
+
+def test_invalid_and_valid_again_are_events_and_summary_lines():
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    t = 0.0
+    frames = [_actuation(ecu, REAL_A) for _ in range(3)]
+    frames += [frames[-1], frames[-1]]  # two REPEATED in the window: INVALID
+    frames += [_actuation(ecu, REAL_A) for _ in range(3)]  # three good in a row: VALID again
+    for msg in frames:
+        t += DT
+        sup.on_frame(plant.decode(msg), t)
+    assert [(round(e[0] / DT), e[1]) for e in sup.events] == [(5, "E2E_INVALID"), (8, "E2E_VALID")]
+    assert sup.events[0][2] == f"{ACTUATION}: valid -> invalid (rejected so far: {{'counter_repeat': 2}})"
+    assert sup.events[1][2].startswith(f"{ACTUATION}: invalid -> valid")
+    assert sup.counts[ACTUATION].invalid == 1 and sup.counts[ACTUATION].rejected["e2e_invalid"] == 2
+    assert sup.e2e_lines() == [f"E2E fault: {ACTUATION} INVALID 1× (2 passed frames not used while INVALID), now valid"]
+    assert sup.cross_talk is None  # INVALID on a command message is no cross-talk (only the contract id's)
