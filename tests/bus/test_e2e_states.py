@@ -99,3 +99,60 @@ def test_invalid_and_valid_again_are_events_and_summary_lines():
     assert sup.counts[ACTUATION].invalid == 1 and sup.counts[ACTUATION].rejected["e2e_invalid"] == 2
     assert sup.e2e_lines() == [f"E2E fault: {ACTUATION} INVALID 1× (2 passed frames not used while INVALID), now valid"]
     assert sup.cross_talk is None  # INVALID on a command message is no cross-talk (only the contract id's)
+
+
+def test_one_frame_of_a_twin_is_cross_talk_once():
+    """A second node of this kind (the endpoint counts its frames in ``twins``): one frame is enough; the
+    refusal names the message and the fix, and is one event however often it is checked."""
+    sup = RxSupervisor(Codec("PLANT", PLAIN), start=0.0)
+    sup.update(0.1)
+    assert sup.refusal is None
+    sup.twins["PLANT_ContractId"] += 1
+    sup.update(0.2)
+    sup.check_twins(0.3)
+    sup.update(0.4)
+    assert sup.refusal == sup.cross_talk and "PLANT_ContractId" in sup.cross_talk and "udp:PORT" in sup.cross_talk
+    assert [(t, k) for t, k, _ in sup.events] == [(0.2, "CROSS_TALK")]
+
+
+def test_a_second_sender_in_lockstep_is_one_line_and_one_event():
+    sup = RxSupervisor(Codec("PLANT", PLAIN), start=0.0)
+    sup.second_sender(ACTUATION, 3, 0.5)
+    sup.second_sender("ECU_Status", 4, 0.6)  # the first reason stands
+    assert sup.refusal is not None and "\n" not in sup.refusal
+    assert sup.refusal.startswith(f"second sender: 3 lockstep steps in a row held two different {ACTUATION} frames")
+    assert [(t, k) for t, k, _ in sup.events] == [(0.5, "CROSS_TALK")]
+
+
+def test_foreign_frames_are_one_event_per_burst():
+    """E2E_FOREIGN once at the first foreign frame, and again only after a second without one."""
+    sup = RxSupervisor(Codec("PLANT", PLAIN), start=0.0)
+    for t, n in [(0.1, 1), (0.6, 3), (1.5, 4), (2.0, 4), (2.6, 5), (2.7, 5)]:
+        sup.foreign["PLANT_Speeds"] = n  # the endpoint's count so far
+        sup.update(t)
+    assert [(t, k) for t, k, _ in sup.events] == [(0.1, "E2E_FOREIGN"), (2.6, "E2E_FOREIGN")]
+    assert "PLANT_Speeds" in sup.events[0][2]
+
+
+def test_first_deadlines_given_per_message_default_to_the_message_deadline():
+    plant = Codec("PLANT", PLAIN)
+    sup = RxSupervisor(plant, start=0.0, first_timeout_s={ACTUATION: 0.5})
+    assert sup.first_timeout_s[ACTUATION] == 0.5
+    assert sup.first_timeout_s["ECU_Status"] == sup.timeout_s["ECU_Status"] == pytest.approx(0.03)
+    assert sup.state(ACTUATION, 0.4) is RxState.WAITING and sup.state("ECU_Status", 0.04) is RxState.FIRST_TIMEOUT
+
+
+def test_rejections_are_counted_once_per_frame_by_reason_over_all_messages():
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    assert set(sup.rejected_total.values()) == {0}
+    first = _actuation(ecu, REAL_A)
+    sup.on_frame(plant.decode(first), DT)
+    bad = ecu.encode("ECU_Status", {})
+    bad.data[2] ^= 0x01
+    for msg in (first, first, bad):  # two REPEATED (the second makes it INVALID), one CRC error
+        sup.on_frame(plant.decode(msg), 2 * DT)
+    sup.on_frame(plant.decode(_actuation(ecu, REAL_A)), 3 * DT)  # good, but refused while INVALID
+    expected = {"counter_repeat": 2, "crc": 1, "e2e_invalid": 1}
+    assert {r: n for r, n in sup.rejected_total.items() if n} == expected
+    assert sup.total_rejected() == 4
