@@ -263,15 +263,15 @@ class RxSupervisor:
             if n >= TWIN_FRAMES and self.cross_talk is None:
                 self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
 
-    def second_sender(self, name: str, steps: int, now: float) -> None:
-        """Lockstep: ``steps`` groups in a row held two different frames of ``name``. The peer sends one frame
-        per message and step and resends the same bytes, so another sender is on the bus (an intruder, a second
-        bench, a node started twice) and its frames cannot be told from the peer's: the run ends."""
+    def second_sender(self, what: str, now: float) -> None:
+        """Lockstep: another sender is on the bus (``what`` says how it showed: two different frames of one
+        message in steps in a row, or valid frames on this node's own ids). Its frames cannot be told from
+        the peer's, which sends one frame per message and step and resends the same bytes: the run ends."""
         if self.cross_talk is None:
             self.cross_talk = (
-                f"second sender: {steps} lockstep steps in a row held two different {name} frames: an intruder, "
-                "another bench on the same bus or udp port, or a node started twice; lockstep cannot tell the "
-                "peer's frames from its, so the run ends (give each run its own --bus udp:PORT)"
+                f"second sender: {what}: an intruder, another bench on the same bus or udp port, or a node "
+                "started twice; lockstep cannot tell the peer's frames from its, so the run ends (give each run "
+                "its own --bus udp:PORT)"
             )
             self.events.append((now, "CROSS_TALK", self.cross_talk))
 

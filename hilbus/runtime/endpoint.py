@@ -64,6 +64,9 @@ class TxCounts:
     #: ends the run): foreign frames of the own contract id message with this node's contract id and a valid
     #: E2E CRC. (A twin started at the same instant sends the very same bytes: those pass for echoes.)
     twins: Counter[str] = field(default_factory=Counter)
+    #: foreign frames with the length and a valid E2E CRC of the own message: another sender with this DBC (in
+    #: lockstep that ends the run: its frames would mix into the peer's steps), not junk
+    valid_foreign: Counter[str] = field(default_factory=Counter)
 
 
 ECHO_MEMORY = 8  #: sent frames remembered per own id to recognise their echoes
@@ -198,8 +201,11 @@ class Endpoint:
             return True
         name = self._own_names[frame_id]
         self.counts.foreign[name] += 1
+        spec = self.codec.tx[name]
+        if len(raw) == spec.length and e2e_p11_check(bytearray(raw), spec.data_id):
+            self.counts.valid_foreign[name] += 1
         if name == self._contract_name:
-            self._check_contract_frame(frame_id, bytes(data or b""))
+            self._check_contract_frame(frame_id, raw)
         return False
 
     def _check_contract_frame(self, frame_id: int, data: bytes) -> None:

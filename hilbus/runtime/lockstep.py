@@ -25,8 +25,9 @@ Another sender on the bus (an intruder with a valid CRC, a second bench on the s
 sends one frame per message and step and resends the same bytes, so two different frames of one message
 between two markers refuse the group (counted as ``conflicts``; the peer resends), and ``CONFLICT_STEPS``
 such groups in a row end the run with a one-line reason and exit 2, like cross-talk in realtime
-(``RxSupervisor.second_sender``). A twin of the node's own kind (``Endpoint.counts.twins``) is checked while
-a step waits, too, not only once it completes. Without this both stalled until the peer timeout and
+(``RxSupervisor.second_sender``); so do ``CONFLICT_STEPS`` frames with a valid CRC on the node's own ids
+that it did not send (``Endpoint.counts.valid_foreign``: the other side of the same), and a twin of the
+node's own kind (``Endpoint.counts.twins``), checked while a step waits, not only once it completes. Without this both stalled until the peer timeout and
 ended blaming a silent peer.
 
 Peer silence: the master counts the time since the last complete answer, the follower the time since
@@ -46,6 +47,7 @@ from dataclasses import dataclass, field
 import can
 
 from hilbus.bus.codec import Decoded, Rejected
+from hilbus.bus.supervision import RxSupervisor
 from hilbus.contract.messages import LOCKSTEP_MESSAGES, MARKER_SIGNALS, STEP, STEP_ACK
 from hilbus.exit_codes import EXIT_OK, EXIT_PEER, EXIT_USAGE
 from hilbus.runtime.app import NodeApp, RunResult, after_send
@@ -168,8 +170,8 @@ class _Framer:
             for frame_id in contested:
                 self.conflicts[self.names[frame_id]] += 1
             if self.conflict_streak >= CONFLICT_STEPS:
-                name = self.names[min(contested)]
-                self.receiver.supervisor.second_sender(name, self.conflict_streak, now)
+                what = f"{self.conflict_streak} lockstep steps in a row held two different {self.names[min(contested)]} frames"
+                self.receiver.supervisor.second_sender(what, now)
             return None
         if mixed or len(frames) != n:
             return None
@@ -202,6 +204,16 @@ class _Link:
     stats: Counter[str] = field(default_factory=Counter)
 
 
+def _check_own_ids(endpoint: Endpoint, sup: RxSupervisor, now: float) -> None:
+    """While a step waits (a second bench's frames stall the steps, so no ``update()`` meanwhile): a twin of
+    this node's kind, or ``CONFLICT_STEPS`` valid frames of another sender on the node's own ids, end the run."""
+    sup.check_twins(now)
+    valid = endpoint.counts.valid_foreign
+    if valid and valid.total() >= CONFLICT_STEPS and sup.refusal is None:
+        per = ", ".join(f"{n}×{c}" for n, c in sorted(valid.items()))
+        sup.second_sender(f"valid frames on this node's own ids that it did not send ({per})", now)
+
+
 def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float) -> KeptFrames | None:
     """Master: wait for the follower's complete answer to step k, resending the step every ``retransmit_s``;
     None when stopped or when the follower has been silent for ``timeout_s`` since ``last_progress``."""
@@ -223,7 +235,7 @@ def _await_answer(link: _Link, frames: SentFrames, k: int, last_progress: float)
             sent_at = now
         got = None if msg is None else framer.sort(msg, t_k)
         sup = framer.receiver.supervisor
-        sup.check_twins(t_k)  # a second bench's frames stall the steps: no update() to see its twin meanwhile
+        _check_own_ids(endpoint, sup, t_k)
         if sup.refusal is not None:
             return None
         if got is None:
@@ -371,7 +383,7 @@ def run_follower(
             break
         t_next = (0 if last is None else last + 1) * dt
         got = None if msg is None else link.framer.sort(msg, t_next)
-        sup.check_twins(t_next)  # a second bench's frames stall the steps: no update() to see its twin meanwhile
+        _check_own_ids(endpoint, sup, t_next)
         if sup.refusal is not None:  # another DBC or cross-talk: refuse, tell it ours
             endpoint.send_contract_id()
             code, reason = EXIT_USAGE, f"{app.name}: {sup.refusal}"

@@ -117,10 +117,11 @@ def test_one_frame_of_a_twin_is_cross_talk_once():
 
 def test_a_second_sender_in_lockstep_is_one_line_and_one_event():
     sup = RxSupervisor(Codec("PLANT", PLAIN), start=0.0)
-    sup.second_sender(ACTUATION, 3, 0.5)
-    sup.second_sender("ECU_Status", 4, 0.6)  # the first reason stands
+    sup.second_sender(f"3 steps in a row held two different {ACTUATION} frames", 0.5)
+    sup.second_sender("valid frames on own ids", 0.6)  # the first reason stands
     assert sup.refusal is not None and "\n" not in sup.refusal
-    assert sup.refusal.startswith(f"second sender: 3 lockstep steps in a row held two different {ACTUATION} frames")
+    assert sup.refusal.startswith(f"second sender: 3 steps in a row held two different {ACTUATION} frames: ")
+    assert "intruder" in sup.refusal and "udp:PORT" in sup.refusal
     assert [(t, k) for t, k, _ in sup.events] == [(0.5, "CROSS_TALK")]
 
 

@@ -7,14 +7,17 @@ and one line naming the message."""
 
 from __future__ import annotations
 
+import math
 import threading
 import time
+
+import pytest
 
 from hilbus.bus.codec import Codec
 from hilbus.bus.interface import open_bus
 from hilbus.contract.messages import ACTUATION
 from hilbus.exit_codes import EXIT_USAGE
-from hilbus.runtime.lockstep import CONFLICT_STEPS, LockstepOptions, run_follower, run_master
+from hilbus.runtime.lockstep import LockstepOptions, run_follower, run_master
 from tests.nodes.fakes import FakeEcu, FakePlant
 from tests.nodes.pairs import ecu_node, in_background, plant_node, run_lockstep_pair
 from tests.nodes.reference import closed_loop
@@ -23,13 +26,14 @@ from tests.nodes.test_e2e_intrusion import SPOOF_A, RecordingPlant
 N = 400
 TIMEOUT_S = 20.0  #: the peer timeout: the old behaviour ended only after it
 ATTACK_STEP = 100  #: the intruder starts once the plant has stepped this far
+SPOOF_RPM = 5000.0  #: the intruder's engine speed; the stand-in plant's stays below 3000 rpm
 
 
 def _spoof(codec: Codec, name: str) -> object:
     """A frame of ``name`` with a valid CRC and a fixed alive counter, as issue 11's intruder sent."""
     layout = codec._by_name[name]
     layout.counter, layout.tx_count = 7, 7
-    signals = {"SolenoidCurrent": SPOOF_A} if name == ACTUATION else {"EngineSpeed": 5000.0}
+    signals = {"SolenoidCurrent": SPOOF_A} if name == ACTUATION else {"EngineSpeed": SPOOF_RPM}
     return codec.encode(name, signals)
 
 
@@ -38,7 +42,7 @@ def _attacked_run(name: str, frames: int | None, timeout_s: float = TIMEOUT_S):
     another key) sends ``frames`` spoofs of ``name`` (None: one every 2 ms until the end)."""
     channel = f"virtual:ls-spoof-{name}-{frames}"
     pb, eb, ib = open_bus(channel), open_bus(channel), open_bus(channel)
-    plant = RecordingPlant()
+    plant, ecu = RecordingPlant(), FakeEcu()
     intruder = Codec("ECU" if name == ACTUATION else "PLANT", key=b"\x5a" * 16)
 
     def inject(stop: threading.Event) -> None:
@@ -50,33 +54,30 @@ def _attacked_run(name: str, frames: int | None, timeout_s: float = TIMEOUT_S):
             sent += 1
             time.sleep(2e-3)
 
-    t0 = time.monotonic()
     try:
         with in_background(inject):
-            pr, er, pn, en = run_lockstep_pair(plant, FakeEcu(), pb, eb, N, timeout_s=timeout_s)
+            pr, er, pn, en = run_lockstep_pair(plant, ecu, pb, eb, N, timeout_s=timeout_s)
     finally:
         for b in (pb, eb, ib):
             b.shutdown()
-    return pr, er, pn, plant, time.monotonic() - t0
+    return pr, er, pn, plant, ecu
 
 
-def test_a_crc_valid_spoof_stream_on_the_ecus_command_ends_the_run_at_once_with_one_line():
-    pr, er, pn, plant, wall = _attacked_run(ACTUATION, None)
-    assert wall < TIMEOUT_S / 4, wall  # not the peer timeout
-    assert pr.exit_code == EXIT_USAGE and "\n" not in pr.reason, pr.reason
-    assert "second sender" in pr.reason and ACTUATION in pr.reason and "intruder" in pr.reason
-    assert ATTACK_STEP <= pr.steps < N and pr.protocol["conflicts"] >= CONFLICT_STEPS
+@pytest.mark.parametrize("name", [ACTUATION, "PLANT_Speeds"])
+def test_a_crc_valid_spoof_stream_ends_the_run_at_once_with_one_line(name):
+    """The receiver sees two different frames of the message in its steps, its sender valid frames on its own
+    id that it did not send: whichever counts three first ends at once with exit 2 and one line naming the
+    message (before: both waited for the peer timeout and then blamed a silent peer); the other then finds
+    its peer gone. No spoof is ever used."""
+    timeout_s = 1.5  # the node that did not detect waits this out for the one that left
+    pr, er, pn, plant, ecu = _attacked_run(name, None, timeout_s)
+    first = min((pr, er), key=lambda r: r.wall_s)
+    assert first.exit_code == EXIT_USAGE and first.wall_s < timeout_s / 2, (first.reason, first.wall_s)
+    assert "\n" not in first.reason and "second sender" in first.reason and name in first.reason
+    assert "intruder" in first.reason and pr.exit_code != 0
+    assert ATTACK_STEP <= pr.steps < N
     assert SPOOF_A not in plant.currents  # a refused group is never used
-    assert [k for _, k, _ in pn.supervisor.events].count("CROSS_TALK") == 1
-
-
-def test_a_spoof_stream_on_the_plants_measurements_makes_the_ecu_end_with_one_line():
-    timeout_s = 1.5  # the plant then waits this out for the ECU that left (no marker tells it why)
-    pr, er, pn, plant, wall = _attacked_run("PLANT_Speeds", None, timeout_s)
-    assert er.exit_code == EXIT_USAGE and "\n" not in er.reason, er.reason
-    assert er.reason.startswith("ecu: second sender") and "PLANT_Speeds" in er.reason
-    assert er.wall_s < timeout_s / 2, er.wall_s  # the ECU's own end: at once, not at a timeout
-    assert pr.exit_code != 0  # the plant: the ECU went silent, not a success
+    assert max(m.omega_e for m in ecu.inputs) < SPOOF_RPM * math.pi / 30  # nor the spoofed engine speed
 
 
 def test_one_spoofed_frame_is_refused_and_the_run_equals_the_clean_one():
