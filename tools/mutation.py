@@ -21,6 +21,7 @@ import ast
 import contextlib
 import json
 import os
+import select
 import shutil
 import signal
 import socket
@@ -48,6 +49,7 @@ PRELOAD = (
     "_pytest.python",
     "matplotlib",
 )
+TIME_BASE_S = 20.0  #: mutmut's timeout: 2 x the unmutated run's time plus this [s]
 CHILD_LIMIT_S = 120  #: a mutant whose tests take longer is a hang: its child is killed (counted as killed)
 E2E_TESTS = ("tests/bus/test_bus_e2e.py", "tests/bus/test_bus_supervision.py", "tests/bus/test_secoc.py")
 CROSS_TALK_UNIT = (
@@ -143,8 +145,19 @@ def serve(path: str) -> None:
             code = int(pytest.main(args))
             conn.sendall(str(code).encode())
             os._exit(0)
-        conn.close()
-        os.waitpid(pid, 0)
+        _reap(pid, conn)
+
+
+def _reap(pid: int, conn: socket.socket) -> None:
+    """Wait for the child; kill it if mutmut gave up on the client first (a timeout), so that a hanging
+    mutant never delays the next one into a timeout of its own."""
+    while os.waitpid(pid, os.WNOHANG) == (0, 0):
+        readable, _, _ = select.select([conn], [], [], 0.05)
+        if readable and not conn.recv(16, socket.MSG_PEEK):  # the client closed: mutmut killed it
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            break
+    conn.close()
 
 
 def client(path: str, args: list[str]) -> int:
@@ -179,6 +192,7 @@ def run_target(target: Target, work: Path, survivors: bool) -> dict[str, int]:
 
 def _mutmut(target: Target, work: Path, env: dict[str, str], runner: str, survivors: bool) -> dict[str, int]:
     cmd = ["mutmut", "run", "--paths-to-mutate", target.path, "--runner", runner, "--no-progress"]
+    cmd += ["--test-time-base", str(TIME_BASE_S)]  # a shared, loaded host: slow is not yet a hang
     done = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True)
     if not (work / ".mutmut-cache").exists():
         sys.exit(f"mutation: mutmut failed on {target.path}: {done.stdout[-400:]} {done.stderr[-400:]}")

@@ -27,8 +27,8 @@ between two markers refuse the group (counted as ``conflicts``; the peer resends
 such groups in a row end the run with a one-line reason and exit 2, like cross-talk in realtime
 (``RxSupervisor.second_sender``); so do ``CONFLICT_STEPS`` frames with a valid CRC on the node's own ids
 that it did not send (``Endpoint.counts.valid_foreign``: the other side of the same), and a twin of the
-node's own kind (``Endpoint.counts.twins``), checked while a step waits, not only once it completes. Without this both stalled until the peer timeout and
-ended blaming a silent peer.
+node's own kind (``Endpoint.counts.twins``), checked while a step waits, not only once it completes.
+Without this both stalled until the peer timeout and ended blaming a silent peer.
 
 Peer silence: the master counts the time since the last complete answer, the follower the time since
 the last valid marker; frames that fail their checks, or ids the node does not expect, keep nobody
@@ -170,7 +170,8 @@ class _Framer:
             for frame_id in contested:
                 self.conflicts[self.names[frame_id]] += 1
             if self.conflict_streak >= CONFLICT_STEPS:
-                what = f"{self.conflict_streak} lockstep steps in a row held two different {self.names[min(contested)]} frames"
+                name = self.names[min(contested)]
+                what = f"{self.conflict_streak} lockstep steps in a row held two different {name} frames"
                 self.receiver.supervisor.second_sender(what, now)
             return None
         if mixed or len(frames) != n:
@@ -397,8 +398,8 @@ def run_follower(
                 code, reason = (
                     EXIT_PEER,
                     (
-                        f"{app.name}: the {peer} restarted (step 0 after step {last}); start the "
-                        f"{app.name} again for a fresh run"
+                        f"{app.name}: the {peer} restarted (step 0 after step {last}), or a second {peer} is on "
+                        f"this bus; start the {app.name} again for a fresh run, each run on its own --bus udp:PORT"
                     ),
                 )
                 break
