@@ -5,6 +5,7 @@ frame a counter failure goes back to, the events and summary lines."""
 
 from __future__ import annotations
 
+import can
 import pytest
 
 from hilbus.bus.codec import Codec
@@ -157,3 +158,39 @@ def test_rejections_are_counted_once_per_frame_by_reason_over_all_messages():
     expected = {"counter_repeat": 2, "crc": 1, "e2e_invalid": 1}
     assert {r: n for r, n in sup.rejected_total.items() if n} == expected
     assert sup.total_rejected() == 4
+
+
+def test_a_message_still_in_init_or_invalid_counts_as_unusable():
+    """``e2e_invalid``: the ECU's input fault reads INIT and INVALID as 'values not used', VALID/NODATA not."""
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    sup.e2e[ACTUATION] = E2EMachine(E2EConfig(window=8, max_error_valid=1, min_ok_init=2, min_ok_invalid=3))
+    assert not sup.e2e_invalid([ACTUATION])  # NODATA: nothing came yet, the deadline monitor's business
+    first = _actuation(ecu, REAL_A)
+    sup.on_frame(plant.decode(first), DT)
+    assert sup.e2e[ACTUATION].state is E2EState.INIT and sup.e2e_invalid([ACTUATION, "ECU_Status"])
+    sup.on_frame(plant.decode(_actuation(ecu, REAL_A)), 2 * DT)
+    assert sup.e2e[ACTUATION].state is E2EState.VALID and not sup.e2e_invalid([ACTUATION])
+
+
+def test_last_valid_is_the_newest_frame_of_the_messages_asked():
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    assert sup.last_valid() is None and not sup.all_received([ACTUATION])
+    sup.on_frame(plant.decode(_actuation(ecu, REAL_A)), 0.004)
+    sup.on_frame(plant.decode(ecu.encode("ECU_Status", {})), 0.002)
+    assert sup.last_valid() == 0.004 and sup.last_valid(["ECU_Status"]) == 0.002
+    assert sup.all_received([ACTUATION, "ECU_Status"]) and not sup.all_received()
+
+
+def test_seen_line_names_other_messages_and_at_most_six_unknown_ids():
+    plant = Codec("PLANT", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    for frame_id in range(0x300, 0x308):
+        sup.on_frame(plant.decode(can.Message(arbitration_id=frame_id, data=b"\0", is_extended_id=False)), 0.0)
+    own = plant.encode("PLANT_Speeds", {})
+    sup.on_frame(plant.decode(own), 0.0)  # its own message: not received by the plant
+    line = sup.seen_line()
+    assert "PLANT_Speeds (not received by PLANT) ×1" in line
+    assert "ids not in the DBC: 0x300×1" in line and "0x305×1" in line and "0x306" not in line
+    assert sup.total_rejected() == 9
