@@ -89,12 +89,39 @@ def test_challenges_rotate_never_repeat_and_are_never_the_no_challenge_value():
 
 
 def test_the_early_challenge_needs_failures_and_waits_its_ten_cycles():
+    """docs/secoc.md: at most one early challenge per 10 cycles (10 ms), and only while a sender fails."""
+    assert EARLY_EVERY == 10
     c = Challenges(Mac(KEY, 24))
+    assert [c.early(True) for _ in range(10)] == [False] * 9 + [True]  # from start-up, too
     c.issue()
-    assert [c.early(True) for _ in range(EARLY_EVERY)] == [False] * (EARLY_EVERY - 1) + [True]
+    assert [c.early(True) for _ in range(10)] == [False] * 9 + [True]
     c.issue()  # the early one went out: ten cycles again
-    assert not any(c.early(True) for _ in range(EARLY_EVERY - 1)) and c.early(True)
-    assert not any(c.early(False) for _ in range(3 * EARLY_EVERY))  # nothing failing, never early
+    assert not any(c.early(True) for _ in range(9)) and c.early(True)
+    assert not any(c.early(False) for _ in range(30))  # nothing failing, never early
+
+
+def test_the_plant_asks_early_after_the_second_failure_in_a_row_from_start_up():
+    """A sender that never heard a challenge (a restarted ECU) fails; the second failure in a row with no
+    good frame between asks for an early challenge, the first does not (docs/secoc.md, Restart)."""
+    plant = Codec("PLANT", key=KEY)
+    assert not any(plant.early_challenge() for _ in range(10))  # ten quiet cycles: the rate limit is met
+    lost = Codec("ECU", key=KEY)  # challenge unknown: its frames fail
+    assert plant.decode(lost.encode(ACTUATION, REAL)).reason == "mac"  # type: ignore[union-attr]
+    assert not plant.early_challenge()
+    assert plant.decode(lost.encode(ACTUATION, REAL)).reason == "mac"  # type: ignore[union-attr]
+    assert plant.early_challenge()
+
+
+def test_realtime_challenges_are_16_bit_random_and_never_the_no_challenge_value():
+    c = Challenges(Mac(KEY, 24))
+    c.randomize()
+    drawn = [c.issue() for _ in range(4000)]
+    assert all(0 < v < 1 << 16 for v in drawn) and len(set(drawn)) == 4000
+    assert max(drawn) >= 1 << 15  # the whole 16 bits are used (P(all 4000 below 2^15) = 2^-4000)
+
+
+def test_the_key_variable_is_the_documented_one():
+    assert KEY_ENV == "AMT_SECOC_KEY"  # README and docs/secoc.md name it
 
 
 def _pair() -> tuple[Codec, Codec]:
@@ -146,3 +173,13 @@ def test_the_previous_challenge_holds_until_the_sender_moves_on_then_closes():
     assert isinstance(plant.decode(ecu.encode(ACTUATION, REAL)), Decoded)
     got = plant.decode(stale.encode(ACTUATION, REAL))  # the first challenge's next count, a genuine MAC
     assert isinstance(got, Rejected) and got.reason == "mac"
+
+
+def test_a_run_longer_than_the_challenge_space_goes_on_and_never_reissues_the_live_two():
+    """70 000 challenges (more than the 65 535 there are: two hours of 100 ms ones): the old ones are
+    forgotten once half are used, never the current and previous one, which a sender may still be using."""
+    c = Challenges(Mac(KEY, 24))
+    issued = [c.issue() for _ in range(70_000)]
+    assert len(set(issued[: 1 << 15])) == 1 << 15  # none recurs within the first half of the space
+    assert all(v not in (issued[i - 1], issued[i - 2]) for i, v in enumerate(issued) if i >= 2)
+    assert NO_CHALLENGE not in issued
