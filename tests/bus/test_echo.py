@@ -41,6 +41,7 @@ def test_an_echo_is_one_of_the_last_frames_on_that_id_an_older_one_is_foreign():
     bus.queue.append(_frame(sent[0]))  # the oldest is out of the memory: another sender's
     plant.drain()
     assert plant.counts.foreign == {SPEEDS: 1} and plant.counts.twins == {}
+    assert plant.counts.valid_foreign == {SPEEDS: 1}  # its CRC and length are right: another sender with the DBC
     assert plant.tx_lines()[-1] == f"foreign frames on own ids (not used; intrusion or a second sender): {SPEEDS}×1"
     bus.shutdown()
 
@@ -77,7 +78,7 @@ def test_foreign_contract_frames_before_the_first_own_one_are_judged_once_it_is_
     bus.shutdown()
 
 
-def test_a_contract_frame_of_another_length_is_no_twin():
+def test_a_contract_frame_of_another_length_or_a_bad_crc_is_no_twin_and_not_a_valid_one():
     bus = LoopbackBus()
     plant = Endpoint(bus, Codec("PLANT"))
     name = plant.codec.contract_tx[0]
@@ -86,8 +87,14 @@ def test_a_contract_frame_of_another_length_is_no_twin():
     twin = Codec("PLANT")
     good = twin.encode(name, {twin.contract_tx[1]: twin.contract_id})
     bus.queue.append(can.Message(arbitration_id=own.arbitration_id, data=bytes(good.data)[:-1], is_extended_id=False))
+    junk = bytearray(good.data)
+    junk[3] ^= 0x01  # the CRC fails
+    bus.queue.append(can.Message(arbitration_id=own.arbitration_id, data=bytes(junk), is_extended_id=False))
     plant.drain()
-    assert plant.counts.foreign == {name: 1} and plant.counts.twins == {}
+    assert plant.counts.foreign == {name: 2} and plant.counts.twins == {} and plant.counts.valid_foreign == {}
+    bus.queue.append(_frame(twin.encode(name, {twin.contract_tx[1]: twin.contract_id})))  # (the first: an echo)
+    plant.drain()
+    assert plant.counts.valid_foreign == {name: 1} and plant.counts.twins == {name: 1}
     bus.shutdown()
 
 
