@@ -49,6 +49,7 @@ PRELOAD = (
     "_pytest.python",
     "matplotlib",
 )
+STALL_S = 150.0  #: no mutant finished for this long: mutmut is stuck, restart it [s]
 TIME_BASE_S = 20.0  #: mutmut's timeout: 2 x the unmutated run's time plus this [s]
 CHILD_LIMIT_S = 120  #: a mutant whose tests take longer is a hang: its child is killed (counted as killed)
 E2E_TESTS = ("tests/bus/test_bus_e2e.py", "tests/bus/test_bus_supervision.py", "tests/bus/test_secoc.py")
@@ -193,9 +194,10 @@ def run_target(target: Target, work: Path, survivors: bool) -> dict[str, int]:
 def _mutmut(target: Target, work: Path, env: dict[str, str], runner: str, survivors: bool) -> dict[str, int]:
     cmd = ["mutmut", "run", "--paths-to-mutate", target.path, "--runner", runner, "--no-progress"]
     cmd += ["--test-time-base", str(TIME_BASE_S)]  # a shared, loaded host: slow is not yet a hang
-    done = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True)
+    while _run_watched(cmd, work, env, target.path):
+        print(f"  mutmut stalled on {target.path}: restarted, resuming from its cache", flush=True)
     if not (work / ".mutmut-cache").exists():
-        sys.exit(f"mutation: mutmut failed on {target.path}: {done.stdout[-400:]} {done.stderr[-400:]}")
+        sys.exit(f"mutation: mutmut failed on {target.path} (run it by hand in a copy to see why)")
     counts = statuses(work / ".mutmut-cache")
     if survivors:
         listed = subprocess.run(["mutmut", "result-ids", "survived"], cwd=work, env=env, capture_output=True, text=True)
@@ -205,6 +207,36 @@ def _mutmut(target: Target, work: Path, env: dict[str, str], runner: str, surviv
             print(f"  survived {target.key}#{pk}: " + " | ".join(diff))
     (work / ".mutmut-cache").rename(work / f".mutmut-cache-{target.key}")
     return counts
+
+
+def _tested(cache: Path) -> int:
+    try:
+        return sum(n for status, n in statuses(cache).items() if status != "untested")
+    except sqlite3.Error:
+        return -1
+
+
+def _run_watched(cmd: list[str], work: Path, env: dict[str, str], path: str) -> bool:
+    """Run mutmut; True if it made no progress for STALL_S and was killed (mutmut 2's queue feeder can
+    deadlock once its checker process is gone). The mutated file is restored from mutmut's backup, and a
+    new run resumes from the cache (statuses already found are kept)."""
+    proc = subprocess.Popen(
+        cmd, cwd=work, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    last, since = -2, time.monotonic()
+    while proc.poll() is None:
+        time.sleep(2.0)
+        done = _tested(work / ".mutmut-cache")
+        if done != last:
+            last, since = done, time.monotonic()
+        elif time.monotonic() - since > STALL_S:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            backup = work / (path + ".bak")
+            if backup.exists():
+                backup.replace(work / path)
+            return True
+    return False
 
 
 def table_row(target: Target, counts: dict[str, int]) -> str:
