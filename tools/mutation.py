@@ -162,12 +162,14 @@ def _reap(pid: int, conn: socket.socket) -> None:
 
 
 def client(path: str, args: list[str]) -> int:
-    """mutmut's runner: ask the fork server to run pytest with ``args``; its exit code (1 if the child died)."""
+    """mutmut's runner: ask the fork server to run pytest with ``args``; 0 if the tests passed, else 1. mutmut 2
+    counts only exit code 1 as killed: a mutant that breaks the import (pytest's 2, collection error) or the
+    conftest (4) failed the tests all the same, and so did a child that died."""
     with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as conn:
         conn.connect(path)
         conn.sendall(json.dumps(args).encode())
         reply = conn.recv(16)
-    return int(reply) if reply else 1
+    return 0 if reply == b"0" else 1
 
 
 def run_target(target: Target, work: Path, survivors: bool) -> dict[str, int]:
