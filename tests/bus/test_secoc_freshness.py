@@ -183,3 +183,21 @@ def test_a_run_longer_than_the_challenge_space_goes_on_and_never_reissues_the_li
     assert len(set(issued[: 1 << 15])) == 1 << 15  # none recurs within the first half of the space
     assert all(v not in (issued[i - 1], issued[i - 2]) for i, v in enumerate(issued) if i >= 2)
     assert NO_CHALLENGE not in issued
+
+
+def test_the_last_4096_accepted_frames_are_told_as_replays_older_ones_fail_their_mac():
+    """The receiver remembers what it accepted (per message, bounded), to name an exact replay; a frame older
+    than that is still refused, as a MAC failure (its count is behind)."""
+    plant, ecu = _pair()
+    frames = [ecu.encode(ACTUATION, REAL) for _ in range(4100)]
+    for msg in frames:
+        assert isinstance(plant.decode(msg), Decoded)
+    assert plant.decode(frames[4]).reason == "replay"  # type: ignore[union-attr]  # the 4096th newest
+    assert plant.decode(frames[3]).reason == "mac"  # type: ignore[union-attr]  # forgotten
+
+
+def test_a_key_file_with_a_bad_key_names_the_file(tmp_path):
+    path = tmp_path / "short.key"
+    path.write_text("abc\n")
+    with pytest.raises(SecOCKeyError, match=rf"^--secoc-key {path}: a SecOC key is 32 hex digits"):
+        load_key(path, env={})
