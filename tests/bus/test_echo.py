@@ -42,7 +42,10 @@ def test_an_echo_is_one_of_the_last_frames_on_that_id_an_older_one_is_foreign():
     plant.drain()
     assert plant.counts.foreign == {SPEEDS: 1} and plant.counts.twins == {}
     assert plant.counts.valid_foreign == {SPEEDS: 1}  # its CRC and length are right: another sender with the DBC
-    assert plant.tx_lines()[-1] == f"foreign frames on own ids (not used; intrusion or a second sender): {SPEEDS}×1"
+    bus.queue.append(_frame(sent[0]))
+    plant.drain()
+    assert plant.counts.foreign == plant.counts.valid_foreign == {SPEEDS: 2}
+    assert plant.tx_lines()[-1] == f"foreign frames on own ids (not used; intrusion or a second sender): {SPEEDS}×2"
     bus.shutdown()
 
 
