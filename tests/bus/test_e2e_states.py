@@ -194,3 +194,35 @@ def test_seen_line_names_other_messages_and_at_most_six_unknown_ids():
     assert "PLANT_Speeds (not received by PLANT) ×1" in line
     assert "ids not in the DBC: 0x300×1" in line and "0x305×1" in line and "0x306" not in line
     assert sup.total_rejected() == 9
+
+
+def test_reaching_a_first_deadline_in_whole_cycles_is_not_passing_it():
+    """Lockstep ages are k * dt: at exactly the 3 ms deadline (float sums of 1 ms steps) the message is
+    still WAITING, one cycle later it is late."""
+    sup = RxSupervisor(Codec("PLANT", PLAIN), start=0.0)
+    t = sum([DT] * 3)  # 0.003 as lockstep reaches it, 3 steps of 1 ms
+    assert sup.state(ACTUATION, t) is RxState.WAITING and sup.state(ACTUATION, t + DT) is RxState.FIRST_TIMEOUT
+
+
+def test_every_invalid_episode_and_every_refusal_is_counted():
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(plant, start=0.0)
+    t = 0.0
+    for _ in range(2):  # twice: VALID, two REPEATED (INVALID), two good refused, three good (VALID again)
+        good = [_actuation(ecu, REAL_A) for _ in range(3)]
+        for msg in [*good, good[-1], good[-1], *[_actuation(ecu, REAL_A) for _ in range(3)]]:
+            t += DT
+            sup.on_frame(plant.decode(msg), t)
+    assert sup.counts[ACTUATION].invalid == 2
+    assert sup.counts[ACTUATION].rejected["e2e_invalid"] == sup.rejected_total["e2e_invalid"] == 4
+    assert [k for _, k, _ in sup.events] == ["E2E_INVALID", "E2E_VALID"] * 2
+
+
+def test_a_contract_mismatch_is_an_event_of_its_kind():
+    plant, ecu = Codec("PLANT", PLAIN), Codec("ECU", PLAIN)
+    sup = RxSupervisor(ecu, start=0.0)
+    other = {"PlantContractId": ecu.contract_id ^ 1}
+    for t in (0.1, 0.2):
+        sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", other)), t)
+    assert [(t, k) for t, k, _ in sup.events] == [(0.2, "CONTRACT_MISMATCH")]
+    assert sup.refusal is not None and sup.refusal.startswith("contract mismatch: the peer's DBC has contract id")
