@@ -9,7 +9,7 @@ import can
 import pytest
 
 from hilbus.bus.codec import Codec
-from hilbus.bus.dbc import E2EConfig
+from hilbus.bus.dbc import DEFAULT_DBC, E2EConfig
 from hilbus.bus.e2e import E2EMachine, E2EState
 from hilbus.bus.supervision import RxState, RxSupervisor
 from hilbus.contract.messages import ACTUATION
@@ -226,3 +226,16 @@ def test_a_contract_mismatch_is_an_event_of_its_kind():
         sup.on_frame(ecu.decode(plant.encode("PLANT_ContractId", other)), t)
     assert [(t, k) for t, k, _ in sup.events] == [(0.2, "CONTRACT_MISMATCH")]
     assert sup.refusal is not None and sup.refusal.startswith("contract mismatch: the peer's DBC has contract id")
+
+
+def test_the_view_substitutes_a_replace_message_past_its_deadline(tmp_path):
+    """What the application reads (``view``) is the substitute too, not only ``values``: RxTimeoutAction
+    Replace gives the DBC start values once the deadline passed."""
+    text = DEFAULT_DBC.read_text().replace('BA_ "RxTimeoutAction" BO_ 514 0;', 'BA_ "RxTimeoutAction" BO_ 514 1;')
+    dbc = tmp_path / "replace.dbc"
+    dbc.write_text(text)
+    plant, ecu = Codec("PLANT", dbc), Codec("ECU", dbc)
+    sup = RxSupervisor(ecu, start=0.0)
+    sup.on_frame(ecu.decode(plant.encode("PLANT_Driver", {"AccelPedal": 40.0})), 0.0)
+    assert sup.view(0.030)["PLANT_Driver"]["AccelPedal"] == 40.0
+    assert sup.view(0.031)["PLANT_Driver"]["AccelPedal"] == 0.0
