@@ -252,9 +252,8 @@ class RxSupervisor:
                     self.codec.resync(name)
                     if self.e2e[name].state is not E2EState.INVALID:  # INVALID survives: no way in for a spoof
                         self.e2e[name].reset()
-        for name, n in self.twins.items():
-            if n >= TWIN_FRAMES and self.cross_talk is None:
-                self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
+                    self._pending.pop(name, None)  # the next frame is a new start: it confirms nothing before
+        self.check_twins(now)
         for name, n in self.foreign.items():
             if n != self._foreign_seen[name]:
                 if now - self._foreign_last.get(name, -math.inf) > FOREIGN_QUIET_S:
@@ -262,6 +261,25 @@ class RxSupervisor:
                 self._foreign_seen[name] = n
                 self._foreign_last[name] = now
         return out
+
+    def check_twins(self, now: float) -> None:
+        """Cross-talk once the endpoint saw another node of this kind (``twins``). Part of :meth:`update`, and
+        called by lockstep while it waits too: there a second bench's frames stall the steps, so no update."""
+        for name, n in self.twins.items():
+            if n >= TWIN_FRAMES and self.cross_talk is None:
+                self._cross_talk(f"another sender of this node's own {name} (a second node of its kind, same DBC)", now)
+
+    def second_sender(self, what: str, now: float) -> None:
+        """Lockstep: another sender is on the bus (``what`` says how it showed: two different frames of one
+        message in steps in a row, or valid frames on this node's own ids). Its frames cannot be told from
+        the peer's, which sends one frame per message and step and resends the same bytes: the run ends."""
+        if self.cross_talk is None:
+            self.cross_talk = (
+                f"second sender: {what}: an intruder, another bench on the same bus or udp port, or a node "
+                "started twice; lockstep cannot tell the peer's frames from its, so the run ends (give each run "
+                "its own --bus udp:PORT)"
+            )
+            self.events.append((now, "CROSS_TALK", self.cross_talk))
 
     def e2e_invalid(self, names: Iterable[str]) -> bool:
         """True if any of ``names`` is INVALID or INIT in its E2E state machine (its values are not used)."""
