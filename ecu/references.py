@@ -90,7 +90,9 @@ def plan_engagement(
     ramp_margin of it is left after the ramp. torque_share (0..1] scales the upshift target: the clutch then
     carries only that share while it slips (E_d ~ torque x slip) and ENGAGED hands the rest over. te_min (N*m,
     the least engine torque the plan may count on: a share of the drag torque) stretches an upshift's design time
-    until the engine can follow the slip reference with the planned clutch torque (:func:`feasible_duration`).
+    until the engine can follow the slip reference with the planned clutch torque (:func:`feasible_duration`);
+    tc_floor (N*m) is the least torque an upshift's plan carries (at low pedal the driver's alone would pull the
+    engine down slowly; ENGAGED hands the excess back).
     Launch (lock_speed given): the torque target brings the car to lock_speed at the design time,
     which bounds the launch's E_d (about J*lock_speed*slip/2); over blend_time, ending blend_margin before T,
     the torque blends to tc_end = lockup_torque(driver_torque) (the caller may update tc_end as the driver's

@@ -1,14 +1,16 @@
 """Lockstep bus logs are stamped from a fixed, documented epoch (2000-01-01T00:00:00Z) plus k ms at step k,
 so log tools date them correctly and the logs stay the same run to run: checked on a short lockstep run
 of the stand-in plant and ECU, read back and converted with python-can's own readers and writers (.asc,
-.blf), against can-utils ``log2asc``'s rule (a frame with ``tv_sec == 0`` is taken for "no start yet";
-can-utils is not installed here, so the property is tested on the candump -L text), and as an MF4 log
+.blf), against can-utils ``log2asc``'s rule (a frame with ``tv_sec == 0`` is taken for "no start yet") on the
+candump -L text and, where can-utils is installed (CI installs it), through ``log2asc`` itself, and as an MF4 log
 read by asammdf (its time axis from 0 at the epoch, not from the wall clock at opening)."""
 
 from __future__ import annotations
 
 import datetime as dt
 import re
+import shutil
+import subprocess
 from decimal import Decimal
 
 import can
@@ -107,3 +109,19 @@ def test_mf4_without_asammdf_is_one_line_naming_the_fix(tmp_path, monkeypatch):
     with pytest.raises(UserError) as err:
         open_log(str(tmp_path / "run.mf4"), "lockstep")
     assert "amt-hil[mf4]" in str(err.value) and "\n" not in str(err.value)
+
+
+@pytest.mark.skipif(shutil.which("log2asc") is None, reason="can-utils' log2asc is not installed")
+def test_can_utils_log2asc_gives_one_date_and_monotonic_times_from_zero(log_path, tmp_path):
+    # the real tool (where can-utils is installed): one `date` header at the epoch, the first frame at 0 and
+    # every later one k ms after it; at tv_sec == 0 it wrote a date header per frame and shifted them by 1 s
+    iface = log_path.read_text().split("\n", 1)[0].split()[1]
+    out = tmp_path / "bus.asc"
+    subprocess.run(["log2asc", "-I", str(log_path), "-O", str(out), iface], check=True, timeout=30)
+    lines = out.read_text().splitlines()
+    dates = [ln for ln in lines if ln.startswith("date ")]
+    assert dates == ["date Sat Jan  1 00:00:00 2000"]
+    times = [Decimal(ln.split()[0]) for ln in lines if re.match(r"^\s+\d+\.\d{6} ", ln)]
+    assert len(times) == len(_stamps(log_path))
+    assert times[0] == 0 and times == sorted(times)
+    assert sorted(set(times)) == [STEP * k for k in range(N)]
