@@ -38,3 +38,17 @@ def synced(*codecs: Codec) -> None:
     for codec in codecs:
         if codec.node == "ECU":
             codec.decode(frame)
+
+
+def challenge(plant: Codec, ecu: Codec) -> None:
+    """The plant's next challenge decoded by ``ecu`` (it must be accepted)."""
+    from hilbus.bus.codec import Decoded
+
+    assert isinstance(ecu.decode(plant.encode(PLANT_CONTRACT, {"PlantContractId": plant.contract_id})), Decoded)
+
+
+def keyed_pair(key: bytes) -> tuple[Codec, Codec]:
+    """A plant and an ECU codec sharing ``key``; the ECU has heard the plant's first challenge."""
+    plant, ecu = Codec("PLANT", key=key), Codec("ECU", key=key)
+    challenge(plant, ecu)
+    return plant, ecu

@@ -12,8 +12,8 @@ from hilbus.bus.codec import Codec, Decoded, Rejected
 from hilbus.bus.dbc import DEFAULT_DBC, DbcError
 from hilbus.bus.secoc import KEY_ENV, Challenges, Mac, new_key_hex
 from hilbus.bus.supervision import RxSupervisor
-from hilbus.contract.messages import ACTUATION, GEARBOX_CMD, PLANT_CONTRACT
-from tests.secoc_helpers import plain_dbc
+from hilbus.contract.messages import ACTUATION, GEARBOX_CMD
+from tests.secoc_helpers import challenge, keyed_pair, plain_dbc
 
 KEY = bytes.fromhex(new_key_hex())
 SPOOF = {"SolenoidCurrent": 2.0, "EngineTorqueRequest": 0.0}
@@ -21,14 +21,10 @@ REAL = {"SolenoidCurrent": 0.4, "EngineTorqueRequest": 30.0}
 
 
 def _pair() -> tuple[Codec, Codec]:
-    """A plant and an ECU codec sharing KEY; the ECU has heard the plant's first challenge."""
-    plant, ecu = Codec("PLANT", key=KEY), Codec("ECU", key=KEY)
-    _challenge(plant, ecu)
-    return plant, ecu
+    return keyed_pair(KEY)
 
 
-def _challenge(plant: Codec, ecu: Codec) -> None:
-    assert isinstance(ecu.decode(plant.encode(PLANT_CONTRACT, {"PlantContractId": plant.contract_id})), Decoded)
+_challenge = challenge
 
 
 def test_genuine_commands_pass_across_challenges_and_gearbox_commands_too():

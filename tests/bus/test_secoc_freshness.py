@@ -23,12 +23,14 @@ from hilbus.bus.secoc import (
     parse_key,
 )
 from hilbus.contract.messages import ACTUATION, PLANT_CONTRACT
+from tests.secoc_helpers import challenge, keyed_pair
 
 RFC_KEY = bytes.fromhex("2b7e151628aed2a6abf7158809cf4f3c")  #: RFC 4493 section 4
 RFC_M16 = bytes.fromhex("6bc1bee22e409f96e93d7e117393172a")
 RFC_T16 = bytes.fromhex("070a16b46b4d4144f79bdd9dd04a287c")
 RFC_M40 = RFC_M16 + bytes.fromhex("ae2d8a571e03ac9c9eb76fac45af8e5130c81c46a35ce411")
 RFC_T40 = bytes.fromhex("dfa66747de9ae63030ca32611497c827")
+
 KEY = bytes.fromhex(new_key_hex())
 REAL = {"SolenoidCurrent": 0.4, "EngineTorqueRequest": 30.0}
 
@@ -125,13 +127,10 @@ def test_the_key_variable_is_the_documented_one():
 
 
 def _pair() -> tuple[Codec, Codec]:
-    plant, ecu = Codec("PLANT", key=KEY), Codec("ECU", key=KEY)
-    _challenge(plant, ecu)
-    return plant, ecu
+    return keyed_pair(KEY)
 
 
-def _challenge(plant: Codec, ecu: Codec) -> None:
-    assert isinstance(ecu.decode(plant.encode(PLANT_CONTRACT, {"PlantContractId": plant.contract_id})), Decoded)
+_challenge = challenge
 
 
 @pytest.mark.parametrize("lost", [1, 12, 13])
